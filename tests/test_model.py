@@ -1,0 +1,295 @@
+"""The data model: every record saves and loads back exactly; bad shapes are refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from workbench.errors import DataFileError
+from workbench.model import (
+    BundleMember,
+    Calibration,
+    CameraCalibration,
+    GoalError,
+    MarkerPath,
+    Operation,
+    PixelTracks,
+    Plan,
+    PosePath,
+    ReplayEvent,
+    ReplayResult,
+    RobotCalibration,
+    Segment,
+    SegmentDeviation,
+    Segmentation,
+    TrajectoryBundle,
+    load_segmentations,
+    save_segmentations,
+)
+
+FLOATS = st.floats(allow_infinity=False, width=64)  # NaN included: it marks missing values
+FINITE = st.floats(-1e6, 1e6, allow_nan=False)
+NAMES = st.text("abcdefghijklmnopqrstuvwxyz_-", min_size=1, max_size=8)
+
+
+def float_arrays(*shape: int) -> st.SearchStrategy[np.ndarray]:
+    return arrays(np.float64, shape, elements=FLOATS)
+
+
+def bool_arrays(*shape: int) -> st.SearchStrategy[np.ndarray]:
+    return arrays(np.bool_, shape)
+
+
+@st.composite
+def pixel_tracks(draw) -> PixelTracks:
+    cameras = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
+    markers = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
+    frames = draw(st.integers(0, 6))
+    shape = (len(cameras), len(markers), frames)
+    return PixelTracks(
+        cameras,
+        markers,
+        draw(FINITE),
+        draw(float_arrays(*shape, 2)),
+        draw(bool_arrays(*shape)),
+        draw(bool_arrays(*shape)),
+    )
+
+
+@st.composite
+def marker_paths(draw) -> MarkerPath:
+    markers = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
+    frames = draw(st.lists(st.integers(0, 10_000), max_size=6, unique=True).map(sorted))
+    shape = (len(frames), len(markers))
+    return MarkerPath(
+        markers,
+        np.array(frames, dtype=int),
+        draw(float_arrays(*shape, 3)),
+        draw(float_arrays(*shape)),
+        draw(bool_arrays(*shape)),
+    )
+
+
+@st.composite
+def pose_paths(draw) -> PosePath:
+    count = draw(st.integers(0, 6))
+    return PosePath(
+        np.arange(count),
+        draw(float_arrays(count)),
+        draw(float_arrays(count, 3)),
+        draw(float_arrays(count, 4)),
+        draw(bool_arrays(count)),
+    )
+
+
+@st.composite
+def calibrations(draw) -> Calibration:
+    robots = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
+    cameras = draw(st.lists(NAMES, min_size=2, max_size=3, unique=True))
+    return Calibration(
+        reference_robot=robots[0],
+        cameras={
+            name: CameraCalibration(draw(float_arrays(11)), draw(FLOATS), draw(st.integers(0, 99)))
+            for name in cameras
+        },
+        robots={name: RobotCalibration(draw(float_arrays(4, 4)), draw(FLOATS)) for name in robots},
+        quality=draw(st.dictionaries(NAMES, FINITE, max_size=3)),
+    )
+
+
+@st.composite
+def segmentations(draw) -> dict[str, Segmentation]:
+    def segment() -> Segment:
+        start = draw(st.integers(0, 100))
+        plane = draw(st.none() | float_arrays(4))
+        return Segment(
+            draw(st.sampled_from(["rest", "constrained", "unconstrained"])),
+            start,
+            start + draw(st.integers(0, 50)),
+            plane,
+            draw(st.none() | FINITE),
+        )
+
+    demos = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
+    return {
+        demo: Segmentation(
+            [segment() for _ in range(draw(st.integers(0, 3)))],
+            draw(float_arrays(draw(st.integers(0, 2)), 4)),
+        )
+        for demo in demos
+    }
+
+
+@st.composite
+def bundles(draw) -> TrajectoryBundle:
+    demos = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
+    samples = draw(st.integers(1, 5))
+    members = [
+        BundleMember(demo, draw(FINITE), draw(st.booleans()), draw(st.text(max_size=10)))
+        for demo in demos
+    ]
+    return TrajectoryBundle(
+        members,
+        draw(float_arrays(samples)),
+        draw(float_arrays(len(demos), samples, 3)),
+        draw(float_arrays(samples, 3)),
+        draw(float_arrays(samples)),
+        draw(st.none() | st.sampled_from(demos)),
+    )
+
+
+@st.composite
+def plans(draw) -> Plan:
+    robots = draw(st.lists(NAMES, min_size=1, max_size=2, unique=True))
+
+    def operation() -> Operation:
+        samples, joints = draw(st.integers(1, 4)), draw(st.integers(1, 9))
+        return Operation(
+            kind=draw(st.sampled_from(["pick_place", "push", "transit", "regrasp"])),
+            robot=draw(st.sampled_from(robots)),
+            demo=draw(NAMES),
+            segment=draw(st.none() | st.integers(0, 9)),
+            description=draw(st.text(max_size=20)),
+            times_s=draw(float_arrays(samples)),
+            positions_m=draw(float_arrays(samples, 3)),
+            quaternions_xyzw=draw(float_arrays(samples, 4)),
+            joint_positions_rad=draw(float_arrays(samples, joints)),
+            gripper_opening_m=draw(float_arrays(samples)),
+        )
+
+    return Plan(robots[0], robots, [operation() for _ in range(draw(st.integers(0, 3)))])
+
+
+@st.composite
+def replay_results(draw) -> ReplayResult:
+    return ReplayResult(
+        demo=draw(NAMES),
+        goal_errors=[GoalError(draw(NAMES), draw(FLOATS), draw(FLOATS))],
+        segment_deviations=[
+            SegmentDeviation(draw(st.integers(0, 9)), "push", draw(FLOATS), draw(FLOATS))
+        ],
+        events=[ReplayEvent(draw(FINITE), draw(NAMES), draw(st.none() | NAMES), draw(st.text()))],
+        max_slip_m=draw(FLOATS),
+        feedback_used=draw(st.booleans()),
+        path=draw(pose_paths()),
+    )
+
+
+ROUND_TRIPS = settings(max_examples=25, deadline=None)
+
+
+@ROUND_TRIPS
+@given(pixel_tracks())
+def test_pixel_tracks_round_trip(tmp_path_factory, tracks: PixelTracks) -> None:
+    path = tmp_path_factory.mktemp("tracks") / "tracks.npz"
+    tracks.save(path)
+    assert PixelTracks.load(path) == tracks
+
+
+@ROUND_TRIPS
+@given(marker_paths())
+def test_marker_path_round_trip(tmp_path_factory, markers: MarkerPath) -> None:
+    path = tmp_path_factory.mktemp("markers") / "markers.csv"
+    markers.save(path)
+    loaded = MarkerPath.load(path)
+    if len(markers.frames):
+        assert loaded == markers
+    else:
+        assert len(loaded.frames) == 0
+
+
+@ROUND_TRIPS
+@given(pose_paths())
+def test_pose_path_round_trip(tmp_path_factory, poses: PosePath) -> None:
+    path = tmp_path_factory.mktemp("poses") / "poses.csv"
+    poses.save(path)
+    assert PosePath.load(path) == poses
+
+
+@ROUND_TRIPS
+@given(calibrations())
+def test_calibration_round_trip(tmp_path_factory, calibration: Calibration) -> None:
+    path = tmp_path_factory.mktemp("calibration") / "calibration.json"
+    calibration.save_json(path)
+    assert Calibration.load_json(path) == calibration
+
+
+@ROUND_TRIPS
+@given(segmentations())
+def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentation]) -> None:
+    path = tmp_path_factory.mktemp("segments") / "segments.json"
+    save_segmentations(path, found)
+    loaded = load_segmentations(path)
+    assert loaded.keys() == found.keys()
+    assert all(loaded[demo] == found[demo] for demo in found)
+
+
+@ROUND_TRIPS
+@given(bundles())
+def test_bundle_round_trip(tmp_path_factory, bundle: TrajectoryBundle) -> None:
+    path = tmp_path_factory.mktemp("bundle") / "bundle.json"
+    bundle.save_json(path)
+    assert TrajectoryBundle.load_json(path) == bundle
+
+
+@ROUND_TRIPS
+@given(plans())
+def test_plan_round_trip(tmp_path_factory, plan: Plan) -> None:
+    path = tmp_path_factory.mktemp("plan") / "plan.json"
+    plan.save_json(path)
+    assert Plan.load_json(path) == plan
+
+
+@ROUND_TRIPS
+@given(replay_results())
+def test_replay_result_round_trip(tmp_path_factory, result: ReplayResult) -> None:
+    path = tmp_path_factory.mktemp("replay") / "replay.json"
+    result.save(path)
+    assert ReplayResult.load(path) == result
+
+
+def test_equality_sees_a_changed_value() -> None:
+    poses = PosePath([0], [0.0], [[0.1, 0.2, 0.3]], [[0, 0, 0, 1]], [True])
+    moved = PosePath([0], [0.0], [[0.1, 0.2, 0.30000000000000004]], [[0, 0, 0, 1]], [True])
+    assert poses != moved
+
+
+def test_wrong_shape_is_refused_with_the_field_named() -> None:
+    with pytest.raises(ValueError, match="at least one sample"):
+        Operation("push", "left", "demo", 0, "", [], [], [], np.zeros((0, 7)), [])
+    with pytest.raises(ValueError, match=r"PosePath.positions_m: expected shape \(N, 3\)"):
+        PosePath([0], [0.0], [[0.1, 0.2]], [[0, 0, 0, 1]], [True])
+    with pytest.raises(ValueError, match="expected 2 frames"):
+        PosePath([0, 1], [0.0], [[0.1, 0.2, 0.3]], [[0, 0, 0, 1]], [True])
+    with pytest.raises(ValueError, match="Segment.kind"):
+        Segment("jump", 0, 3)
+    with pytest.raises(ValueError, match="start 5 is after end 3"):
+        Segment("rest", 5, 3)
+
+
+def test_malformed_files_name_the_file(tmp_path: Path) -> None:
+    poses = tmp_path / "poses.csv"
+    poses.write_text("frame,t,x\n0,0,0\n")
+    with pytest.raises(DataFileError, match="poses.csv: expected the header"):
+        PosePath.load(poses)
+    poses.write_text("frame,t,x,y,z,qx,qy,qz,qw,valid\n0,0,0,0,0,0,0,0,1,yes\n")
+    with pytest.raises(DataFileError, match="line 2: expected valid to be 0 or 1"):
+        PosePath.load(poses)
+    calibration = tmp_path / "calibration.json"
+    calibration.write_text('{"reference_robot": "left"}')
+    with pytest.raises(DataFileError, match="missing field 'cameras'"):
+        Calibration.load_json(calibration)
+    with pytest.raises(DataFileError, match="file not found"):
+        PixelTracks.load(tmp_path / "absent.npz")
+
+
+def test_projection_matrix_from_dlt() -> None:
+    camera = CameraCalibration(np.arange(1.0, 12.0))
+    assert camera.projection_matrix.shape == (3, 4)
+    assert camera.projection_matrix[2, 3] == 1.0
+    assert camera.projection_matrix[1, 0] == 5.0

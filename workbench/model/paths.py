@@ -1,0 +1,136 @@
+"""Reconstructed 3D paths: marker positions and object poses per frame (metres, seconds)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.errors import DataFileError
+from workbench.io import read_csv, write_csv
+from workbench.model.codec import Record, array_field
+
+MARKERS_HEADER = ("frame", "marker", "x", "y", "z", "residual_px", "valid")
+POSES_HEADER = ("frame", "t", "x", "y", "z", "qx", "qy", "qz", "qw", "valid")
+
+
+def _parse_rows(path: Path, rows: list[list[str]], parsers: list) -> list[list]:
+    parsed = []
+    for line_number, row in enumerate(rows, start=2):
+        try:
+            parsed.append([parse(cell) for parse, cell in zip(parsers, row, strict=True)])
+        except ValueError as error:
+            raise DataFileError(f"{path}, line {line_number}: {error}") from None
+    return parsed
+
+
+def _parse_flag(cell: str) -> bool:
+    if cell not in ("0", "1"):
+        raise ValueError(f"expected valid to be 0 or 1, found '{cell}'")
+    return cell == "1"
+
+
+@dataclass(eq=False)
+class MarkerPath(Record):
+    """3D marker positions of one recording, indexed [frame, marker], reference robot frame.
+
+    `residual_px` is each point's RMS reprojection residual over the cameras that saw it;
+    `valid` is False where the point could not be reconstructed (position NaN).
+    """
+
+    marker_names: list[str]
+    frames: np.ndarray = array_field(int, (-1,))
+    positions_m: np.ndarray = array_field(float, (-1, -1, 3))
+    residual_px: np.ndarray = array_field(float, (-1, -1))
+    valid: np.ndarray = array_field(bool, (-1, -1))
+
+    def check(self) -> None:
+        expected = (len(self.frames), len(self.marker_names))
+        for name in ("positions_m", "residual_px", "valid"):
+            if getattr(self, name).shape[:2] != expected:
+                raise ValueError(f"MarkerPath.{name}: expected {expected} frames x markers")
+
+    def save(self, path: Path) -> None:
+        """Write markers.csv: one row per frame and marker."""
+        rows = [
+            [
+                int(frame),
+                name,
+                *self.positions_m[i, j].tolist(),
+                float(self.residual_px[i, j]),
+                int(self.valid[i, j]),
+            ]
+            for i, frame in enumerate(self.frames)
+            for j, name in enumerate(self.marker_names)
+        ]
+        write_csv(path, MARKERS_HEADER, rows)
+
+    @classmethod
+    def load(cls, path: Path) -> MarkerPath:
+        """Read markers.csv written by `save`; every frame must list every marker once."""
+        parsers = [int, str, float, float, float, float, _parse_flag]
+        rows = _parse_rows(path, read_csv(path, MARKERS_HEADER), parsers)
+        names = list(dict.fromkeys(row[1] for row in rows))
+        frames = sorted({row[0] for row in rows})
+        if len(rows) != len(frames) * len(names):
+            raise DataFileError(f"{path}: every frame must list each of {names} exactly once")
+        row_of = {(row[0], row[1]): row for row in rows}
+        try:
+            table = [[row_of[(frame, name)] for name in names] for frame in frames]
+        except KeyError as missing:
+            raise DataFileError(f"{path}: no row for frame and marker {missing}") from None
+        return cls(
+            marker_names=names,
+            frames=np.array(frames),
+            positions_m=[[row[2:5] for row in line] for line in table],
+            residual_px=[[row[5] for row in line] for line in table],
+            valid=[[row[6] for row in line] for line in table],
+        )
+
+
+@dataclass(eq=False)
+class PosePath(Record):
+    """Object poses of one recording in the reference robot's frame.
+
+    Quaternions are (x, y, z, w), rotating object-frame vectors into the reference frame;
+    `valid` is False for frames whose pose could not be found (values NaN).
+    """
+
+    frames: np.ndarray = array_field(int, (-1,))
+    times_s: np.ndarray = array_field(float, (-1,))
+    positions_m: np.ndarray = array_field(float, (-1, 3))
+    quaternions_xyzw: np.ndarray = array_field(float, (-1, 4))
+    valid: np.ndarray = array_field(bool, (-1,))
+
+    def check(self) -> None:
+        for name in ("times_s", "positions_m", "quaternions_xyzw", "valid"):
+            if len(getattr(self, name)) != len(self.frames):
+                raise ValueError(f"PosePath.{name}: expected {len(self.frames)} frames")
+
+    def save(self, path: Path) -> None:
+        """Write poses.csv: one row per frame."""
+        rows = [
+            [
+                int(frame),
+                float(self.times_s[i]),
+                *self.positions_m[i].tolist(),
+                *self.quaternions_xyzw[i].tolist(),
+                int(self.valid[i]),
+            ]
+            for i, frame in enumerate(self.frames)
+        ]
+        write_csv(path, POSES_HEADER, rows)
+
+    @classmethod
+    def load(cls, path: Path) -> PosePath:
+        """Read poses.csv written by `save`."""
+        parsers = [int] + [float] * 8 + [_parse_flag]
+        rows = _parse_rows(path, read_csv(path, POSES_HEADER), parsers)
+        return cls(
+            frames=[row[0] for row in rows],
+            times_s=[row[1] for row in rows],
+            positions_m=np.reshape([row[2:5] for row in rows], (-1, 3)),
+            quaternions_xyzw=np.reshape([row[5:9] for row in rows], (-1, 4)),
+            valid=[row[9] for row in rows],
+        )

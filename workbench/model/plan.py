@@ -1,0 +1,53 @@
+"""The robot plan: ordered operations, each a timed gripper path with its joint trajectory."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.model.codec import Record, array_field
+
+
+@dataclass(eq=False)
+class Operation(Record):
+    """One robot operation (e.g. pick_place, push, transit, regrasp), sampled at `times_s`.
+
+    Gripper poses are in the operating robot's own base frame: `positions_m` [sample, xyz]
+    and `quaternions_xyzw`; `joint_positions_rad` [sample, joint]; `gripper_opening_m` is the
+    distance between the fingers. `segment` indexes the demonstration's segments, or is None
+    for motions between segments.
+    """
+
+    kind: str
+    robot: str
+    demo: str
+    segment: int | None
+    description: str
+    times_s: np.ndarray = array_field(float, (-1,))
+    positions_m: np.ndarray = array_field(float, (-1, 3))
+    quaternions_xyzw: np.ndarray = array_field(float, (-1, 4))
+    joint_positions_rad: np.ndarray = array_field(float, (-1, -1))
+    gripper_opening_m: np.ndarray = array_field(float, (-1,))
+
+    def check(self) -> None:
+        samples = len(self.times_s)
+        if samples == 0:
+            raise ValueError("Operation.times_s: expected at least one sample")
+        for name in ("positions_m", "quaternions_xyzw", "joint_positions_rad", "gripper_opening_m"):
+            if len(getattr(self, name)) != samples:
+                raise ValueError(f"Operation.{name}: expected {samples} samples like times_s")
+
+
+@dataclass(eq=False)
+class Plan(Record):
+    """Operations in execution order; `robots` lists every robot that takes part."""
+
+    reference_robot: str
+    robots: list[str]
+    operations: list[Operation]
+
+    def check(self) -> None:
+        for operation in self.operations:
+            if operation.robot not in self.robots:
+                raise ValueError(f"Plan.operations: robot '{operation.robot}' is not in robots")

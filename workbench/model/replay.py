@@ -1,0 +1,70 @@
+"""The outcome of replaying a plan in simulation, compared with the demonstration."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from workbench.errors import DataFileError
+from workbench.io import read_json, write_json
+from workbench.model.codec import Record, decode_record, encode
+from workbench.model.paths import PosePath
+
+
+@dataclass(eq=False)
+class GoalError(Record):
+    """How far the replayed object ended from a goal pose (`goal`: truth or reconstructed)."""
+
+    goal: str
+    position_error_m: float
+    orientation_error_deg: float
+
+
+@dataclass(eq=False)
+class SegmentDeviation(Record):
+    """Distance of the replayed object path from the demonstrated one over one segment."""
+
+    segment: int
+    kind: str
+    mean_m: float
+    max_m: float
+
+
+@dataclass(eq=False)
+class ReplayEvent(Record):
+    """Something that happened during the replay (contact lost, joint limit, collision)."""
+
+    time_s: float
+    kind: str
+    robot: str | None
+    detail: str
+
+
+@dataclass(eq=False)
+class ReplayResult(Record):
+    """Replay of one demonstration's plan; `path` is the object's simulated pose path."""
+
+    demo: str
+    goal_errors: list[GoalError]
+    segment_deviations: list[SegmentDeviation]
+    events: list[ReplayEvent]
+    max_slip_m: float
+    feedback_used: bool
+    path: PosePath
+
+    def save(self, path: Path) -> None:
+        """Write replay.json and, beside it, the object path as replay_poses.csv."""
+        self.path.save(path.with_name("replay_poses.csv"))
+        fields = {f.name: encode(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        del fields["path"]
+        write_json(path, fields)
+
+    @classmethod
+    def load(cls, path: Path) -> ReplayResult:
+        """Read replay.json and its replay_poses.csv."""
+        object_path = PosePath.load(path.with_name("replay_poses.csv"))
+        try:
+            return decode_record(cls, read_json(path), path=object_path)
+        except (ValueError, TypeError) as error:
+            raise DataFileError(f"{path}: {error}") from None

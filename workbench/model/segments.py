@@ -1,0 +1,89 @@
+"""Segments of a demonstrated object path, and trajectory bundles of several demonstrations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.io import write_json
+from workbench.model.codec import Record, array_field, decode_file, encode
+
+SEGMENT_KINDS = ("rest", "constrained", "unconstrained")
+
+
+@dataclass(eq=False)
+class Segment(Record):
+    """A run of frames `start`..`end` (inclusive) of one kind of motion.
+
+    `plane` is [nx, ny, nz, d] with n.x = d (unit normal, metres) for constrained motion,
+    which slides on that plane; None otherwise. `residual_m` is the RMS distance of the
+    run's points from the plane, where there is one.
+    """
+
+    kind: str
+    start: int
+    end: int
+    plane: np.ndarray | None = array_field(float, (4,), optional=True)
+    residual_m: float | None = None
+
+    def check(self) -> None:
+        if self.kind not in SEGMENT_KINDS:
+            raise ValueError(f"Segment.kind: expected one of {SEGMENT_KINDS}, found '{self.kind}'")
+        if self.start > self.end:
+            raise ValueError(f"Segment: start {self.start} is after end {self.end}")
+
+
+@dataclass(eq=False)
+class Segmentation(Record):
+    """The segments of one demonstration, in order, and the support planes found."""
+
+    segments: list[Segment]
+    support_planes: np.ndarray = array_field(float, (-1, 4))
+
+
+def save_segmentations(path: Path, segmentations: dict[str, Segmentation]) -> None:
+    """Write segments.json: one Segmentation per demonstration name."""
+    write_json(path, encode(segmentations))
+
+
+def load_segmentations(path: Path) -> dict[str, Segmentation]:
+    """Read segments.json written by `save_segmentations`."""
+    return decode_file(dict[str, Segmentation], path)
+
+
+@dataclass(eq=False)
+class BundleMember(Record):
+    """One demonstration of a bundle: its energy cost and whether the robot can follow it."""
+
+    demo: str
+    cost_m2: float
+    feasible: bool
+    reason: str = ""
+
+
+@dataclass(eq=False)
+class TrajectoryBundle(Record):
+    """Several demonstrations of one task, aligned by progress along the path.
+
+    `member_positions_m` is [member, sample, xyz] on the common progress samples; `mean_m`
+    and `envelope_m` (the largest distance of any member from the mean) summarise the bundle.
+    `selected` names the chosen member, None when no member is feasible.
+    """
+
+    members: list[BundleMember]
+    progress: np.ndarray = array_field(float, (-1,))
+    member_positions_m: np.ndarray = array_field(float, (-1, -1, 3))
+    mean_m: np.ndarray = array_field(float, (-1, 3))
+    envelope_m: np.ndarray = array_field(float, (-1,))
+    selected: str | None = None
+
+    def check(self) -> None:
+        names = [member.demo for member in self.members]
+        if not names or len(self.progress) == 0:
+            raise ValueError("TrajectoryBundle: expected at least one member and one sample")
+        if self.selected is not None and self.selected not in names:
+            raise ValueError(f"TrajectoryBundle.selected: '{self.selected}' is not a member")
+        if self.member_positions_m.shape[:2] != (len(names), len(self.progress)):
+            raise ValueError("TrajectoryBundle.member_positions_m: expected members x samples")

@@ -1,0 +1,187 @@
+"""The pipeline: run the stages in order, each picked by name, each saving its output.
+
+Every stage reads its inputs from the run folder and writes its output there, so the whole
+pipeline and a single stage re-run on a saved run do exactly the same work.
+"""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import PluginError, SceneError
+from workbench.io import write_json
+from workbench.model import (
+    Calibration,
+    PixelTracks,
+    Plan,
+    PosePath,
+    load_segmentations,
+    save_segmentations,
+)
+from workbench.plugins import PluginManager
+from workbench.runfolder import RunFolder
+from workbench.scene import Scene
+from workbench.stages import STAGES, ParameterValue, Progress, no_progress
+
+Figures = dict[str, Any]
+
+
+@dataclass
+class StageChoice:
+    """Which implementation of a stage to use (None: the default) and its parameters."""
+
+    name: str | None = None
+    parameters: dict[str, ParameterValue] = field(default_factory=dict)
+
+
+def load_config(path: Path) -> dict[str, StageChoice]:
+    """Read a run configuration: one table per stage with `name` and `parameters`."""
+    try:
+        settings = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SceneError(path, "configuration file not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(path, f"not valid TOML ({error})") from None
+    choices = {}
+    for stage, table in settings.items():
+        if stage not in STAGES or not isinstance(table, dict):
+            raise SceneError(path, f"expected a table per stage, one of {STAGES}", field=stage)
+        name, parameters = table.get("name"), table.get("parameters", {})
+        if name is not None and not isinstance(name, str):
+            raise SceneError(path, "expected an implementation name", field=f"{stage}.name")
+        if not isinstance(parameters, dict):
+            raise SceneError(path, "expected a table", field=f"{stage}.parameters")
+        choices[stage] = StageChoice(name, parameters)
+    return choices
+
+
+def _track(tracker: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    markers = [*scene.object.markers, *scene.hand_markers]
+    figures = {}
+    for demo, recording in scene.demonstrations.items():
+        tracks = tracker.track(recording.videos, markers, scene.fps, progress)
+        tracks.save(run.demo_path(demo, "tracks.npz"))
+        figures[demo] = {
+            "frames": tracks.frame_count,
+            "visible_fraction": round(float(tracks.visible.mean()), 4),
+        }
+    return figures
+
+
+def _calibrate(calibrator: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    calibration = calibrator.calibrate(scene, progress)
+    calibration.save_json(run.calibration_path)
+    return dict(calibration.quality)
+
+
+def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    calibration = Calibration.load_json(run.calibration_path)
+    figures = {}
+    for demo in scene.demonstrations:
+        tracks = PixelTracks.load(run.demo_path(demo, "tracks.npz"))
+        markers, poses = reconstructor.reconstruct(tracks, calibration, scene, progress)
+        markers.save(run.demo_path(demo, "markers.csv"))
+        poses.save(run.demo_path(demo, "poses.csv"))
+        figures[demo] = {"valid_pose_fraction": round(float(np.mean(poses.valid)), 4)}
+    return figures
+
+
+def _segment(segmenter: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    segmentations = {
+        demo: segmenter.segment(PosePath.load(run.demo_path(demo, "poses.csv")), progress)
+        for demo in scene.demonstrations
+    }
+    save_segmentations(run.segments_path, segmentations)
+    return {
+        demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
+    }
+
+
+def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    calibration = Calibration.load_json(run.calibration_path)
+    segmentations = load_segmentations(run.segments_path)
+    figures = {}
+    for demo in scene.demonstrations:
+        poses = PosePath.load(run.demo_path(demo, "poses.csv"))
+        plan = planner.plan(scene, calibration, demo, poses, segmentations[demo], progress)
+        plan.save_json(run.plan_path(demo))
+        figures[demo] = {"operations": [operation.kind for operation in plan.operations]}
+    return figures
+
+
+def _execute(executor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    segmentations = load_segmentations(run.segments_path)
+    figures = {}
+    for demo in scene.demonstrations:
+        plan = Plan.load_json(run.plan_path(demo))
+        poses = PosePath.load(run.demo_path(demo, "poses.csv"))
+        result = executor.execute(scene, plan, poses, segmentations[demo], progress)
+        result.save(run.replay_path(demo))
+        figures[demo] = {
+            error.goal: {
+                "position_error_m": error.position_error_m,
+                "orientation_error_deg": error.orientation_error_deg,
+            }
+            for error in result.goal_errors
+        }
+    return figures
+
+
+STAGE_WORK: dict[str, Callable[[Any, Scene, RunFolder, Progress], Figures]] = {
+    "tracker": _track,
+    "calibrator": _calibrate,
+    "reconstructor": _reconstruct,
+    "segmenter": _segment,
+    "planner": _plan,
+    "executor": _execute,
+}
+
+
+class Pipeline:
+    """Runs stages chosen by name; unknown names fail before anything is written."""
+
+    def __init__(
+        self,
+        manager: PluginManager,
+        choices: Mapping[str, StageChoice] | None = None,
+        progress: Progress = no_progress,
+    ) -> None:
+        self.manager = manager
+        self.choices = dict(choices or {})
+        self.progress = progress
+        for stage, choice in self.choices.items():
+            if choice.name is not None:
+                manager.check_name(stage, choice.name)
+
+    def run_stage(self, stage: str, scene: Scene, run: RunFolder) -> Figures:
+        """Run one stage on the run folder's saved inputs and record it in run.json."""
+        choice = self.choices.get(stage, StageChoice())
+        implementation = self.manager.get(stage, choice.name)
+        try:
+            parameters = implementation.resolve_parameters(choice.parameters)
+        except ValueError as error:
+            raise PluginError(f"{stage} '{implementation.name}': {error}") from None
+        worker = implementation.factory(**parameters)
+        started = time.perf_counter()
+        figures = STAGE_WORK[stage](worker, scene, run, self.progress)
+        run.record_stage(
+            stage, implementation.name, parameters, time.perf_counter() - started, figures
+        )
+        return figures
+
+    def run(self, scene: Scene, out_dir: Path) -> Figures:
+        """Run every stage in order on `scene`; returns and saves the headline figures."""
+        run = RunFolder(Path(out_dir))
+        run.start(scene.root)
+        summary = {"scene": scene.name}
+        for stage in STAGES:
+            summary[stage] = self.run_stage(stage, scene, run)
+        write_json(run.summary_path, summary)
+        return summary

@@ -1,0 +1,133 @@
+"""Video sources: a video file OpenCV can decode, or a folder of PNG frames.
+
+Frames come out as RGB uint8 arrays of shape (height, width, 3). Other sources (a camera
+driver, another container) plug in through the `workbench_open_video` hook.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from workbench.errors import SceneError
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
+
+
+class VideoSource(Protocol):
+    """A finite sequence of RGB frames of one camera."""
+
+    path: Path
+    frame_count: int
+    size_px: tuple[int, int]  # (width, height)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Yield the RGB frames start..stop-1 in order."""
+        ...
+
+
+@dataclass
+class VideoFile:
+    """A video file decoded by OpenCV."""
+
+    path: Path
+    frame_count: int
+    size_px: tuple[int, int]
+
+    @classmethod
+    def open(cls, path: Path) -> VideoFile:
+        """Probe a video file; raises SceneError when OpenCV cannot read it."""
+        capture = cv2.VideoCapture(str(path))
+        try:
+            if not capture.isOpened():
+                raise SceneError(path, "OpenCV cannot open this video")
+            count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+            size = (
+                int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            )
+        finally:
+            capture.release()
+        if count <= 0 or min(size) <= 0:
+            raise SceneError(path, "the video has no frames")
+        return cls(path, count, size)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Decode frames start..stop-1; a frame that fails to decode raises SceneError."""
+        stop = self.frame_count if stop is None else stop
+        capture = cv2.VideoCapture(str(self.path))
+        try:
+            if start:
+                capture.set(cv2.CAP_PROP_POS_FRAMES, start)
+            for index in range(start, stop):
+                ok, frame = capture.read()
+                if not ok:
+                    raise SceneError(
+                        self.path, f"frame {index} of {self.frame_count} cannot be read"
+                    )
+                yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+        finally:
+            capture.release()
+
+
+@dataclass
+class PngFolder:
+    """A folder of PNG frames whose names are their frame indices (e.g. 000012.png)."""
+
+    path: Path
+    frame_count: int
+    size_px: tuple[int, int]
+    files: list[Path]
+
+    @classmethod
+    def open(cls, path: Path) -> PngFolder:
+        """Index a PNG folder; frame numbers must run 0, 1, 2, ... without gaps."""
+        files = sorted(path.glob("*.png"), key=lambda file: _frame_number(path, file))
+        if not files:
+            raise SceneError(path, "expected PNG frames named by frame index, found none")
+        numbers = [_frame_number(path, file) for file in files]
+        if numbers != list(range(len(files))):
+            missing = sorted(set(range(numbers[-1] + 1)) - set(numbers))
+            raise SceneError(
+                path, f"frame numbers must run from 0 without gaps; missing {missing[:5]}"
+            )
+        first = _read_png(files[0])
+        return cls(path, len(files), (first.shape[1], first.shape[0]), files)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Read frames start..stop-1."""
+        for file in self.files[start:stop]:
+            yield _read_png(file)
+
+
+def _frame_number(folder: Path, file: Path) -> int:
+    if not file.stem.isdigit():
+        raise SceneError(folder, f"PNG frame names must be frame indices, found '{file.name}'")
+    return int(file.stem)
+
+
+def _read_png(file: Path) -> np.ndarray:
+    image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+    if image is None:
+        raise SceneError(file, "not a readable PNG image")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def open_video_file_or_folder(path: Path) -> VideoSource | None:
+    """Open `path` as a PNG folder or a video file; None when it is neither."""
+    if path.is_dir():
+        return PngFolder.open(path)
+    if path.is_file() and path.suffix.lower() in VIDEO_SUFFIXES:
+        return VideoFile.open(path)
+    return None
+
+
+def find_camera_video(folder: Path, camera: str) -> Path | None:
+    """The recording of `camera` in `folder`: `<camera>/` or `<camera>.<video suffix>`."""
+    candidates = [folder / camera] + [folder / f"{camera}{suffix}" for suffix in VIDEO_SUFFIXES]
+    return next((candidate for candidate in candidates if candidate.exists()), None)
