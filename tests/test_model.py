@@ -25,8 +25,8 @@ from workbench.model import (
     ReplayResult,
     RobotCalibration,
     Segment,
-    SegmentDeviation,
     Segmentation,
+    SegmentDeviation,
     TrajectoryBundle,
     load_segmentations,
     save_segmentations,
@@ -260,13 +260,13 @@ def test_equality_sees_a_changed_value() -> None:
 
 
 def test_wrong_shape_is_refused_with_the_field_named() -> None:
-    with pytest.raises(ValueError, match="at least one sample"):
+    with pytest.raises(ValueError, match=r"at least one sample"):
         Operation("push", "left", "demo", 0, "", [], [], [], np.zeros((0, 7)), [])
     with pytest.raises(ValueError, match=r"PosePath.positions_m: expected shape \(N, 3\)"):
         PosePath([0], [0.0], [[0.1, 0.2]], [[0, 0, 0, 1]], [True])
     with pytest.raises(ValueError, match="expected 2 frames"):
         PosePath([0, 1], [0.0], [[0.1, 0.2, 0.3]], [[0, 0, 0, 1]], [True])
-    with pytest.raises(ValueError, match="Segment.kind"):
+    with pytest.raises(ValueError, match=r"Segment\.kind"):
         Segment("jump", 0, 3)
     with pytest.raises(ValueError, match="start 5 is after end 3"):
         Segment("rest", 5, 3)
@@ -275,7 +275,7 @@ def test_wrong_shape_is_refused_with_the_field_named() -> None:
 def test_malformed_files_name_the_file(tmp_path: Path) -> None:
     poses = tmp_path / "poses.csv"
     poses.write_text("frame,t,x\n0,0,0\n")
-    with pytest.raises(DataFileError, match="poses.csv: expected the header"):
+    with pytest.raises(DataFileError, match=r"poses\.csv: expected the header"):
         PosePath.load(poses)
     poses.write_text("frame,t,x,y,z,qx,qy,qz,qw,valid\n0,0,0,0,0,0,0,0,1,yes\n")
     with pytest.raises(DataFileError, match="line 2: expected valid to be 0 or 1"):
