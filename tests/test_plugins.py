@@ -118,9 +118,15 @@ def test_stage_command_runs_the_tracker_alone(
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        (["--tracker", "nope"], "unknown tracker 'nope'; valid names: centre"),
-        (["--set", "tracker.nope=1"], "unknown parameter ['nope'] for 'centre'; valid: offset_px"),
-        (["--set", "tracker.offset_px=far"], "parameter 'offset_px' expects a float, found 'far'"),
+        (["--tracker", "nope"], "unknown tracker 'nope'; valid names: kalman-blob, centre"),
+        (
+            ["--tracker", "centre", "--set", "tracker.nope=1"],
+            "unknown parameter ['nope'] for 'centre'; valid: offset_px",
+        ),
+        (
+            ["--tracker", "centre", "--set", "tracker.offset_px=far"],
+            "parameter 'offset_px' expects a float, found 'far'",
+        ),
     ],
 )
 def test_bad_choices_fail_clearly(

@@ -1,0 +1,133 @@
+"""Tracker `kalman-blob` on synthetic video: accuracy, occlusion flags, re-acquisition."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from workbench.blobs import ColourMatch, find_blobs, hsv_from_rgb
+from workbench.scene import MarkerSpec
+from workbench_plugins.kalman_blob import KalmanBlobTracker, TrackingError
+
+SIZE_PX = (320, 240)
+MARKERS = [
+    MarkerSpec("red", (230, 40, 40)),
+    MarkerSpec("green", (40, 200, 60)),
+    MarkerSpec("blue", (40, 80, 230)),
+]
+FRAMES = 60
+OCCLUDED = range(20, 26)  # frames in which the occluder covers the green marker
+RADIUS_PX = 4.0
+
+
+def marker_paths() -> np.ndarray:
+    """True centres [marker, frame, (u, v)]: smooth curves crossing the image."""
+    t = np.linspace(0.0, 1.0, FRAMES)
+    base = np.stack([60 + 200 * t**2 * (3 - 2 * t), 120 + 50 * np.sin(3 * t)], axis=-1)
+    return np.stack([base + offset for offset in ([0, 0], [25, 12], [-15, 30])])
+
+
+def render(paths: np.ndarray, seed: int = 0) -> list[np.ndarray]:
+    """Frames: a wood-like background, shaded marker discs, an occluder, pixel noise."""
+    generator = np.random.default_rng(seed)
+    width, height = SIZE_PX
+    background = np.zeros((height, width, 3), np.uint8)
+    background[:] = (200, 170, 130)
+    background = cv2.GaussianBlur(
+        np.clip(background + generator.normal(0, 8, background.shape), 0, 255).astype(np.uint8),
+        (7, 7),
+        0,
+    )
+    frames = []
+    for index in range(FRAMES):
+        image = background.copy()
+        for marker, path in zip(MARKERS, paths, strict=True):
+            centre = tuple(round(c * 16) for c in path[index])
+            cv2.circle(image, centre, int(RADIUS_PX * 16), marker.color_rgb, -1, cv2.LINE_AA, 4)
+        if index in OCCLUDED:
+            u, v = paths[1, index]
+            cv2.rectangle(
+                image, (int(u) - 12, int(v) - 12), (int(u) + 12, int(v) + 12), (225, 180, 160), -1
+            )
+        noisy = image + generator.normal(0, 2.0, image.shape)
+        frames.append(np.clip(noisy, 0, 255).astype(np.uint8))
+    return frames
+
+
+@pytest.fixture(scope="module")
+def tracked():
+    paths = marker_paths()
+    tracker = KalmanBlobTracker()
+    return paths, tracker.track_video(render(paths), MARKERS, FRAMES)
+
+
+def test_visible_markers_are_found_within_a_fraction_of_a_pixel(tracked) -> None:
+    paths, (pixels, visible, _) = tracked
+    errors = np.linalg.norm(pixels - paths, axis=-1)[visible]
+    assert visible[[0, 2]].all()
+    assert np.median(errors) < 0.25
+    assert np.percentile(errors, 95) < 0.6
+
+
+def test_occlusion_is_flagged_and_predicted(tracked) -> None:
+    paths, (pixels, visible, predicted) = tracked
+    assert not visible[1, list(OCCLUDED)].any()
+    assert predicted[1, list(OCCLUDED)].all()
+    prediction_error = np.linalg.norm(pixels[1, list(OCCLUDED)] - paths[1, list(OCCLUDED)], axis=-1)
+    assert prediction_error.max() < 6.0
+    assert not predicted[[0, 2]].any()
+
+
+def test_marker_is_reacquired_within_two_frames(tracked) -> None:
+    paths, (pixels, visible, _) = tracked
+    back = OCCLUDED.stop
+    assert visible[1, back : back + 2].any()
+    assert visible[1, back + 2 :].all()
+    assert np.linalg.norm(pixels[1, back + 2] - paths[1, back + 2]) < 0.5
+
+
+def test_the_search_is_gated_to_the_prediction() -> None:
+    """A second blob of the same colour far from the marker never takes its place."""
+    paths = marker_paths()
+    frames = render(paths)
+    for image in frames[10:]:
+        cv2.circle(image, (300, 20), 5, MARKERS[0].color_rgb, -1, cv2.LINE_AA)
+    pixels, visible, _ = KalmanBlobTracker().track_video(frames, MARKERS, FRAMES)
+    errors = np.linalg.norm(pixels[0] - paths[0], axis=-1)
+    assert visible[0].all() and errors.max() < 1.0
+
+
+def test_a_marker_never_seen_is_an_error(tmp_path) -> None:
+    frames = render(marker_paths())
+    folder = tmp_path / "cam0"
+    folder.mkdir()
+    for index, image in enumerate(frames[:5]):
+        cv2.imwrite(str(folder / f"{index}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    from workbench.video import PngFolder
+
+    video = PngFolder.open(folder)
+    absent = [*MARKERS, MarkerSpec("purple", (150, 60, 220))]
+    with pytest.raises(
+        TrackingError, match=r"marker 'purple' \(RGB \[150, 60, 220\]\) never found"
+    ):
+        KalmanBlobTracker().track({"cam0": video}, absent, 15.0, lambda *args: None)
+
+
+def test_colour_match_separates_the_sample_colours() -> None:
+    colours = [
+        (230, 40, 40),
+        (40, 200, 60),
+        (40, 80, 230),
+        (240, 220, 40),
+        (255, 0, 255),
+        (250, 140, 30),
+        (40, 220, 220),
+        (150, 60, 220),
+    ]
+    image = np.array([colours], dtype=np.uint8)
+    hsv = hsv_from_rgb(image)
+    for index, colour in enumerate(colours):
+        matched = ColourMatch.from_rgb(colour).mask(hsv)[0]
+        assert matched[index] and matched.sum() == 1, colour
+    assert find_blobs(hsv, ColourMatch.from_rgb(colours[0]), min_area_px=1)[0].u == 0.0

@@ -1,0 +1,87 @@
+"""Colour-blob detection: find markers of a known colour in an RGB image, sub-pixel.
+
+Shared by the tracker (windows around predictions) and the calibrator (the robot's hand
+marker at rest frames). Colours are matched in HSV: hue within a tolerance of the marker's
+hue, saturation and value above floors, so shading changes brightness but not identity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ColourMatch:
+    """Which pixels count as a marker's colour (hue in degrees 0-360, others 0-1)."""
+
+    hue_deg: float
+    hue_tolerance_deg: float = 14.0
+    min_saturation: float = 0.45
+    min_value: float = 0.2
+
+    @classmethod
+    def from_rgb(cls, rgb: tuple[int, int, int], **tolerances: float) -> ColourMatch:
+        """The match for a nominal RGB colour (0-255)."""
+        pixel = np.array([[rgb]], dtype=np.uint8)
+        hue = float(cv2.cvtColor(pixel, cv2.COLOR_RGB2HSV_FULL)[0, 0, 0]) * 360.0 / 256.0
+        return cls(hue, **tolerances)
+
+    def mask(self, hsv: np.ndarray) -> np.ndarray:
+        """Boolean mask of the matching pixels of an HSV_FULL image (uint8, hue 0-255)."""
+        hue = hsv[..., 0].astype(np.int16)
+        centre = round(self.hue_deg * 256.0 / 360.0)
+        distance = np.abs(((hue - centre + 128) % 256) - 128)
+        return (
+            (distance <= self.hue_tolerance_deg * 256.0 / 360.0)
+            & (hsv[..., 1] >= self.min_saturation * 255)
+            & (hsv[..., 2] >= self.min_value * 255)
+        )
+
+
+@dataclass(frozen=True)
+class Blob:
+    """A connected region of matching pixels: centroid (px, image coordinates) and area."""
+
+    u: float
+    v: float
+    area_px: int
+
+
+def hsv_from_rgb(image: np.ndarray) -> np.ndarray:
+    """HSV with hue over the full 0-255 range (finer than OpenCV's 0-179)."""
+    return cv2.cvtColor(image, cv2.COLOR_RGB2HSV_FULL)
+
+
+def find_blobs(
+    hsv: np.ndarray, colour: ColourMatch, min_area_px: int = 3, origin: tuple[int, int] = (0, 0)
+) -> list[Blob]:
+    """Blobs of `colour` in an HSV image (or a window of one whose top-left is `origin`),
+    largest first; integer centroid coordinates are pixel centres."""
+    mask = colour.mask(hsv).astype(np.uint8)
+    count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    blobs = [
+        Blob(
+            float(centroids[label, 0]) + origin[0],
+            float(centroids[label, 1]) + origin[1],
+            int(stats[label, cv2.CC_STAT_AREA]),
+        )
+        for label in range(1, count)
+        if stats[label, cv2.CC_STAT_AREA] >= min_area_px
+    ]
+    return sorted(blobs, key=lambda blob: -blob.area_px)
+
+
+def window_bounds(
+    centre: tuple[float, float], radius_px: float, size_px: tuple[int, int]
+) -> tuple[int, int, int, int]:
+    """Integer bounds (left, top, right, bottom; right/bottom exclusive) of a square window
+    around `centre`, clipped to an image of `size_px` (width, height)."""
+    width, height = size_px
+    left = int(np.clip(np.floor(centre[0] - radius_px), 0, width))
+    top = int(np.clip(np.floor(centre[1] - radius_px), 0, height))
+    right = int(np.clip(np.ceil(centre[0] + radius_px) + 1, 0, width))
+    bottom = int(np.clip(np.ceil(centre[1] + radius_px) + 1, 0, height))
+    return left, top, right, bottom
