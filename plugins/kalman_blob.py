@@ -15,7 +15,14 @@ from dataclasses import dataclass, fields
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from workbench.blobs import Blob, ColourMatch, find_blobs, hsv_from_rgb, window_bounds
+from workbench.blobs import (
+    COLOUR_PARAMETERS,
+    Blob,
+    ColourMatch,
+    find_blobs,
+    hsv_from_rgb,
+    window_bounds,
+)
 from workbench.errors import WorkbenchError
 from workbench.hookspecs import hookimpl
 from workbench.model import PixelTracks
@@ -34,9 +41,9 @@ class TrackingError(WorkbenchError):
 class TrackerSettings:
     """The tracker's parameters; `PARAMETERS` gives their units and meaning."""
 
-    hue_tolerance_deg: float = 14.0
-    min_saturation: float = 0.45
-    min_value: float = 0.2
+    hue_tolerance_deg: float = ColourMatch.hue_tolerance_deg
+    min_saturation: float = ColourMatch.min_saturation
+    min_value: float = ColourMatch.min_value
     min_area_px: int = 4
     measurement_sigma_px: float = 0.5
     acceleration_sigma_px: float = 2.0
@@ -57,9 +64,6 @@ class TrackerSettings:
 
 
 DESCRIPTIONS = {
-    "hue_tolerance_deg": ("deg", "largest hue difference from the marker's colour"),
-    "min_saturation": ("", "saturation floor of marker pixels (0-1)"),
-    "min_value": ("", "brightness floor of marker pixels (0-1)"),
     "min_area_px": ("px", "smallest blob taken for a marker (pixel count)"),
     "measurement_sigma_px": ("px", "noise of a blob centroid"),
     "acceleration_sigma_px": ("px", "per-frame change of a marker's image velocity"),
@@ -69,9 +73,10 @@ DESCRIPTIONS = {
     "min_area_fraction": ("", "a blob smaller than this fraction of the usual area is occluded"),
     "reacquire_after": ("frames", "missed frames before the marker is searched frame-wide"),
 }
-PARAMETERS = tuple(
+PARAMETERS = COLOUR_PARAMETERS + tuple(
     Parameter(field.name, field.default, *DESCRIPTIONS[field.name])
     for field in fields(TrackerSettings)
+    if field.name in DESCRIPTIONS
 )
 
 

@@ -72,6 +72,8 @@ def marker_paths(draw) -> MarkerPath:
         draw(float_arrays(*shape, 3)),
         draw(float_arrays(*shape)),
         draw(bool_arrays(*shape)),
+        draw(float_arrays(*shape)),
+        draw(bool_arrays(*shape)),
     )
 
 
@@ -278,7 +280,7 @@ def test_malformed_files_name_the_file(tmp_path: Path) -> None:
     with pytest.raises(DataFileError, match=r"poses\.csv: expected the header"):
         PosePath.load(poses)
     poses.write_text("frame,t,x,y,z,qx,qy,qz,qw,valid\n0,0,0,0,0,0,0,0,1,yes\n")
-    with pytest.raises(DataFileError, match="line 2: expected valid to be 0 or 1"):
+    with pytest.raises(DataFileError, match="line 2: expected a flag 0 or 1"):
         PosePath.load(poses)
     calibration = tmp_path / "calibration.json"
     calibration.write_text('{"reference_robot": "left"}')

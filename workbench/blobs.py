@@ -7,10 +7,12 @@ hue, saturation and value above floors, so shading changes brightness but not id
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import cv2
 import numpy as np
+
+from workbench.stages import Parameter
 
 
 @dataclass(frozen=True)
@@ -19,7 +21,7 @@ class ColourMatch:
 
     hue_deg: float
     hue_tolerance_deg: float = 14.0
-    min_saturation: float = 0.45
+    min_saturation: float = 0.6
     min_value: float = 0.2
 
     @classmethod
@@ -39,6 +41,21 @@ class ColourMatch:
             & (hsv[..., 1] >= self.min_saturation * 255)
             & (hsv[..., 2] >= self.min_value * 255)
         )
+
+
+COLOUR_PARAMETERS = tuple(
+    Parameter(field.name, field.default, unit, description)
+    for field, (unit, description) in zip(
+        fields(ColourMatch)[1:],
+        [
+            ("deg", "largest hue difference of a marker pixel from the marker's colour"),
+            ("", "saturation floor of marker pixels (0-1); the carton and skin stay below it"),
+            ("", "brightness floor of marker pixels (0-1)"),
+        ],
+        strict=True,
+    )
+)
+"""The colour-match parameters every stage that detects markers offers."""
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench import dlt
 from workbench.model.codec import Record, array_field
 
 
@@ -25,7 +27,7 @@ class CameraCalibration(Record):
     @property
     def projection_matrix(self) -> np.ndarray:
         """The 3x4 projection matrix whose last element is 1."""
-        return np.append(self.dlt, 1.0).reshape(3, 4)
+        return dlt.matrix_from_dlt(self.dlt)
 
 
 @dataclass(eq=False)
@@ -44,9 +46,31 @@ class Calibration(Record):
     cameras: dict[str, CameraCalibration]
     robots: dict[str, RobotCalibration]
     quality: dict[str, float]
+    warnings: list[str] = field(default_factory=list)
 
     def check(self) -> None:
         if self.reference_robot not in self.robots:
             raise ValueError(
                 f"Calibration.robots: the reference robot '{self.reference_robot}' is missing"
             )
+
+    def dlts(self, cameras: Sequence[str]) -> np.ndarray:
+        """The DLT coefficients [C, 11] of the named cameras."""
+        return np.stack([self.cameras[name].dlt for name in cameras])
+
+    def pixels_from_points(self, points_m: np.ndarray, camera: str) -> np.ndarray:
+        """Project points [..., 3] (reference robot frame) into one camera: pixels [..., 2]."""
+        return dlt.pixels_from_points(self.cameras[camera].dlt, points_m)
+
+    def points_from_pixels(
+        self, pixels_px: Mapping[str, np.ndarray], seen: Mapping[str, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """Triangulate pixels [..., 2] of any two or more cameras into points [..., 3].
+
+        `seen` [...] per camera leaves out the pixels a camera did not see; points seen by
+        fewer than two cameras are NaN.
+        """
+        names = list(pixels_px)
+        mask = None if seen is None else np.stack([seen[name] for name in names])
+        stacked = np.stack([pixels_px[name] for name in names])
+        return dlt.points_from_pixels(self.dlts(names), stacked, mask)

@@ -150,9 +150,15 @@ def decode_record(cls: type, data: Any, **known: Any) -> Any:
             continue
         if field.name in data:
             values[field.name] = decode(hints[field.name], data[field.name])
-        elif not field.metadata.get("optional"):
+        elif not _has_default(field):
             raise ValueError(f"{cls.__name__}: missing field '{field.name}'")
     return cls(**values)
+
+
+def _has_default(field: dataclasses.Field) -> bool:
+    return (
+        field.default is not dataclasses.MISSING or field.default_factory is not dataclasses.MISSING
+    )
 
 
 def decode_file(hint: Any, path: Path) -> Any:

@@ -11,7 +11,7 @@ from workbench.errors import DataFileError
 from workbench.io import read_csv, write_csv
 from workbench.model.codec import Record, array_field
 
-MARKERS_HEADER = ("frame", "marker", "x", "y", "z", "residual_px", "valid")
+MARKERS_HEADER = ("frame", "marker", "x", "y", "z", "residual_px", "valid", "sigma_m", "estimated")
 POSES_HEADER = ("frame", "t", "x", "y", "z", "qx", "qy", "qz", "qw", "valid")
 
 
@@ -27,7 +27,7 @@ def _parse_rows(path: Path, rows: list[list[str]], parsers: list) -> list[list]:
 
 def _parse_flag(cell: str) -> bool:
     if cell not in ("0", "1"):
-        raise ValueError(f"expected valid to be 0 or 1, found '{cell}'")
+        raise ValueError(f"expected a flag 0 or 1, found '{cell}'")
     return cell == "1"
 
 
@@ -35,8 +35,11 @@ def _parse_flag(cell: str) -> bool:
 class MarkerPath(Record):
     """3D marker positions of one recording, indexed [frame, marker], reference robot frame.
 
-    `residual_px` is each point's RMS reprojection residual over the cameras that saw it;
-    `valid` is False where the point could not be reconstructed (position NaN).
+    `valid` is True where the point was triangulated from two or more cameras; then
+    `residual_px` is its RMS reprojection residual over those cameras and `sigma_m` its
+    standard deviation (square root of the covariance's trace) propagated from pixel noise.
+    `estimated` is True where the marker was not triangulated but placed by the object's pose.
+    Positions are NaN where neither holds.
     """
 
     marker_names: list[str]
@@ -44,10 +47,12 @@ class MarkerPath(Record):
     positions_m: np.ndarray = array_field(float, (-1, -1, 3))
     residual_px: np.ndarray = array_field(float, (-1, -1))
     valid: np.ndarray = array_field(bool, (-1, -1))
+    sigma_m: np.ndarray = array_field(float, (-1, -1))
+    estimated: np.ndarray = array_field(bool, (-1, -1))
 
     def check(self) -> None:
         expected = (len(self.frames), len(self.marker_names))
-        for name in ("positions_m", "residual_px", "valid"):
+        for name in ("positions_m", "residual_px", "valid", "sigma_m", "estimated"):
             if getattr(self, name).shape[:2] != expected:
                 raise ValueError(f"MarkerPath.{name}: expected {expected} frames x markers")
 
@@ -60,6 +65,8 @@ class MarkerPath(Record):
                 *self.positions_m[i, j].tolist(),
                 float(self.residual_px[i, j]),
                 int(self.valid[i, j]),
+                float(self.sigma_m[i, j]),
+                int(self.estimated[i, j]),
             ]
             for i, frame in enumerate(self.frames)
             for j, name in enumerate(self.marker_names)
@@ -69,7 +76,7 @@ class MarkerPath(Record):
     @classmethod
     def load(cls, path: Path) -> MarkerPath:
         """Read markers.csv written by `save`; every frame must list every marker once."""
-        parsers = [int, str, float, float, float, float, _parse_flag]
+        parsers = [int, str, float, float, float, float, _parse_flag, float, _parse_flag]
         rows = _parse_rows(path, read_csv(path, MARKERS_HEADER), parsers)
         names = list(dict.fromkeys(row[1] for row in rows))
         frames = sorted({row[0] for row in rows})
@@ -86,6 +93,8 @@ class MarkerPath(Record):
             positions_m=[[row[2:5] for row in line] for line in table],
             residual_px=[[row[5] for row in line] for line in table],
             valid=[[row[6] for row in line] for line in table],
+            sigma_m=[[row[7] for row in line] for line in table],
+            estimated=[[row[8] for row in line] for line in table],
         )
 
 

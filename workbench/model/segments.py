@@ -17,7 +17,7 @@ SEGMENT_KINDS = ("rest", "constrained", "unconstrained")
 class Segment(Record):
     """A run of frames `start`..`end` (inclusive) of one kind of motion.
 
-    `plane` is [nx, ny, nz, d] with n.x = d (unit normal, metres) for constrained motion,
+    `plane` is [nx, ny, nz, d] with n.x + d = 0 (unit normal, metres) for constrained motion,
     which slides on that plane; None otherwise. `residual_m` is the RMS distance of the
     run's points from the plane, where there is one.
     """

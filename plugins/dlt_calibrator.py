@@ -1,0 +1,291 @@
+"""Calibrator `dlt`: cameras and robot frames from the robots' hand-marker grids.
+
+Each robot rests its hand marker at the points of a grid; robot.csv gives the positions it
+reports, and the marker's pixel at each grid point is the median over its rest frames of the
+blob detector the tracker uses. The reference robot's grid calibrates every camera (DLT,
+Hartley-normalised linear least squares, then refined). Every other robot's grid, seen by
+the same cameras, gives its transform to the reference frame (Kabsch on triangulated vs
+reported positions), and a joint refinement of all cameras and transforms follows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from workbench import dlt
+from workbench.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
+from workbench.calibrate import calibrate_cameras, calibration_quality, triangulate
+from workbench.dlt import CalibrationInputError
+from workbench.geometry import kabsch, transform_from_rotation_translation, transform_points
+from workbench.hookspecs import hookimpl
+from workbench.model import Calibration, CameraCalibration, RobotCalibration
+from workbench.scene import CalibrationRecording, Scene
+from workbench.stages import Parameter, Progress, StageImplementation
+
+WORKBENCH_HOOK_API = 1
+MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another
+
+
+@dataclass(frozen=True)
+class GridObservation:
+    """A robot's grid: reported positions [G, 3] (its frame, m) and median pixels per camera."""
+
+    robot: str
+    points_m: np.ndarray
+    pixels_px: dict[str, np.ndarray]
+    notes: list[str]
+
+
+def grid_points(recording: CalibrationRecording) -> list[np.ndarray]:
+    """Rest frames grouped into grid points: runs of consecutive rows with one position."""
+    frames, positions = recording.robot_points.frames, recording.robot_points.positions_m
+    groups: list[list[int]] = []
+    for row in range(len(frames)):
+        same = row > 0 and np.allclose(positions[row], positions[row - 1], atol=1e-7)
+        if same and frames[row] == frames[row - 1] + 1:
+            groups[-1].append(row)
+        else:
+            groups.append([row])
+    return [np.array(group) for group in groups]
+
+
+class DltCalibrator:
+    """The `dlt` calibrator."""
+
+    def __init__(
+        self,
+        refine: bool,
+        hue_tolerance_deg: float,
+        min_saturation: float,
+        min_value: float,
+        min_area_px: int,
+        static_tolerance_px: float,
+    ) -> None:
+        self.refine = refine
+        self.colour_tolerances = {
+            "hue_tolerance_deg": hue_tolerance_deg,
+            "min_saturation": min_saturation,
+            "min_value": min_value,
+        }
+        self.min_area_px = min_area_px
+        self.static_tolerance_px = static_tolerance_px
+
+    def calibrate(self, scene: Scene, progress: Progress) -> Calibration:
+        """Calibrate every camera and robot of the scene."""
+        colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb, **self.colour_tolerances)
+        grids = {
+            robot: self.observe(recording, colour, progress)
+            for robot, recording in scene.calibrations.items()
+        }
+        reference = grids[scene.reference_robot]
+        cameras = calibrate_cameras(reference.points_m, reference.pixels_px, self.refine)
+        transforms = {scene.reference_robot: np.eye(4)}
+        for robot, grid in grids.items():
+            if robot != scene.reference_robot:
+                observed = triangulate(cameras, grid.pixels_px)
+                rotation, translation = kabsch(grid.points_m, observed)
+                transforms[robot] = transform_from_rotation_translation(rotation, translation)
+        if len(grids) > 1 and self.refine:
+            cameras, transforms = refine_jointly(cameras, transforms, grids, scene.reference_robot)
+        return self._assemble(scene, cameras, transforms, grids)
+
+    def observe(
+        self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
+    ) -> GridObservation:
+        """The median marker pixel of every grid point in every camera.
+
+        Rest frames whose marker blob has merged with another blob (much larger than usual)
+        are not used; a grid point left with none in some camera is dropped, with a note.
+        """
+        groups = grid_points(recording)
+        rest_frames = recording.robot_points.frames
+        pixels = {}
+        for camera, video in recording.videos.items():
+            blobs = self._blobs_at(
+                video.frames(),
+                set(rest_frames.tolist()),
+                colour,
+                progress,
+                f"calibration marker, {recording.name}, {camera}",
+            )
+            chosen, areas = self._moving_marker(blobs, rest_frames, groups, camera, recording)
+            clean = areas <= MERGED_AREA_RATIO * np.median(areas)
+            pixels[camera] = np.stack(
+                [
+                    np.median(chosen[group[clean[group]]], axis=0)
+                    if clean[group].any()
+                    else np.full(2, np.nan)
+                    for group in groups
+                ]
+            )
+        points = np.stack([recording.robot_points.positions_m[group[0]] for group in groups])
+        usable = np.all([np.isfinite(found[:, 0]) for found in pixels.values()], axis=0)
+        notes = [
+            f"robot '{recording.name}': grid point {index} at {points[index].round(4).tolist()} m "
+            "left out: its marker blob merges with another blob"
+            for index in np.flatnonzero(~usable)
+        ]
+        return GridObservation(
+            recording.name,
+            points[usable],
+            {camera: found[usable] for camera, found in pixels.items()},
+            notes,
+        )
+
+    def _blobs_at(
+        self, frames, wanted: set[int], colour: ColourMatch, progress: Progress, label: str
+    ) -> dict[int, list[Blob]]:
+        found = {}
+        last = max(wanted)
+        for index, frame in enumerate(frames):
+            if index in wanted:
+                found[index] = find_blobs(hsv_from_rgb(frame), colour, self.min_area_px)
+                progress(label, len(found), len(wanted))
+            if index >= last:
+                break
+        return found
+
+    def _moving_marker(
+        self,
+        blobs: dict[int, list[Blob]],
+        rest_frames: np.ndarray,
+        groups: list[np.ndarray],
+        camera: str,
+        recording: CalibrationRecording,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel and area, per rest frame, of the largest blob that moves with the grid
+        (static blobs, such as another robot's marker, stay at one pixel over most grid
+        points and are left out)."""
+        representative = [blobs[int(rest_frames[group[0]])] for group in groups]
+
+        def is_static(blob: Blob) -> bool:
+            here = np.array([blob.u, blob.v])
+            near = sum(
+                any(
+                    np.linalg.norm(np.array([b.u, b.v]) - here) < self.static_tolerance_px
+                    for b in found
+                )
+                for found in representative
+            )
+            return len(groups) >= 4 and near > len(groups) / 2
+
+        chosen, areas = np.empty((len(rest_frames), 2)), np.empty(len(rest_frames))
+        for row, frame in enumerate(rest_frames):
+            moving = [blob for blob in blobs[int(frame)] if not is_static(blob)]
+            if not moving:
+                raise CalibrationInputError(
+                    f"{recording.videos[camera].path}: the calibration marker is not found in "
+                    f"rest frame {int(frame)} (robot.csv row {row + 2}) of camera '{camera}'; "
+                    "check the marker colour in scene.toml and that the marker is in view"
+                )
+            chosen[row] = [moving[0].u, moving[0].v]
+            areas[row] = moving[0].area_px
+        return chosen, areas
+
+    def _assemble(
+        self,
+        scene: Scene,
+        cameras: dict[str, CameraCalibration],
+        transforms: dict[str, np.ndarray],
+        grids: Mapping[str, GridObservation],
+    ) -> Calibration:
+        reference = grids[scene.reference_robot]
+        sizes = {
+            name: video.size_px
+            for name, video in scene.calibrations[scene.reference_robot].videos.items()
+        }
+        figures, warnings = calibration_quality(
+            reference.points_m, reference.pixels_px, cameras, sizes, self.refine
+        )
+        quality = {key: value for key, value in figures.items() if not key.endswith(("rms", "max"))}
+        for key in ("grid_rms", "leave_one_out_rms", "leave_one_out_max"):
+            quality[f"{key}_mm"] = 1000.0 * figures[key]
+        robots = {}
+        for robot, grid in grids.items():
+            in_reference = transform_points(transforms[robot], grid.points_m)
+            errors = np.linalg.norm(triangulate(cameras, grid.pixels_px) - in_reference, axis=-1)
+            rms = float(np.sqrt(np.mean(errors**2)))
+            robots[robot] = RobotCalibration(transforms[robot], rms)
+            quality[f"{robot}.grid_rms_mm"] = 1000.0 * rms
+            quality[f"{robot}.grid_points"] = float(len(grid.points_m))
+        notes = [note for grid in grids.values() for note in grid.notes]
+        return Calibration(scene.reference_robot, cameras, robots, quality, notes + warnings)
+
+
+def refine_jointly(
+    cameras: dict[str, CameraCalibration],
+    transforms: dict[str, np.ndarray],
+    grids: Mapping[str, GridObservation],
+    reference: str,
+) -> tuple[dict[str, CameraCalibration], dict[str, np.ndarray]]:
+    """Refine every camera's DLT and every robot's transform together by reprojection error."""
+    names = list(cameras)
+    others = [robot for robot in grids if robot != reference]
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        dlts = x[: 11 * len(names)].reshape(len(names), 11)
+        poses = x[11 * len(names) :].reshape(len(others), 6)
+        found = {reference: np.eye(4)}
+        for robot, pose in zip(others, poses, strict=True):
+            rotation = Rotation.from_rotvec(pose[:3]).as_matrix()
+            found[robot] = transform_from_rotation_translation(rotation, pose[3:])
+        return dlts, found
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        dlts, found = unpack(x)
+        parts = []
+        for robot, grid in grids.items():
+            points = transform_points(found[robot], grid.points_m)
+            for index, camera in enumerate(names):
+                parts.append(
+                    (dlt.pixels_from_points(dlts[index], points) - grid.pixels_px[camera]).ravel()
+                )
+        return np.concatenate(parts)
+
+    start = [cameras[name].dlt for name in names]
+    for robot in others:
+        start.append(Rotation.from_matrix(transforms[robot][:3, :3]).as_rotvec())
+        start.append(transforms[robot][:3, 3])
+    solution = least_squares(residuals, np.concatenate(start), x_scale="jac").x
+    dlts, found = unpack(solution)
+    refined = {}
+    for index, name in enumerate(names):
+        errors = []
+        for robot, grid in grids.items():
+            points = transform_points(found[robot], grid.points_m)
+            errors.append(dlt.pixels_from_points(dlts[index], points) - grid.pixels_px[name])
+        stacked = np.concatenate(errors)
+        rms = float(np.sqrt(np.mean(np.sum(stacked**2, axis=-1))))
+        refined[name] = CameraCalibration(dlts[index], rms, len(stacked))
+    return refined, found
+
+
+PARAMETERS = (
+    Parameter("refine", True, "", "refine the linear DLT by least squares on reprojection error"),
+    *COLOUR_PARAMETERS,
+    Parameter("min_area_px", 4, "px", "smallest blob taken for the marker (pixel count)"),
+    Parameter(
+        "static_tolerance_px",
+        2.0,
+        "px",
+        "a blob this close to one place at most grid points is static (another robot's "
+        "marker) and left out",
+    ),
+)
+
+
+@hookimpl
+def workbench_calibrators() -> list[StageImplementation]:
+    return [
+        StageImplementation(
+            name="dlt",
+            factory=DltCalibrator,
+            description="DLT cameras from the robots' hand-marker grids, Kabsch robot frames",
+            parameters=PARAMETERS,
+        )
+    ]

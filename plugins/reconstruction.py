@@ -1,0 +1,129 @@
+"""Reconstructor `triangulate-kabsch`: 3D markers by DLT triangulation, object pose by Kabsch.
+
+Every marker seen by two or more cameras in a frame is triangulated by batched linear least
+squares (all frames and markers at once) and carries its reprojection residual and an
+uncertainty propagated from pixel noise. The object's pose per frame is the Kabsch fit of its
+markers' known object-frame positions to the triangulated ones; with 4 markers, one hidden
+marker leaves 3 for the fit and its position is estimated from the pose. Frames with fewer
+than `min_markers` good markers are left out (pose NaN, valid 0), not interpolated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import median_filter
+from scipy.spatial.transform import Rotation
+
+from workbench import dlt
+from workbench.geometry import kabsch
+from workbench.hookspecs import hookimpl
+from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
+from workbench.scene import Scene
+from workbench.stages import Parameter, Progress, StageImplementation
+
+WORKBENCH_HOOK_API = 1
+
+
+def smooth_valid_runs(values: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+    """Median-filter values [F, ...] over each run of valid frames (steps and ramps stay sharp)."""
+    if window < 3:
+        return values
+    smoothed = values.copy()
+    edges = np.flatnonzero(np.diff(np.r_[0, valid.astype(int), 0]))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        size = (window,) + (1,) * (values.ndim - 1)
+        smoothed[start:stop] = median_filter(values[start:stop], size=size, mode="nearest")
+    return smoothed
+
+
+class TriangulateKabsch:
+    """The `triangulate-kabsch` reconstructor."""
+
+    def __init__(
+        self, pixel_sigma_px: float, max_residual_px: float, min_markers: int, smoothing_frames: int
+    ) -> None:
+        self.pixel_sigma_px = pixel_sigma_px
+        self.max_residual_px = max_residual_px
+        self.min_markers = max(3, min_markers)
+        self.smoothing_frames = smoothing_frames
+
+    def reconstruct(
+        self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
+    ) -> tuple[MarkerPath, PosePath]:
+        """Marker positions and object poses of one recording, reference robot frame."""
+        progress("reconstructing", 0, 2)
+        dlts = calibration.dlts(tracks.camera_names)
+        seen = tracks.visible
+        points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
+        residual = dlt.reprojection_residuals(dlts, points, tracks.pixels_px, seen)
+        valid = np.all(np.isfinite(points), axis=-1) & (residual <= self.max_residual_px)
+        points[~valid] = np.nan
+        residual[~valid] = np.nan
+        covariance = dlt.triangulation_covariance(dlts, points, seen, self.pixel_sigma_px)
+        sigma = np.where(valid, np.sqrt(np.trace(covariance, axis1=-2, axis2=-1)), np.nan)
+        for marker in range(len(points)):
+            points[marker] = smooth_valid_runs(points[marker], valid[marker], self.smoothing_frames)
+        progress("reconstructing", 1, 2)
+        poses, estimated_points = self._poses(tracks, scene, points, valid)
+        estimated = ~valid & np.all(np.isfinite(estimated_points), axis=-1)
+        points = np.where(estimated[..., None], estimated_points, points)
+        frames = np.arange(tracks.frame_count)
+        markers = MarkerPath(
+            tracks.marker_names,
+            frames,
+            points.transpose(1, 0, 2),
+            residual.T,
+            valid.T,
+            sigma.T,
+            estimated.T,
+        )
+        progress("reconstructing", 2, 2)
+        return markers, poses
+
+    def _poses(
+        self, tracks: PixelTracks, scene: Scene, points: np.ndarray, valid: np.ndarray
+    ) -> tuple[PosePath, np.ndarray]:
+        """Object poses, and every tracked object marker placed by its frame's pose."""
+        layout = {marker.name: marker.position_m for marker in scene.object.markers}
+        rows = [i for i, name in enumerate(tracks.marker_names) if name in layout]
+        model = np.array([layout[tracks.marker_names[i]] for i in rows])  # [K, 3]
+        observed = np.nan_to_num(points[rows]).transpose(1, 0, 2)  # [F, K, 3]
+        weights = valid[rows].T.astype(float)  # [F, K]
+        enough = weights.sum(axis=1) >= self.min_markers
+        frame_count = tracks.frame_count
+        rotation = np.tile(np.eye(3), (frame_count, 1, 1))
+        translation = np.full((frame_count, 3), np.nan)
+        if enough.any():
+            fitted_rotation, fitted_translation = kabsch(
+                np.broadcast_to(model, observed[enough].shape), observed[enough], weights[enough]
+            )
+            rotation[enough], translation[enough] = fitted_rotation, fitted_translation
+        quaternions = Rotation.from_matrix(rotation).as_quat()
+        quaternions[~enough] = np.nan
+        frames = np.arange(frame_count)
+        poses = PosePath(frames, frames / tracks.fps, translation, quaternions, enough)
+        placed = np.full(points.shape, np.nan)
+        placed[rows] = (np.einsum("fij,kj->fki", rotation, model) + translation[:, None]).transpose(
+            1, 0, 2
+        )
+        return poses, placed
+
+
+PARAMETERS = (
+    Parameter("pixel_sigma_px", 0.3, "px", "pixel noise assumed for the uncertainty estimate"),
+    Parameter("max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out"),
+    Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)"),
+    Parameter("smoothing_frames", 0, "frames", "median-filter window on marker paths (0: off)"),
+)
+
+
+@hookimpl
+def workbench_reconstructors() -> list[StageImplementation]:
+    return [
+        StageImplementation(
+            name="triangulate-kabsch",
+            factory=TriangulateKabsch,
+            description="batched DLT triangulation, Kabsch object pose, occluded markers estimated",
+            parameters=PARAMETERS,
+        )
+    ]
