@@ -52,6 +52,7 @@ class TrackerSettings:
     window_max_px: float = 80.0
     min_area_fraction: float = 0.5
     reacquire_after: int = 2
+    frame_wide_every: int = 2
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
         """The colour test for a marker of nominal colour `rgb`."""
@@ -72,6 +73,7 @@ DESCRIPTIONS = {
     "window_max_px": ("px", "largest half-width of the search window"),
     "min_area_fraction": ("", "a blob smaller than this fraction of the usual area is occluded"),
     "reacquire_after": ("frames", "missed frames before the marker is searched frame-wide"),
+    "frame_wide_every": ("frames", "a lost marker is searched frame-wide every this many frames"),
 }
 PARAMETERS = COLOUR_PARAMETERS + tuple(
     Parameter(field.name, field.default, *DESCRIPTIONS[field.name])
@@ -104,20 +106,27 @@ class MarkerTrack:
         self.missed = 0
 
     @property
-    def searches_whole_frame(self) -> bool:
+    def is_lost(self) -> bool:
         """True until first found, and after `reacquire_after` missed frames."""
         return self.kalman is None or self.missed >= self.settings.reacquire_after
 
-    def innovation_covariance(self) -> np.ndarray:
-        """Covariance (px^2) of the next measurement about the prediction."""
-        return self.kalman.H @ self.kalman.P @ self.kalman.H.T + self.kalman.R
+    @property
+    def searches_whole_frame(self) -> bool:
+        """A lost marker is searched frame-wide every `frame_wide_every` frames."""
+        return self.is_lost and self.missed % self.settings.frame_wide_every == 0
+
+    def innovation_covariance(self) -> tuple[float, float, float]:
+        """Covariance (px^2) of the next measurement about the prediction: (suu, suv, svv)."""
+        covariance, noise = self.kalman.P, self.settings.measurement_sigma_px**2
+        return covariance[0, 0] + noise, covariance[0, 1], covariance[1, 1] + noise
 
     def window(self) -> tuple[tuple[float, float], float]:
         """Centre and half-width (px) of the search window around the prediction."""
-        spread = np.sqrt(np.linalg.eigvalsh(self.innovation_covariance())[-1])
-        radius = self.settings.gate_sigma * spread + np.sqrt(self.area_px / np.pi)
-        radius = float(np.clip(radius, self.settings.window_min_px, self.settings.window_max_px))
-        return (float(self.kalman.x[0]), float(self.kalman.x[1])), radius
+        suu, suv, svv = self.innovation_covariance()
+        largest = 0.5 * (suu + svv) + np.hypot(0.5 * (suu - svv), suv)
+        radius = self.settings.gate_sigma * np.sqrt(largest) + np.sqrt(self.area_px / np.pi)
+        radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
+        return (float(self.kalman.x[0]), float(self.kalman.x[1])), float(radius)
 
     def choose(self, blobs: Sequence[Blob]) -> Blob | None:
         """The blob that is this marker: inside the gate (or nearest when re-acquiring)."""
@@ -125,18 +134,22 @@ class MarkerTrack:
             return None
         if self.kalman is None:
             return blobs[0]
-        predicted = self.kalman.x[:2]
-        inverse = np.linalg.inv(self.innovation_covariance())
-        offsets = np.array([[blob.u, blob.v] for blob in blobs]) - predicted
-        distances = np.einsum("ni,ij,nj->n", offsets, inverse, offsets)
-        best = int(np.argmin(distances))
-        if self.searches_whole_frame or distances[best] <= self.settings.gate_sigma**2:
-            return blobs[best]
+        suu, suv, svv = self.innovation_covariance()
+        determinant = suu * svv - suv * suv
+        u, v = self.kalman.x[0], self.kalman.x[1]
+
+        def mahalanobis_squared(blob: Blob) -> float:
+            du, dv = blob.u - u, blob.v - v
+            return (svv * du * du - 2 * suv * du * dv + suu * dv * dv) / determinant
+
+        best = min(blobs, key=mahalanobis_squared)
+        if self.is_lost or mahalanobis_squared(best) <= self.settings.gate_sigma**2:
+            return best
         return None
 
     def advance(
         self, blobs_for: Callable[[MarkerTrack], list[Blob]]
-    ) -> tuple[np.ndarray, bool, bool]:
+    ) -> tuple[tuple[float, float], bool, bool]:
         """One frame: predict, search, update. Returns (pixel, visible, predicted)."""
         if self.kalman is not None:
             self.kalman.predict()
@@ -144,11 +157,11 @@ class MarkerTrack:
         whole = blob is not None and blob.area_px >= self.settings.min_area_fraction * self.area_px
         if blob is not None and (whole or self.kalman is None):
             self._accept(blob)
-            return np.array([blob.u, blob.v]), True, False
+            return (blob.u, blob.v), True, False
         self.missed += 1
         if self.kalman is None:
-            return np.full(2, np.nan), False, False
-        return self.kalman.x[:2].copy(), False, True
+            return (np.nan, np.nan), False, False
+        return (float(self.kalman.x[0]), float(self.kalman.x[1])), False, True
 
     def _accept(self, blob: Blob) -> None:
         if self.kalman is None:
@@ -174,6 +187,8 @@ class FrameSearch:
             if self._whole_hsv is None:
                 self._whole_hsv = hsv_from_rgb(self.frame)
             return find_blobs(self._whole_hsv, track.colour, self.min_area_px)
+        if track.kalman is None:
+            return []
         centre, radius = track.window()
         left, top, right, bottom = window_bounds(centre, radius, self.size_px)
         if right <= left or bottom <= top:

@@ -128,6 +128,6 @@ def test_colour_match_separates_the_sample_colours() -> None:
     image = np.array([colours], dtype=np.uint8)
     hsv = hsv_from_rgb(image)
     for index, colour in enumerate(colours):
-        matched = ColourMatch.from_rgb(colour).mask(hsv)[0]
+        matched = ColourMatch.from_rgb(colour).mask(hsv)[0] > 0
         assert matched[index] and matched.sum() == 1, colour
     assert find_blobs(hsv, ColourMatch.from_rgb(colours[0]), min_area_px=1)[0].u == 0.0

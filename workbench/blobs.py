@@ -7,6 +7,7 @@ hue, saturation and value above floors, so shading changes brightness but not id
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import cv2
@@ -32,15 +33,21 @@ class ColourMatch:
         return cls(hue, **tolerances)
 
     def mask(self, hsv: np.ndarray) -> np.ndarray:
-        """Boolean mask of the matching pixels of an HSV_FULL image (uint8, hue 0-255)."""
-        hue = hsv[..., 0].astype(np.int16)
+        """Mask (uint8, 255 where matching) of an HSV_FULL image (uint8, hue 0-255)."""
         centre = round(self.hue_deg * 256.0 / 360.0)
-        distance = np.abs(((hue - centre + 128) % 256) - 128)
-        return (
-            (distance <= self.hue_tolerance_deg * 256.0 / 360.0)
-            & (hsv[..., 1] >= self.min_saturation * 255)
-            & (hsv[..., 2] >= self.min_value * 255)
-        )
+        tolerance = int(self.hue_tolerance_deg * 256.0 / 360.0)
+        floors = (round(self.min_saturation * 255), round(self.min_value * 255))
+        low, high = centre - tolerance, centre + tolerance
+        ranges = [(max(low, 0), min(high, 255))]
+        if low < 0:
+            ranges.append((low + 256, 255))
+        if high > 255:
+            ranges.append((0, high - 256))
+        mask = None
+        for start, stop in ranges:
+            part = cv2.inRange(hsv, (start, *floors), (stop, 255, 255))
+            mask = part if mask is None else cv2.bitwise_or(mask, part)
+        return mask
 
 
 COLOUR_PARAMETERS = tuple(
@@ -77,7 +84,9 @@ def find_blobs(
 ) -> list[Blob]:
     """Blobs of `colour` in an HSV image (or a window of one whose top-left is `origin`),
     largest first; integer centroid coordinates are pixel centres."""
-    mask = colour.mask(hsv).astype(np.uint8)
+    mask = colour.mask(hsv)
+    if cv2.countNonZero(mask) < min_area_px:
+        return []
     count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     blobs = [
         Blob(
@@ -97,8 +106,8 @@ def window_bounds(
     """Integer bounds (left, top, right, bottom; right/bottom exclusive) of a square window
     around `centre`, clipped to an image of `size_px` (width, height)."""
     width, height = size_px
-    left = int(np.clip(np.floor(centre[0] - radius_px), 0, width))
-    top = int(np.clip(np.floor(centre[1] - radius_px), 0, height))
-    right = int(np.clip(np.ceil(centre[0] + radius_px) + 1, 0, width))
-    bottom = int(np.clip(np.ceil(centre[1] + radius_px) + 1, 0, height))
+    left = min(max(math.floor(centre[0] - radius_px), 0), width)
+    top = min(max(math.floor(centre[1] - radius_px), 0), height)
+    right = min(max(math.ceil(centre[0] + radius_px) + 1, 0), width)
+    bottom = min(max(math.ceil(centre[1] + radius_px) + 1, 0), height)
     return left, top, right, bottom

@@ -131,14 +131,16 @@ def dlt_from_correspondences(
 def triangulation_system(dlts: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The linear equations A x = b of each camera's pixel (the first paper's eq. 3).
 
-    dlts [C, 11], pixels [C, ..., 2] -> A [C, ..., 2, 3], b [C, ..., 2].
+    dlts [C, 11], pixels [C, N, 2] -> A [2C, 3, N], b [2C, N]: per camera the u row
+    (L1 - u L9, L2 - u L10, L3 - u L11) x = u - L4, then the v row alike.
     """
-    matrices = np.stack([matrix_from_dlt(dlt) for dlt in dlts])  # [C, 3, 4]
-    shape = (len(dlts),) + (1,) * (pixels.ndim - 2)
-    rows = matrices[:, :2].reshape(*shape, 2, 4)  # u and v rows
-    last = matrices[:, 2].reshape(*shape, 1, 4)
-    combined = rows - pixels[..., :, None] * last  # [C, ..., 2, 4]
-    return combined[..., :3], -combined[..., 3]
+    dlts = np.asarray(dlts, float)
+    rows = np.stack([dlts[:, 0:3], dlts[:, 4:7]], axis=1).reshape(-1, 3)  # [2C, 3]
+    last = np.repeat(dlts[:, 8:11], 2, axis=0)  # [2C, 3]
+    constants = np.stack([dlts[:, 3], dlts[:, 7]], axis=1).reshape(-1)  # [2C]
+    measured = np.moveaxis(pixels, -1, 1).reshape(len(rows), -1)  # [2C, N]
+    a = rows[:, :, None] - measured[:, None, :] * last[:, :, None]
+    return a, measured - constants[:, None]
 
 
 def points_from_pixels(
@@ -151,44 +153,64 @@ def points_from_pixels(
     residual minimised approximates reprojection error in pixels.
     """
     dlts, pixels = np.asarray(dlts, float), np.asarray(pixels, float)
-    seen = np.all(np.isfinite(pixels), axis=-1) if seen is None else np.asarray(seen, bool)
-    seen = seen & np.all(np.isfinite(pixels), axis=-1)
-    filled = np.where(seen[..., None], pixels, 0.0)
-    a, b = triangulation_system(dlts, filled)
-    weight = seen.astype(float)[..., None]
-    points = _solve_normal_equations(a * weight[..., None], b * weight)
-    depth = _projective_depth(dlts, points)  # [C, ...]
-    scale = np.where(seen, 1.0 / np.where(np.abs(depth) > 0, depth, 1.0), 0.0)[..., None]
-    points = _solve_normal_equations(a * scale[..., None], b * scale)
+    shape = pixels.shape[1:-1]
+    flat = pixels.reshape(len(dlts), -1, 2)
+    finite = np.all(np.isfinite(flat), axis=-1)
+    seen = finite if seen is None else np.asarray(seen, bool).reshape(finite.shape) & finite
+    a, b = triangulation_system(dlts, np.where(seen[..., None], flat, 0.0))
+    weight = np.repeat(seen.astype(float), 2, axis=0)  # [2C, N]
+    points = _weighted_least_squares(a, b, weight)
+    depth = np.repeat(_projective_depth(dlts, points), 2, axis=0)
+    points = _weighted_least_squares(a, b, weight / np.where(np.abs(depth) > 1e-12, depth, 1.0))
     points[seen.sum(axis=0) < 2] = np.nan
-    return points
+    return points.reshape(*shape, 3)
 
 
-def _solve_normal_equations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Least-squares x of the stacked equations a [C, ..., 2, 3] x = b [C, ..., 2]."""
-    normal = np.einsum("c...ij,c...ik->...jk", a, a)
-    right = np.einsum("c...ij,c...i->...j", a, b)
-    singular = np.abs(np.linalg.det(normal)) < 1e-300
-    normal[singular] = np.eye(3)
-    return np.linalg.solve(normal, right[..., None])[..., 0]
+def _weighted_least_squares(a: np.ndarray, b: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """x [N, 3] minimising sum_k (w_k (a_k . x - b_k))^2, for a [K, 3, N], b and w [K, N]."""
+    a = a * weight[:, None, :]
+    b = b * weight
+    normal = {(i, j): (a[:, i] * a[:, j]).sum(axis=0) for i in range(3) for j in range(i, 3)}
+    right = [(a[:, i] * b).sum(axis=0) for i in range(3)]
+    return _solve_symmetric_3x3(normal, right)
+
+
+def _solve_symmetric_3x3(m: dict[tuple[int, int], np.ndarray], r: list[np.ndarray]) -> np.ndarray:
+    """Solve batched symmetric 3x3 systems by the adjugate (NaN where singular)."""
+    c00 = m[1, 1] * m[2, 2] - m[1, 2] ** 2
+    c01 = m[0, 2] * m[1, 2] - m[0, 1] * m[2, 2]
+    c02 = m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]
+    c11 = m[0, 0] * m[2, 2] - m[0, 2] ** 2
+    c12 = m[0, 1] * m[0, 2] - m[0, 0] * m[1, 2]
+    c22 = m[0, 0] * m[1, 1] - m[0, 1] ** 2
+    determinant = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = np.where(np.abs(determinant) > 1e-300, 1.0 / determinant, np.nan)
+    x = (c00 * r[0] + c01 * r[1] + c02 * r[2]) * inverse
+    y = (c01 * r[0] + c11 * r[1] + c12 * r[2]) * inverse
+    z = (c02 * r[0] + c12 * r[1] + c22 * r[2]) * inverse
+    return np.stack([x, y, z], axis=-1)
 
 
 def _projective_depth(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
     """L9 x + L10 y + L11 z + 1 of every camera for points [..., 3] -> [C, ...]."""
-    return np.einsum("cj,...j->c...", dlts[:, 8:11], np.nan_to_num(points)) + 1.0
+    return np.moveaxis(np.nan_to_num(points) @ dlts[:, 8:11].T, -1, 0) + 1.0
 
 
 def triangulation_covariance(
     dlts: np.ndarray, points: np.ndarray, seen: np.ndarray, pixel_sigma_px: float
 ) -> np.ndarray:
     """Covariance [..., 3, 3] of triangulated points, from isotropic pixel noise (px)."""
-    a, _ = triangulation_system(dlts, pixels_from_all(dlts, points))
-    depth = _projective_depth(dlts, points)
-    scale = np.where(seen, 1.0 / depth, 0.0)[..., None, None]
-    weighted = a * scale
-    information = np.einsum("c...ij,c...ik->...jk", weighted, weighted)
+    shape = points.shape[:-1]
+    flat = points.reshape(-1, 3)
+    a, _ = triangulation_system(dlts, pixels_from_all(dlts, flat))
+    depth = np.repeat(_projective_depth(dlts, flat), 2, axis=0)
+    weight = np.repeat(np.asarray(seen, float).reshape(len(dlts), -1), 2, axis=0) / depth
+    weighted = a * weight[:, None, :]
+    information = np.einsum("kin,kjn->nij", weighted, weighted)
     with np.errstate(invalid="ignore"):
-        return pixel_sigma_px**2 * np.linalg.pinv(information)
+        covariance = pixel_sigma_px**2 * np.linalg.pinv(information)
+    return covariance.reshape(*shape, 3, 3)
 
 
 def pixels_from_all(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
