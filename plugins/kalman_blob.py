@@ -31,6 +31,7 @@ from workbench.stages import Parameter, Progress, StageImplementation
 from workbench.video import VideoSource
 
 WORKBENCH_HOOK_API = 1
+WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
 
 
 class TrackingError(WorkbenchError):
@@ -46,11 +47,12 @@ class TrackerSettings:
     min_value: float = ColourMatch.min_value
     min_area_px: int = 4
     measurement_sigma_px: float = 0.5
-    acceleration_sigma_px: float = 2.0
+    acceleration_sigma_px: float = 4.0
     gate_sigma: float = 5.0
     window_min_px: float = 10.0
     window_max_px: float = 80.0
     min_area_fraction: float = 0.5
+    peer_area_fraction: float = 0.6
     reacquire_after: int = 2
     frame_wide_every: int = 2
 
@@ -72,6 +74,7 @@ DESCRIPTIONS = {
     "window_min_px": ("px", "smallest half-width of the search window"),
     "window_max_px": ("px", "largest half-width of the search window"),
     "min_area_fraction": ("", "a blob smaller than this fraction of the usual area is occluded"),
+    "peer_area_fraction": ("", "a marker's usual area is at least this fraction of the others'"),
     "reacquire_after": ("frames", "missed frames before the marker is searched frame-wide"),
     "frame_wide_every": ("frames", "a lost marker is searched frame-wide every this many frames"),
 }
@@ -148,29 +151,41 @@ class MarkerTrack:
         return None
 
     def advance(
-        self, blobs_for: Callable[[MarkerTrack], list[Blob]]
+        self, blobs_for: Callable[[MarkerTrack], list[Blob]], peer_area_px: float
     ) -> tuple[tuple[float, float], bool, bool]:
-        """One frame: predict, search, update. Returns (pixel, visible, predicted)."""
+        """One frame: predict, search, update. Returns (pixel, visible, predicted).
+
+        A blob smaller than `min_area_fraction` of the marker's usual area (its own, or a
+        fraction of the other markers' when that is larger: a marker first seen partly
+        hidden) is a partly occluded marker, whose centroid would be off: not taken.
+        """
         if self.kalman is not None:
             self.kalman.predict()
         blob = self.choose(blobs_for(self))
-        whole = blob is not None and blob.area_px >= self.settings.min_area_fraction * self.area_px
-        if blob is not None and (whole or self.kalman is None):
-            self._accept(blob)
+        usual = max(self.area_px, self.settings.peer_area_fraction * peer_area_px)
+        if blob is not None and blob.area_px >= self.settings.min_area_fraction * usual:
+            self._accept(blob, usual)
             return (blob.u, blob.v), True, False
         self.missed += 1
         if self.kalman is None:
             return (np.nan, np.nan), False, False
         return (float(self.kalman.x[0]), float(self.kalman.x[1])), False, True
 
-    def _accept(self, blob: Blob) -> None:
+    def _accept(self, blob: Blob, usual_area_px: float) -> None:
         if self.kalman is None:
             self.kalman = constant_velocity_filter(self.settings, (blob.u, blob.v))
-            self.area_px = blob.area_px
+            self.area_px = float(blob.area_px)
         else:
             self.kalman.update(np.array([blob.u, blob.v]))
-            self.area_px = 0.8 * self.area_px + 0.2 * blob.area_px
+            if blob.area_px >= WHOLE_AREA_FRACTION * usual_area_px:
+                self.area_px = 0.8 * self.area_px + 0.2 * blob.area_px
         self.missed = 0
+
+
+def peer_area(tracks: Sequence[MarkerTrack]) -> float:
+    """Median usual area (px) of the markers seen in the last frame; 0 when none is."""
+    areas = [track.area_px for track in tracks if track.kalman is not None and track.missed == 0]
+    return float(np.median(areas)) if areas else 0.0
 
 
 class FrameSearch:
@@ -247,8 +262,9 @@ class KalmanBlobTracker:
         predicted = np.zeros((len(markers), frame_count), bool)
         for frame_index, frame in enumerate(frames):
             search = FrameSearch(frame, self.settings.min_area_px)
+            peers = peer_area(tracks)
             for marker_index, track in enumerate(tracks):
-                result = track.advance(search)
+                result = track.advance(search, peers)
                 (
                     pixels[marker_index, frame_index],
                     visible[marker_index, frame_index],
