@@ -10,7 +10,7 @@ reported positions), and a joint refinement of all cameras and transforms follow
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +29,8 @@ from workbench.stages import Parameter, Progress, StageImplementation
 
 WORKBENCH_HOOK_API = 1
 MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another
+OUTLIER_FACTOR = 4.0  # a grid point reprojecting this many times the median error is dropped,
+OUTLIER_FLOOR_PX = 1.0  # when it is also more than this far off
 
 
 @dataclass(frozen=True)
@@ -82,29 +84,37 @@ class DltCalibrator:
             robot: self.observe(recording, colour, progress)
             for robot, recording in scene.calibrations.items()
         }
-        reference = grids[scene.reference_robot]
-        cameras = calibrate_cameras(reference.points_m, reference.pixels_px, self.refine)
-        transforms = {scene.reference_robot: np.eye(4)}
+        reference = scene.reference_robot
+        grids[reference] = without_outliers(
+            grids[reference], lambda grid: (self._cameras(grid), np.eye(4))
+        )
+        cameras = self._cameras(grids[reference])
+        transforms = {reference: np.eye(4)}
         for robot, grid in grids.items():
-            if robot != scene.reference_robot:
-                observed = triangulate(cameras, grid.pixels_px)
-                rotation, translation = kabsch(grid.points_m, observed)
-                transforms[robot] = transform_from_rotation_translation(rotation, translation)
+            if robot != reference:
+                grids[robot] = without_outliers(grid, lambda g: (cameras, fit_robot(cameras, g)))
+                transforms[robot] = fit_robot(cameras, grids[robot])
         if len(grids) > 1 and self.refine:
-            cameras, transforms = refine_jointly(cameras, transforms, grids, scene.reference_robot)
+            cameras, transforms = refine_jointly(cameras, transforms, grids, reference)
         return self._assemble(scene, cameras, transforms, grids)
+
+    def _cameras(self, grid: GridObservation) -> dict[str, CameraCalibration]:
+        return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
 
     def observe(
         self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
     ) -> GridObservation:
         """The median marker pixel of every grid point in every camera.
 
-        Rest frames whose marker blob has merged with another blob (much larger than usual)
-        are not used; a grid point left with none in some camera is dropped, with a note.
+        A rest frame where the marker is hidden, or where its blob has merged with another
+        (much larger than usual), is not used; a grid point left without any rest frame in
+        some camera is dropped with a note. A camera that misses the marker in half of the
+        rest frames or more is an error: a wrong colour, or the marker out of view.
         """
         groups = grid_points(recording)
         rest_frames = recording.robot_points.frames
-        pixels = {}
+        pixels: dict[str, np.ndarray] = {}
+        reasons: dict[int, list[str]] = {}
         for camera, video in recording.videos.items():
             blobs = self._blobs_at(
                 video.frames(),
@@ -113,22 +123,30 @@ class DltCalibrator:
                 progress,
                 f"calibration marker, {recording.name}, {camera}",
             )
-            chosen, areas = self._moving_marker(blobs, rest_frames, groups, camera, recording)
-            clean = areas <= MERGED_AREA_RATIO * np.median(areas)
-            pixels[camera] = np.stack(
-                [
-                    np.median(chosen[group[clean[group]]], axis=0)
-                    if clean[group].any()
-                    else np.full(2, np.nan)
-                    for group in groups
-                ]
-            )
+            chosen, areas = self._moving_marker(blobs, rest_frames, groups)
+            found = np.isfinite(areas)
+            if found.mean() <= 0.5:
+                first = int(np.flatnonzero(~found)[0])
+                raise CalibrationInputError(
+                    f"{video.path}: the calibration marker is not found in {int((~found).sum())} "
+                    f"of {len(found)} rest frames of camera '{camera}' (first: frame "
+                    f"{int(rest_frames[first])}, robot.csv row {first + 2}); check the marker "
+                    "colour in scene.toml and that the marker is in view"
+                )
+            clean = found & (areas <= MERGED_AREA_RATIO * np.nanmedian(areas))
+            pixels[camera] = np.full((len(groups), 2), np.nan)
+            for index, group in enumerate(groups):
+                if clean[group].any():
+                    pixels[camera][index] = np.median(chosen[group[clean[group]]], axis=0)
+                else:
+                    why = "merges with another blob" if found[group].any() else "is hidden"
+                    reasons.setdefault(index, []).append(f"{why} in {camera}")
         points = np.stack([recording.robot_points.positions_m[group[0]] for group in groups])
-        usable = np.all([np.isfinite(found[:, 0]) for found in pixels.values()], axis=0)
+        usable = np.array([index not in reasons for index in range(len(groups))])
         notes = [
             f"robot '{recording.name}': grid point {index} at {points[index].round(4).tolist()} m "
-            "left out: its marker blob merges with another blob"
-            for index in np.flatnonzero(~usable)
+            f"left out: the marker {' and '.join(reasons[index])}"
+            for index in sorted(reasons)
         ]
         return GridObservation(
             recording.name,
@@ -151,40 +169,29 @@ class DltCalibrator:
         return found
 
     def _moving_marker(
-        self,
-        blobs: dict[int, list[Blob]],
-        rest_frames: np.ndarray,
-        groups: list[np.ndarray],
-        camera: str,
-        recording: CalibrationRecording,
+        self, blobs: dict[int, list[Blob]], rest_frames: np.ndarray, groups: list[np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel and area, per rest frame, of the largest blob that moves with the grid
-        (static blobs, such as another robot's marker, stay at one pixel over most grid
-        points and are left out)."""
+        """Pixel and area, per rest frame, of the largest blob that moves with the grid (NaN
+        where there is none). Static blobs, such as another robot's marker, stay at one pixel
+        over most grid points and are left out."""
         representative = [blobs[int(rest_frames[group[0]])] for group in groups]
 
         def is_static(blob: Blob) -> bool:
-            here = np.array([blob.u, blob.v])
             near = sum(
                 any(
-                    np.linalg.norm(np.array([b.u, b.v]) - here) < self.static_tolerance_px
-                    for b in found
+                    np.hypot(other.u - blob.u, other.v - blob.v) < self.static_tolerance_px
+                    for other in found
                 )
                 for found in representative
             )
             return len(groups) >= 4 and near > len(groups) / 2
 
-        chosen, areas = np.empty((len(rest_frames), 2)), np.empty(len(rest_frames))
+        chosen, areas = np.full((len(rest_frames), 2), np.nan), np.full(len(rest_frames), np.nan)
         for row, frame in enumerate(rest_frames):
             moving = [blob for blob in blobs[int(frame)] if not is_static(blob)]
-            if not moving:
-                raise CalibrationInputError(
-                    f"{recording.videos[camera].path}: the calibration marker is not found in "
-                    f"rest frame {int(frame)} (robot.csv row {row + 2}) of camera '{camera}'; "
-                    "check the marker colour in scene.toml and that the marker is in view"
-                )
-            chosen[row] = [moving[0].u, moving[0].v]
-            areas[row] = moving[0].area_px
+            if moving:
+                chosen[row] = [moving[0].u, moving[0].v]
+                areas[row] = moving[0].area_px
         return chosen, areas
 
     def _assemble(
@@ -215,6 +222,54 @@ class DltCalibrator:
             quality[f"{robot}.grid_points"] = float(len(grid.points_m))
         notes = [note for grid in grids.values() for note in grid.notes]
         return Calibration(scene.reference_robot, cameras, robots, quality, notes + warnings)
+
+
+def fit_robot(cameras: Mapping[str, CameraCalibration], grid: GridObservation) -> np.ndarray:
+    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one."""
+    rotation, translation = kabsch(grid.points_m, triangulate(cameras, grid.pixels_px))
+    return transform_from_rotation_translation(rotation, translation)
+
+
+def reprojection_errors(
+    cameras: Mapping[str, CameraCalibration], T_ref_from_robot: np.ndarray, grid: GridObservation
+) -> np.ndarray:
+    """Largest reprojection error (px) over the cameras of each grid point [G]."""
+    points = transform_points(T_ref_from_robot, grid.points_m)
+    return np.max(
+        [
+            np.linalg.norm(dlt.pixels_from_points(cameras[camera].dlt, points) - pixels, axis=-1)
+            for camera, pixels in grid.pixels_px.items()
+        ],
+        axis=0,
+    )
+
+
+def without_outliers(
+    grid: GridObservation,
+    fit: Callable[[GridObservation], tuple[Mapping[str, CameraCalibration], np.ndarray]],
+) -> GridObservation:
+    """The grid less the points that reproject far worse than the others (a partly hidden
+    marker's centroid is off), each with a note. `fit` gives the cameras and the robot's
+    transform for a grid; it is redone after each of up to three rounds."""
+    for _ in range(3):
+        errors = reprojection_errors(*fit(grid), grid)
+        limit = max(OUTLIER_FLOOR_PX, OUTLIER_FACTOR * float(np.median(errors)))
+        bad = errors > limit
+        if not bad.any() or len(grid.points_m) - bad.sum() < 2 * dlt.MIN_POINTS:
+            return grid
+        notes = [
+            f"robot '{grid.robot}': grid point at {grid.points_m[index].round(4).tolist()} m left "
+            f"out: it reprojects {errors[index]:.2f} px off (limit {limit:.2f} px); the marker "
+            "is probably partly hidden"
+            for index in np.flatnonzero(bad)
+        ]
+        grid = GridObservation(
+            grid.robot,
+            grid.points_m[~bad],
+            {camera: pixels[~bad] for camera, pixels in grid.pixels_px.items()},
+            grid.notes + notes,
+        )
+    return grid
 
 
 def refine_jointly(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import shutil
+import tomllib
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+import tomli_w
 from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, write_synthetic_scene
 
 from workbench import dlt
@@ -100,11 +102,28 @@ def _blank_marker(frame_file: Path) -> None:
     cv2.imwrite(str(frame_file), image)
 
 
-def test_a_rest_frame_without_the_marker_is_an_error(single, tmp_path: Path) -> None:
+def test_a_grid_point_hidden_from_a_camera_is_dropped(single, tmp_path: Path) -> None:
     root = tmp_path / "scene"
     shutil.copytree(single.root, root)
-    _blank_marker(root / "calibration" / "left" / "cam1" / "0004.png")
-    with pytest.raises(CalibrationInputError, match=r"not found in rest frame 4 .* camera 'cam1'"):
+    for frame in (3, 4):  # both rest frames of the second grid point
+        _blank_marker(root / "calibration" / "left" / "cam1" / f"{frame:04d}.png")
+    calibration = Calibration.load_json(
+        run_stages(root, tmp_path / "run", "calibrator").calibration_path
+    )
+    assert calibration.quality["left.grid_points"] == 26
+    assert any(
+        "grid point 1 " in note and "hidden in cam1" in note for note in calibration.warnings
+    )
+    assert calibration.cameras["cam1"].reprojection_rms_px < 0.25
+
+
+def test_a_marker_of_the_wrong_colour_is_an_error(single, tmp_path: Path) -> None:
+    root = tmp_path / "scene"
+    shutil.copytree(single.root, root)
+    settings = tomllib.loads((root / "scene.toml").read_text())
+    settings["calibration"]["marker"]["color"] = [40, 200, 60]
+    (root / "scene.toml").write_text(tomli_w.dumps(settings))
+    with pytest.raises(CalibrationInputError, match=r"not found in 54 of 54 rest frames .*'cam0'"):
         run_stages(root, tmp_path / "run", "calibrator")
     assert not (tmp_path / "run" / "calibration.json").exists()
 
