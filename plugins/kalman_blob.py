@@ -32,6 +32,7 @@ from workbench.video import VideoSource
 
 WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
+EMERGING_GROWTH = 1.2  # a marker coming out of hiding is taken once its blob grows less than this
 
 
 class TrackingError(WorkbenchError):
@@ -106,6 +107,7 @@ class MarkerTrack:
         self.settings = settings
         self.kalman: KalmanFilter | None = None
         self.area_px = 0.0
+        self.last_area_px = 0.0
         self.missed = 0
 
     @property
@@ -150,20 +152,28 @@ class MarkerTrack:
             return best
         return None
 
-    def advance(
-        self, blobs_for: Callable[[MarkerTrack], list[Blob]], peer_area_px: float
+    def propose(self, blobs_for: Callable[[MarkerTrack], list[Blob]]) -> Blob | None:
+        """Start a frame: predict, search, and return the blob that would be this marker."""
+        if self.kalman is not None:
+            self.kalman.predict()
+        return self.choose(blobs_for(self))
+
+    def settle(
+        self, blob: Blob | None, peer_area_px: float
     ) -> tuple[tuple[float, float], bool, bool]:
-        """One frame: predict, search, update. Returns (pixel, visible, predicted).
+        """End a frame with the proposed blob. Returns (pixel, visible, predicted).
 
         A blob smaller than `min_area_fraction` of the marker's usual area (its own, or a
         fraction of the other markers' when that is larger: a marker first seen partly
         hidden) is a partly occluded marker, whose centroid would be off: not taken.
         """
-        if self.kalman is not None:
-            self.kalman.predict()
-        blob = self.choose(blobs_for(self))
         usual = max(self.area_px, self.settings.peer_area_fraction * peer_area_px)
-        if blob is not None and blob.area_px >= self.settings.min_area_fraction * usual:
+        emerging = self.missed > 0
+        growing = blob is not None and blob.area_px > EMERGING_GROWTH * self.last_area_px
+        if blob is not None:
+            self.last_area_px = float(blob.area_px)
+        whole = blob is not None and blob.area_px >= self.settings.min_area_fraction * usual
+        if whole and not (emerging and growing):
             self._accept(blob, usual)
             return (blob.u, blob.v), True, False
         self.missed += 1
@@ -182,9 +192,14 @@ class MarkerTrack:
         self.missed = 0
 
 
-def peer_area(tracks: Sequence[MarkerTrack]) -> float:
-    """Median usual area (px) of the markers seen in the last frame; 0 when none is."""
-    areas = [track.area_px for track in tracks if track.kalman is not None and track.missed == 0]
+def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) -> float:
+    """Median usual area (px) of the markers in this frame: a tracked marker's running area,
+    a newly found one's blob area; 0 when none is found."""
+    areas = [
+        track.area_px if track.kalman is not None else blob.area_px
+        for track, blob in zip(tracks, proposed, strict=True)
+        if blob is not None
+    ]
     return float(np.median(areas)) if areas else 0.0
 
 
@@ -240,7 +255,7 @@ class KalmanBlobTracker:
                 videos[camera].frames(), markers, frame_count, label, progress
             )
             pixels[index], visible[index], predicted[index] = results
-            self._check_seen(videos[camera], camera, markers, visible[index])
+        self._check_seen(videos, markers, visible)
         return PixelTracks(
             cameras, [marker.name for marker in markers], fps, pixels, visible, predicted
         )
@@ -262,30 +277,33 @@ class KalmanBlobTracker:
         predicted = np.zeros((len(markers), frame_count), bool)
         for frame_index, frame in enumerate(frames):
             search = FrameSearch(frame, self.settings.min_area_px)
-            peers = peer_area(tracks)
-            for marker_index, track in enumerate(tracks):
-                result = track.advance(search, peers)
+            proposed = [track.propose(search) for track in tracks]
+            peers = peer_area(tracks, proposed)
+            for marker_index, (track, blob) in enumerate(zip(tracks, proposed, strict=True)):
                 (
                     pixels[marker_index, frame_index],
                     visible[marker_index, frame_index],
                     predicted[marker_index, frame_index],
-                ) = result
+                ) = track.settle(blob, peers)
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):
                 progress(label, frame_index + 1, frame_count)
         return pixels, visible, predicted
 
     @staticmethod
     def _check_seen(
-        video: VideoSource, camera: str, markers: Sequence[MarkerSpec], visible: np.ndarray
+        videos: Mapping[str, VideoSource], markers: Sequence[MarkerSpec], visible: np.ndarray
     ) -> None:
-        never = [
-            marker for marker, seen in zip(markers, visible.any(axis=1), strict=True) if not seen
-        ]
+        """A marker no camera ever sees is an error (a marker one camera misses is not: it
+        may be hidden from that camera throughout)."""
+        seen = visible.any(axis=(0, 2))
+        never = [marker for marker, found in zip(markers, seen, strict=True) if not found]
         if never:
             listing = ", ".join(f"'{m.name}' (RGB {list(m.color_rgb)})" for m in never)
+            paths = ", ".join(str(video.path) for video in videos.values())
+            frames = next(iter(videos.values())).frame_count
             raise TrackingError(
-                f"{video.path}: marker {listing} never found in camera '{camera}' in any of "
-                f"{video.frame_count} frames; check its colour in scene.toml and that it is in view"
+                f"marker {listing} never found in any of the {frames} frames of {paths}; "
+                "check its colour in scene.toml and that it is in view"
             )
 
 

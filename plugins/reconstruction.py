@@ -4,14 +4,17 @@ Every marker seen by two or more cameras in a frame is triangulated by batched l
 squares (all frames and markers at once) and carries its reprojection residual and an
 uncertainty propagated from pixel noise. The object's pose per frame is the Kabsch fit of its
 markers' known object-frame positions to the triangulated ones; with 4 markers, one hidden
-marker leaves 3 for the fit and its position is estimated from the pose. Frames with fewer
-than `min_markers` good markers are left out (pose NaN, valid 0), not interpolated.
+marker leaves 3 for the fit and its position is estimated from the pose. Each pose is then
+refined by the reprojection error of all its markers' pixels, those seen by one camera only
+too. Frames without a pose (fewer than 3 markers seen, or a poor fit) are left out (pose NaN,
+valid 0), not interpolated.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import median_filter
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from workbench import dlt
@@ -22,6 +25,8 @@ from workbench.scene import Scene
 from workbench.stages import Parameter, Progress, StageImplementation
 
 WORKBENCH_HOOK_API = 1
+MIN_STEREO_MARKERS = 2  # a pose from pixels needs two markers seen by two cameras (one camera
+# alone leaves a small marker layout's orientation ambiguous)
 
 
 def smooth_valid_runs(values: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
@@ -40,12 +45,18 @@ class TriangulateKabsch:
     """The `triangulate-kabsch` reconstructor."""
 
     def __init__(
-        self, pixel_sigma_px: float, max_residual_px: float, min_markers: int, smoothing_frames: int
+        self,
+        pixel_sigma_px: float,
+        max_residual_px: float,
+        min_markers: int,
+        smoothing_frames: int,
+        refine_pose: bool,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
         self.min_markers = max(3, min_markers)
         self.smoothing_frames = smoothing_frames
+        self.refine_pose = refine_pose
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -64,7 +75,7 @@ class TriangulateKabsch:
         for marker in range(len(points)):
             points[marker] = smooth_valid_runs(points[marker], valid[marker], self.smoothing_frames)
         progress("reconstructing", 1, 2)
-        poses, estimated_points = self._poses(tracks, scene, points, valid)
+        poses, estimated_points = self._poses(tracks, dlts, scene, points, valid)
         estimated = ~valid & np.all(np.isfinite(estimated_points), axis=-1)
         points = np.where(estimated[..., None], estimated_points, points)
         frames = np.arange(tracks.frame_count)
@@ -81,7 +92,12 @@ class TriangulateKabsch:
         return markers, poses
 
     def _poses(
-        self, tracks: PixelTracks, scene: Scene, points: np.ndarray, valid: np.ndarray
+        self,
+        tracks: PixelTracks,
+        dlts: np.ndarray,
+        scene: Scene,
+        points: np.ndarray,
+        valid: np.ndarray,
     ) -> tuple[PosePath, np.ndarray]:
         """Object poses, and every tracked object marker placed by its frame's pose."""
         layout = {marker.name: marker.position_m for marker in scene.object.markers}
@@ -89,24 +105,77 @@ class TriangulateKabsch:
         model = np.array([layout[tracks.marker_names[i]] for i in rows])  # [K, 3]
         observed = np.nan_to_num(points[rows]).transpose(1, 0, 2)  # [F, K, 3]
         weights = valid[rows].T.astype(float)  # [F, K]
-        enough = weights.sum(axis=1) >= self.min_markers
+        found = weights.sum(axis=1) >= self.min_markers
         frame_count = tracks.frame_count
         rotation = np.tile(np.eye(3), (frame_count, 1, 1))
         translation = np.full((frame_count, 3), np.nan)
-        if enough.any():
-            fitted_rotation, fitted_translation = kabsch(
-                np.broadcast_to(model, observed[enough].shape), observed[enough], weights[enough]
+        if found.any():
+            rotation[found], translation[found] = kabsch(
+                np.broadcast_to(model, observed[found].shape), observed[found], weights[found]
             )
-            rotation[enough], translation[enough] = fitted_rotation, fitted_translation
+        if self.refine_pose:
+            found = self._refine(tracks, dlts, rows, model, rotation, translation, found)
         quaternions = Rotation.from_matrix(rotation).as_quat()
-        quaternions[~enough] = np.nan
+        quaternions[~found] = np.nan
+        translation[~found] = np.nan
         frames = np.arange(frame_count)
-        poses = PosePath(frames, frames / tracks.fps, translation, quaternions, enough)
+        poses = PosePath(frames, frames / tracks.fps, translation, quaternions, found)
         placed = np.full(points.shape, np.nan)
         placed[rows] = (np.einsum("fij,kj->fki", rotation, model) + translation[:, None]).transpose(
             1, 0, 2
         )
         return poses, placed
+
+    def _refine(
+        self,
+        tracks: PixelTracks,
+        dlts: np.ndarray,
+        rows: list[int],
+        model: np.ndarray,
+        rotation: np.ndarray,
+        translation: np.ndarray,
+        found: np.ndarray,
+    ) -> np.ndarray:
+        """Refine every pose (in place) by the reprojection error of all its markers' pixels,
+        those seen by one camera too; a frame without a Kabsch pose starts from the last pose
+        found. Returns which frames have a pose whose reprojection RMS is acceptable."""
+        seen = tracks.visible[:, rows]  # [C, K, F]
+        pixels = tracks.pixels_px[:, rows]  # [C, K, F, 2]
+        accepted = np.zeros_like(found)
+        last = None
+        for frame in range(tracks.frame_count):
+            if found[frame]:
+                last = frame
+            cameras, markers = np.nonzero(seen[:, :, frame])
+            stereo = np.sum(seen[:, :, frame].sum(axis=0) >= 2)
+            if last is None or len(np.unique(markers)) < 3 or stereo < MIN_STEREO_MARKERS:
+                continue
+            start = np.r_[Rotation.from_matrix(rotation[last]).as_rotvec(), translation[last]]
+            fitted, rms = pose_from_pixels(
+                dlts[cameras], model[markers], pixels[cameras, markers, frame], start
+            )
+            if rms <= self.max_residual_px:
+                rotation[frame] = Rotation.from_rotvec(fitted[:3]).as_matrix()
+                translation[frame] = fitted[3:]
+                accepted[frame] = True
+        return accepted
+
+
+def pose_from_pixels(
+    dlts: np.ndarray, model: np.ndarray, pixels: np.ndarray, start: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The pose (rotation vector, translation) putting object-frame points `model` [N, 3]
+    onto their pixels [N, 2] in cameras `dlts` [N, 11]; returns it and its RMS error (px)."""
+    matrices = np.stack([dlt.matrix_from_dlt(coefficients) for coefficients in dlts])
+
+    def residuals(pose: np.ndarray) -> np.ndarray:
+        points = Rotation.from_rotvec(pose[:3]).apply(model) + pose[3:]
+        homogeneous = np.einsum("nij,nj->ni", matrices[:, :, :3], points) + matrices[:, :, 3]
+        return (homogeneous[:, :2] / homogeneous[:, 2:] - pixels).ravel()
+
+    solution = least_squares(residuals, start, method="lm", x_scale="jac")
+    rms = float(np.sqrt(np.mean(np.sum(solution.fun.reshape(-1, 2) ** 2, axis=1))))
+    return solution.x, rms
 
 
 PARAMETERS = (
@@ -114,6 +183,7 @@ PARAMETERS = (
     Parameter("max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out"),
     Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)"),
     Parameter("smoothing_frames", 0, "frames", "median-filter window on marker paths (0: off)"),
+    Parameter("refine_pose", True, "", "refine each pose by the reprojection error of all pixels"),
 )
 
 

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 import tomli_w
+from scipy.spatial.transform import Rotation
 from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, write_synthetic_scene
 
 from workbench import dlt
@@ -21,7 +22,11 @@ from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
 
-HIDDEN = {("cam0", frame): {"red"} for frame in range(10, 15)} | {("cam1", 20): {"green", "blue"}}
+HIDDEN = {("cam0", frame): {"red"} for frame in range(10, 15)} | {
+    ("cam0", 20): {"green", "blue"},  # frame 20: two markers hidden from both cameras
+    ("cam1", 20): {"green", "blue"},
+    ("cam1", 25): {"green", "blue"},  # frame 25: two triangulated, but the pixels suffice
+}
 
 
 @pytest.fixture(scope="module")
@@ -75,16 +80,15 @@ def test_object_poses_and_a_hidden_marker(single, tmp_path: Path) -> None:
     markers = MarkerPath.load(run.demo_path("demo1", "markers.csv"))
     good = np.arange(30) != 20
     np.testing.assert_array_equal(poses.valid, good)
+    red, green = markers.marker_names.index("red"), markers.marker_names.index("green")
+    assert not markers.valid[25, green] and markers.estimated[25, green]
     errors = np.linalg.norm(poses.positions_m[good] - single.positions_m[good], axis=-1)
     assert np.sqrt(np.mean(errors**2)) < 1.0e-3
-    angles = rotation_angle_deg(
-        single.rotations[good].as_matrix(),
-        __import__("scipy.spatial.transform", fromlist=["Rotation"])
-        .Rotation.from_quat(poses.quaternions_xyzw[good])
-        .as_matrix(),
-    )
-    assert np.sqrt(np.mean(angles**2)) < 0.5
-    red = markers.marker_names.index("red")
+    found = Rotation.from_quat(poses.quaternions_xyzw[good]).as_matrix()
+    angles = rotation_angle_deg(single.rotations[good].as_matrix(), found)
+    triangulated = np.arange(30)[good] != 25  # frame 25 rests on one camera's pixels mostly
+    assert np.sqrt(np.mean(angles[triangulated] ** 2)) < 0.5
+    assert angles[~triangulated].max() < 3.0
     hidden_frames = list(range(10, 15))
     assert not markers.valid[hidden_frames, red].any()
     assert markers.estimated[hidden_frames, red].all()

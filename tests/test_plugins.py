@@ -250,6 +250,7 @@ def test_a_video_plugin_comes_before_the_builtin_reader(tmp_path: Path) -> None:
         ("workbench_calibrators", "calibrator"),
         ("workbench_reconstructors", "reconstructor"),
         ("workbench_segmenters", "segmenter"),
+        ("workbench_bundle_selectors", "bundle_selector"),
         ("workbench_planners", "planner"),
         ("workbench_executors", "executor"),
     ],

@@ -59,11 +59,21 @@ def workbench_reconstructors() -> Iterable[StageImplementation]:
 
 @hookspec
 def workbench_segmenters() -> Iterable[StageImplementation]:
-    """Segmenters: ``segment(poses, progress) -> Segmentation``.
+    """Segmenters: ``segment(poses, box_size_m, progress) -> Segmentation``.
 
-    Input: a PosePath (metres, seconds, reference robot frame). Output: the ordered rest,
-    constrained and unconstrained segments (inclusive frame ranges) and support planes
-    [nx, ny, nz, d] in metres.
+    Input: a PosePath (metres, seconds, reference robot frame) and the object's box extents
+    (metres, along its x, y, z). Output: the ordered rest, constrained and unconstrained
+    segments (inclusive frame ranges) and the support planes [nx, ny, nz, d], n.x + d = 0.
+    """
+
+
+@hookspec
+def workbench_bundle_selectors() -> Iterable[StageImplementation]:
+    """Bundle selectors: ``select(scene, calibration, poses, progress) -> TrajectoryBundle``.
+
+    Input: the PosePath of every demonstration (reference robot frame, metres). Output: the
+    members aligned by progress, their mean and envelope (metres), each member's cost and
+    feasibility for the robots, and the member chosen (or None when none is feasible).
     """
 
 

@@ -20,6 +20,9 @@ import numpy as np
 
 from workbench.errors import DataFileError
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 @contextlib.contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
@@ -28,6 +31,7 @@ def atomic_path(path: Path) -> Iterator[Path]:
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(handle)
     temporary_path = Path(temporary)
+    temporary_path.chmod(0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
     try:
         yield temporary_path
         os.replace(temporary_path, path)

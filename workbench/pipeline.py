@@ -95,12 +95,28 @@ def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Pro
 
 def _segment(segmenter: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
     segmentations = {
-        demo: segmenter.segment(PosePath.load(run.demo_path(demo, "poses.csv")), progress)
+        demo: segmenter.segment(
+            PosePath.load(run.demo_path(demo, "poses.csv")), scene.object.size_m, progress
+        )
         for demo in scene.demonstrations
     }
     save_segmentations(run.segments_path, segmentations)
     return {
         demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
+    }
+
+
+def _select(selector: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
+    calibration = Calibration.load_json(run.calibration_path)
+    poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in scene.demonstrations}
+    bundle = selector.select(scene, calibration, poses, progress)
+    bundle.save_json(run.bundle_path)
+    return {
+        "selected": bundle.selected,
+        "members": {
+            member.demo: {"cost_m2": member.cost_m2, "feasible": member.feasible}
+            for member in bundle.members
+        },
     }
 
 
@@ -139,6 +155,7 @@ STAGE_WORK: dict[str, Callable[[Any, Scene, RunFolder, Progress], Figures]] = {
     "calibrator": _calibrate,
     "reconstructor": _reconstruct,
     "segmenter": _segment,
+    "bundle_selector": _select,
     "planner": _plan,
     "executor": _execute,
 }

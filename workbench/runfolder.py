@@ -54,6 +54,10 @@ class RunFolder:
         return self.root / "segments.json"
 
     @property
+    def bundle_path(self) -> Path:
+        return self.root / "bundle.json"
+
+    @property
     def summary_path(self) -> Path:
         return self.root / "summary.json"
 

@@ -20,11 +20,20 @@ if TYPE_CHECKING:
         PosePath,
         ReplayResult,
         Segmentation,
+        TrajectoryBundle,
     )
     from workbench.scene import MarkerSpec, Scene
     from workbench.video import VideoSource
 
-STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "planner", "executor")
+STAGES = (
+    "tracker",
+    "calibrator",
+    "reconstructor",
+    "segmenter",
+    "bundle_selector",
+    "planner",
+    "executor",
+)
 """The stages in pipeline order."""
 
 DEFAULT_NAMES = {
@@ -32,6 +41,7 @@ DEFAULT_NAMES = {
     "calibrator": "dlt",
     "reconstructor": "triangulate-kabsch",
     "segmenter": "hough-plane",
+    "bundle_selector": "energy",
     "planner": "pick-push",
     "executor": "pybullet",
 }
@@ -128,7 +138,21 @@ class Reconstructor(Protocol):
 class Segmenter(Protocol):
     """Cuts one object path into rest, constrained and unconstrained segments."""
 
-    def segment(self, poses: PosePath, progress: Progress) -> Segmentation: ...
+    def segment(
+        self, poses: PosePath, box_size_m: Sequence[float], progress: Progress
+    ) -> Segmentation: ...
+
+
+class BundleSelector(Protocol):
+    """Chooses, among several demonstrations of one task, the one the robot should follow."""
+
+    def select(
+        self,
+        scene: Scene,
+        calibration: Calibration,
+        poses: Mapping[str, PosePath],
+        progress: Progress,
+    ) -> TrajectoryBundle: ...
 
 
 class Planner(Protocol):

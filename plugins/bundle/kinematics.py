@@ -1,0 +1,199 @@
+"""Robot kinematics in PyBullet: load an arm, validated inverse kinematics, FK, manipulability.
+
+`load_robot` loads an arm into a PyBullet client that the caller opened (DIRECT mode) and will
+close; the other functions take the `Robot` it returns. Poses are 4x4 transforms in the robot's
+own base frame (metres). The tool is the grasp frame: a named link, or a link with an offset
+along its z axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from workbench.geometry import transform_from_rotation_translation
+
+GRASP_FRAMES = (("panda_grasptarget", 0.0), ("panda_hand", 0.1034))
+"""Candidate grasp frames (link name, offset along its z in metres), the first present wins."""
+
+
+@dataclass(frozen=True)
+class Robot:
+    """An arm loaded at the identity base of a PyBullet client.
+
+    `joints` are the movable joints in PyBullet's degree-of-freedom order (the order of IK
+    solutions); `chain` marks those that move the tool; limits and rest posture in radians.
+    """
+
+    client: int
+    body: int
+    tool_link: int
+    T_link_from_tool: np.ndarray
+    joints: tuple[int, ...]
+    joint_names: tuple[str, ...]
+    chain: np.ndarray
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    rest_rad: np.ndarray
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """Joint angles (radians) for a tool pose, and how far FK puts the tool from the target."""
+
+    joints_rad: np.ndarray
+    position_error_m: float
+    angle_error_deg: float
+
+
+def _find_tool(
+    client: int, body: int, grasp_frames: Sequence[tuple[str, float]]
+) -> tuple[int, float]:
+    links = {
+        p.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+        for j in range(p.getNumJoints(body, physicsClientId=client))
+    }
+    for name, offset_m in grasp_frames:
+        if name in links:
+            return links[name], offset_m
+    raise ValueError(f"robot has none of the grasp links {[name for name, _ in grasp_frames]}")
+
+
+def _ancestors(client: int, body: int, link: int) -> set[int]:
+    chain = set()
+    while link >= 0:
+        chain.add(link)
+        link = p.getJointInfo(body, link, physicsClientId=client)[16]
+    return chain
+
+
+def load_robot(
+    client: int, urdf: Path, grasp_frames: Sequence[tuple[str, float]] = GRASP_FRAMES
+) -> Robot:
+    """Load `urdf` with a fixed base at the origin; the rest posture is mid-range."""
+    body = p.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
+    tool_link, offset_m = _find_tool(client, body, grasp_frames)
+    infos = [
+        p.getJointInfo(body, j, physicsClientId=client)
+        for j in range(p.getNumJoints(body, physicsClientId=client))
+    ]
+    movable = [info for info in infos if info[2] != p.JOINT_FIXED]
+    moving_tool = _ancestors(client, body, tool_link)
+    lower = np.array([info[8] for info in movable])
+    upper = np.array([info[9] for info in movable])
+    return Robot(
+        client=client,
+        body=body,
+        tool_link=tool_link,
+        T_link_from_tool=transform_from_rotation_translation(np.eye(3), [0.0, 0.0, offset_m]),
+        joints=tuple(info[0] for info in movable),
+        joint_names=tuple(info[1].decode() for info in movable),
+        chain=np.array([info[0] in moving_tool for info in movable]),
+        lower_rad=lower,
+        upper_rad=upper,
+        rest_rad=(lower + upper) / 2,
+    )
+
+
+def set_joints(robot: Robot, joints_rad: np.ndarray) -> None:
+    """Put the robot at `joints_rad` (one angle per movable joint)."""
+    for joint, angle in zip(robot.joints, joints_rad, strict=True):
+        p.resetJointState(robot.body, joint, float(angle), physicsClientId=robot.client)
+
+
+def _link_transform(robot: Robot) -> np.ndarray:
+    state = p.getLinkState(
+        robot.body, robot.tool_link, computeForwardKinematics=True, physicsClientId=robot.client
+    )
+    return transform_from_rotation_translation(Rotation.from_quat(state[5]).as_matrix(), state[4])
+
+
+def tool_pose(robot: Robot, joints_rad: np.ndarray) -> np.ndarray:
+    """Forward kinematics: the 4x4 tool pose in the robot's base frame at `joints_rad`."""
+    set_joints(robot, joints_rad)
+    return _link_transform(robot) @ robot.T_link_from_tool
+
+
+def _ik_pass(robot: Robot, T_link: np.ndarray, seed_rad: np.ndarray, settings: dict) -> np.ndarray:
+    set_joints(robot, seed_rad)
+    return np.array(
+        p.calculateInverseKinematics(
+            robot.body,
+            robot.tool_link,
+            T_link[:3, 3].tolist(),
+            targetOrientation=Rotation.from_matrix(T_link[:3, :3]).as_quat().tolist(),
+            physicsClientId=robot.client,
+            **settings,
+        )
+    )
+
+
+def solve_ik(
+    robot: Robot,
+    T_robot_from_tool: np.ndarray,
+    seed_rad: np.ndarray,
+    max_iterations: int = 200,
+    residual_m: float = 1e-5,
+) -> IKSolution:
+    """Joint angles for the 4x4 tool pose, starting from `seed_rad`, checked by FK.
+
+    A null-space pass (joint limits, pulled towards the rest posture) picks the posture; a plain
+    damped least-squares pass from there removes the millimetres the null-space pull leaves.
+    """
+    T_link = T_robot_from_tool @ np.linalg.inv(robot.T_link_from_tool)
+    iterations = {"maxNumIterations": max_iterations, "residualThreshold": residual_m}
+    posture = _ik_pass(
+        robot,
+        T_link,
+        seed_rad,
+        {
+            "lowerLimits": robot.lower_rad.tolist(),
+            "upperLimits": robot.upper_rad.tolist(),
+            "jointRanges": (robot.upper_rad - robot.lower_rad).tolist(),
+            "restPoses": robot.rest_rad.tolist(),
+            **iterations,
+        },
+    )
+    solution = _ik_pass(robot, T_link, posture, iterations)
+    reached = tool_pose(robot, solution)
+    relative = reached[:3, :3].T @ T_robot_from_tool[:3, :3]
+    return IKSolution(
+        joints_rad=solution,
+        position_error_m=float(np.linalg.norm(reached[:3, 3] - T_robot_from_tool[:3, 3])),
+        angle_error_deg=float(np.degrees(Rotation.from_matrix(relative).magnitude())),
+    )
+
+
+def limit_violation(robot: Robot, joints_rad: np.ndarray, margin_rad: float) -> int | None:
+    """The index (into `robot.joints`) of the first joint within `margin_rad` of a limit."""
+    outside = (joints_rad < robot.lower_rad + margin_rad) | (
+        joints_rad > robot.upper_rad - margin_rad
+    )
+    hits = np.flatnonzero(outside & robot.chain)
+    return int(hits[0]) if len(hits) else None
+
+
+def jacobian(robot: Robot, joints_rad: np.ndarray) -> np.ndarray:
+    """The 6 x n Jacobian (linear rows, then angular) of the tool point over the chain joints."""
+    zeros = [0.0] * len(robot.joints)
+    linear, angular = p.calculateJacobian(
+        robot.body,
+        robot.tool_link,
+        robot.T_link_from_tool[:3, 3].tolist(),
+        [float(angle) for angle in joints_rad],
+        zeros,
+        zeros,
+        physicsClientId=robot.client,
+    )
+    return np.vstack([linear, angular])[:, robot.chain]
+
+
+def manipulability(robot: Robot, joints_rad: np.ndarray) -> float:
+    """Yoshikawa's index sqrt(det(J J^T)) of the 6 x n tool Jacobian at `joints_rad`."""
+    matrix = jacobian(robot, joints_rad)
+    return float(np.sqrt(max(np.linalg.det(matrix @ matrix.T), 0.0)))

@@ -1,0 +1,232 @@
+"""simulate_scene on a tiny recipe: layout, frame counts, robot.csv, determinism, errors."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pybullet
+import pytest
+
+from workbench.sim import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
+from workbench.sim.video import read_frames
+
+TINY_RECIPE = """
+name = "tiny"
+seed = 5
+
+[video]
+width = 96
+height = 64
+fps = 10.0
+codec = "mp4v"
+
+[lighting]
+shadow = false
+
+[[cameras]]
+name = "cam0"
+eye = [1.15, -0.6, 1.45]
+target = [0.5, 0.0, 0.8]
+
+[[cameras]]
+name = "cam1"
+eye = [0.85, 0.75, 1.5]
+target = [0.5, 0.0, 0.8]
+
+[[robots]]
+name = "left"
+base_position = [0.0, 0.0, 0.625]
+grid_center = [0.5, 0.0, 0.2]
+grid_extent = [0.2, 0.2, 0.1]
+
+[calibration]
+grid_n = 2
+rest_frames = 2
+move_s = 0.2
+
+[object]
+size = [0.05, 0.06, 0.08]
+start = { position = [0.45, -0.1] }
+markers = [
+  { name = "red", color = [230, 30, 30], position = [0.0, 0.0, 0.04] },
+  { name = "green", color = [30, 200, 50], position = [0.025, 0.0, 0.0] },
+  { name = "blue", color = [30, 70, 235], position = [0.0, -0.03, 0.0] },
+]
+
+[hand]
+markers = [{ name = "thumb", color = [20, 220, 220] }]
+
+[[demonstrations]]
+name = "demo"
+steps = [
+  { kind = "rest", frames = 2 },
+  { kind = "slide", to = [0.5, -0.05], turn = 20.0, duration = 0.4 },
+  { kind = "rest", frames = 2 },
+  { kind = "carry", to = [0.5, 0.1], lift = 0.08, duration = 0.4 },
+]
+"""
+
+
+def _tiny_recipe(tmp_path: Path, text: str = TINY_RECIPE) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+def _digest(folder: Path) -> dict[str, str]:
+    return {
+        str(f.relative_to(folder)): hashlib.sha256(f.read_bytes()).hexdigest()
+        for f in sorted(folder.rglob("*"))
+        if f.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def tiny_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp_path = tmp_path_factory.mktemp("tiny")
+    return simulate_scene(_tiny_recipe(tmp_path), tmp_path / "scene")
+
+
+def test_layout_follows_the_scene_contract(tiny_scene: Path) -> None:
+    expected = {
+        "scene.toml",
+        "calibration/left/cam0.mp4",
+        "calibration/left/cam1.mp4",
+        "calibration/left/robot.csv",
+        "demonstrations/demo/cam0.mp4",
+        "demonstrations/demo/cam1.mp4",
+        "truth/cameras.json",
+        "truth/robots.json",
+        "truth/scene.json",
+        "truth/calibration/left/markers.csv",
+        "truth/calibration/left/visibility.csv",
+        "truth/demo/poses.csv",
+        "truth/demo/labels.csv",
+        "truth/demo/markers.csv",
+        "truth/demo/visibility.csv",
+    }
+    assert set(_digest(tiny_scene)) == expected
+    scene = tomllib.loads((tiny_scene / "scene.toml").read_text())
+    assert scene["cameras"] == {"names": ["cam0", "cam1"], "fps": 10.0}
+    assert scene["calibration"]["reference_robot"] == "left"
+    assert scene["object"]["shape"] == "box"
+    assert scene["cell"]["robots"]["left"]["base_position"] == [0.0, 0.0, 0.625]
+    assert not list(tiny_scene.parent.glob(".scene.*"))
+
+
+def test_cameras_have_equal_frame_counts(tiny_scene: Path) -> None:
+    for recording in ["calibration/left", "demonstrations/demo"]:
+        counts = [
+            sum(1 for _ in read_frames(tiny_scene / recording / f"{c}.mp4"))
+            for c in ("cam0", "cam1")
+        ]
+        assert counts[0] == counts[1] > 0
+    labels = (tiny_scene / "truth/demo/labels.csv").read_text().splitlines()
+    assert len(labels) - 1 == counts[0]
+
+
+def test_robot_csv_lists_every_rest_frame(tiny_scene: Path) -> None:
+    with (tiny_scene / "calibration/left/robot.csv").open() as stream:
+        rows = list(csv.DictReader(stream))
+    assert list(rows[0]) == ["frame", "x", "y", "z"]
+    assert len(rows) == 2**3 * 2
+    with (tiny_scene / "truth/calibration/left/markers.csv").open() as stream:
+        rest_frames = [row["frame"] for row in csv.DictReader(stream) if row["rest"] == "1"]
+    assert [row["frame"] for row in rows] == rest_frames
+
+
+def test_same_seed_gives_identical_files(tiny_scene: Path, tmp_path: Path) -> None:
+    again = simulate_scene(_tiny_recipe(tmp_path), tmp_path / "again")
+    assert _digest(again) == _digest(tiny_scene)
+
+
+def test_png_frames_and_progress(tmp_path: Path) -> None:
+    calls: list[tuple[str, int, int]] = []
+    scene = simulate_scene(
+        _tiny_recipe(tmp_path),
+        tmp_path / "png",
+        progress=lambda label, done, total: calls.append((label, done, total)),
+        overrides={"video.codec": "png", "calibration.grid_n": 2, "calibration.rest_frames": 1},
+    )
+    frames = sorted(p.name for p in (scene / "demonstrations/demo/cam1").iterdir())
+    assert frames[0] == "000000.png"
+    assert len(frames) == len(list((scene / "demonstrations/demo/cam0").iterdir()))
+    assert {label for label, _, _ in calls} == {"calibration/left", "demonstrations/demo"}
+    assert all(done <= total for _, done, total in calls)
+
+
+def test_interrupted_render_leaves_nothing(tmp_path: Path) -> None:
+    def interrupt(label: str, done: int, total: int) -> None:
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        simulate_scene(_tiny_recipe(tmp_path), tmp_path / "cut", progress=interrupt)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("eye = [1.15, -0.6, 1.45]", "eye = [1.15, -0.6]", "cameras[0].eye"),
+        ("color = [230, 30, 30]", "color = [300, 30, 30]", "object.markers[0].color"),
+        ('codec = "mp4v"', 'codec = "h265"', "video.codec"),
+        ("size = [0.05, 0.06, 0.08]", "size = [0.05, 0.09, 0.08]", "object.size"),
+        ("grid_center = [0.5, 0.0, 0.2]", "grid_center = [1.5, 0.0, 0.2]", "robots[0].grid_center"),
+        ('kind = "slide"', 'kind = "fly"', "demonstrations[0].steps[1].kind"),
+    ],
+)
+def test_malformed_recipe_names_file_and_field(
+    tmp_path: Path, old: str, new: str, field: str
+) -> None:
+    assert old in TINY_RECIPE
+    recipe = _tiny_recipe(tmp_path, TINY_RECIPE.replace(old, new, 1))
+    with pytest.raises(RecipeError) as caught:
+        simulate_scene(recipe, tmp_path / "bad")
+    assert str(recipe) in str(caught.value)
+    assert field in str(caught.value)
+    assert isinstance(caught.value, ValueError)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_cell_moves_with_offsets_and_reports_commanded_kinematics(tmp_path: Path) -> None:
+    offsets_deg = [0.3, -0.25, 0.2, -0.3, 0.25, -0.25, 0.35]
+    recipe = load_recipe(_tiny_recipe(tmp_path), {"robots.0.joint_offsets": offsets_deg})
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        cell = build_cell(CellConfig.from_recipe(recipe), client)
+        robot = cell.robots["left"]
+        commanded = np.radians([10.0, -30.0, 5.0, -120.0, 0.0, 95.0, 45.0])
+        cell.reset_robot("left", commanded)
+        seen = cell.T_world_from_hand("left") @ np.r_[robot.marker_offset_m, 1.0]
+        true = robot.T_world_from_robot @ np.r_[robot.true_marker_m(commanded), 1.0]
+        assert np.allclose(seen, true, atol=1e-9)
+        error_m = np.linalg.norm(
+            robot.true_marker_m(commanded) - robot.reported_marker_m(commanded)
+        )
+        assert 0.002 < error_m < 0.01
+        T = robot.kinematics.T_robot_from_hand(commanded)
+        solved = robot.kinematics.angles_for_hand(T, commanded + 0.05)
+        assert np.allclose(robot.kinematics.T_robot_from_hand(solved)[:3, 3], T[:3, 3], atol=1e-4)
+        cell.close()
+    finally:
+        pybullet.disconnect(client)
+
+
+def test_cell_from_scene_toml_is_the_rendered_cell(tiny_scene: Path) -> None:
+    scene = tomllib.loads((tiny_scene / "scene.toml").read_text())
+    robots = json.loads((tiny_scene / "truth/robots.json").read_text())["robots"]
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        cell = build_cell(CellConfig.from_scene(scene, tiny_scene), client)
+        T = cell.robots["left"].T_world_from_robot
+        assert np.allclose(T, robots["left"]["T_world_from_robot"], atol=1e-7)
+        assert sorted(cell.carton_markers) == ["blue", "green", "red"]
+        cell.close()
+    finally:
+        pybullet.disconnect(client)

@@ -1,0 +1,77 @@
+"""Writing and reading camera recordings: an OpenCV video file or a folder of PNG frames."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+SUFFIXES = {"mp4v": ".mp4", "MJPG": ".avi", "png": ""}
+
+
+def video_path(folder: Path, camera: str, codec: str) -> Path:
+    """Where a camera's recording goes: `cam0.mp4`, `cam0.avi` or the PNG folder `cam0/`."""
+    return folder / f"{camera}{SUFFIXES[codec]}"
+
+
+class FrameWriter:
+    """Writes RGB frames to a video file (mp4v, MJPG) or as 000000.png, 000001.png, ..."""
+
+    def __init__(
+        self, path: Path, codec: str, fps: float, size_px: tuple[int, int], quality: int
+    ) -> None:
+        self.path = path
+        self.codec = codec
+        self.count = 0
+        self.writer: cv2.VideoWriter | None = None
+        if codec == "png":
+            path.mkdir(parents=True, exist_ok=True)
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size_px)
+        if not self.writer.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {codec} video to {path}")
+        if codec == "MJPG":
+            self.writer.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
+
+    def write(self, rgb: np.ndarray) -> None:
+        """Append one (H, W, 3) uint8 RGB frame."""
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        if self.writer is None:
+            cv2.imwrite(str(self.path / f"{self.count:06d}.png"), bgr)
+        else:
+            self.writer.write(bgr)
+        self.count += 1
+
+    def close(self) -> None:
+        """Finish the file."""
+        if self.writer is not None:
+            self.writer.release()
+
+
+def read_frames(path: Path) -> Iterator[np.ndarray]:
+    """Yield the RGB frames of a video file or of a folder of PNG frames, in order."""
+    if path.is_dir():
+        for frame_path in sorted(path.glob("*.png"), key=lambda f: int(f.stem)):
+            yield cv2.cvtColor(cv2.imread(str(frame_path)), cv2.COLOR_BGR2RGB)
+        return
+    capture = cv2.VideoCapture(str(path))
+    try:
+        while True:
+            ok, bgr = capture.read()
+            if not ok:
+                return
+            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    finally:
+        capture.release()
+
+
+def side_by_side(recording: Path, cameras: list[str], frame: int) -> np.ndarray:
+    """Frame `frame` of each camera of a recording folder, side by side (RGB)."""
+    images = []
+    for camera in cameras:
+        path = next(p for p in sorted(recording.iterdir()) if p.stem == camera or p.name == camera)
+        images.append(next(f for i, f in enumerate(read_frames(path)) if i == frame))
+    return np.hstack(images)

@@ -1,0 +1,113 @@
+"""Ground truth of synthetic scenes (`truth/`), and grading a run against it.
+
+Only tests, benchmarks and reports read this: no perception or planning stage does. The
+files are those `workbench simulate` writes (docs/simulation.md).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from workbench.geometry import rotation_angle_deg
+from workbench.io import read_json
+from workbench.model import MarkerPath, PixelTracks, PosePath
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8") as stream:
+        return list(csv.DictReader(stream))
+
+
+@dataclass(frozen=True)
+class DemoTruth:
+    """True poses, labels, marker positions and per-camera pixels of one demonstration."""
+
+    poses: PosePath
+    labels: list[str]
+    marker_names: list[str]
+    markers_m: np.ndarray  # [F, M, 3]
+    camera_names: list[str]
+    pixels_px: np.ndarray  # [C, M, F, 2]
+    visible: np.ndarray  # [C, M, F]
+
+
+def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
+    """Read truth/<demo>/ (poses.csv, labels.csv, markers.csv, visibility.csv)."""
+    folder = Path(scene_root) / "truth" / demo
+    pose_rows = _rows(folder / "poses.csv")
+    frames = np.array([int(row["frame"]) for row in pose_rows])
+    values = np.array(
+        [[float(row[k]) for k in ("t", "x", "y", "z", "qx", "qy", "qz", "qw")] for row in pose_rows]
+    )
+    poses = PosePath(
+        frames, values[:, 0], values[:, 1:4], values[:, 4:8], np.ones(len(frames), bool)
+    )
+    labels = [row["kind"] for row in _rows(folder / "labels.csv")]
+    marker_rows = _rows(folder / "markers.csv")
+    names = list(dict.fromkeys(row["marker"] for row in marker_rows))
+    markers = np.full((len(frames), len(names), 3), np.nan)
+    for row in marker_rows:
+        markers[int(row["frame"]), names.index(row["marker"])] = [float(row[k]) for k in "xyz"]
+    view_rows = _rows(folder / "visibility.csv")
+    cameras = list(dict.fromkeys(row["camera"] for row in view_rows))
+    pixels = np.full((len(cameras), len(names), len(frames), 2), np.nan)
+    visible = np.zeros((len(cameras), len(names), len(frames)), bool)
+    for row in view_rows:
+        where = (cameras.index(row["camera"]), names.index(row["marker"]), int(row["frame"]))
+        pixels[where] = float(row["u"]), float(row["v"])
+        visible[where] = row["visible"] == "1"
+    return DemoTruth(poses, labels, names, markers, cameras, pixels, visible)
+
+
+def true_robot_transforms(scene_root: Path) -> dict[str, np.ndarray]:
+    """T_ref_from_robot of every robot, from truth/robots.json."""
+    robots = read_json(Path(scene_root) / "truth" / "robots.json")["robots"]
+    return {name: np.array(entry["T_ref_from_robot"]) for name, entry in robots.items()}
+
+
+def tracking_errors(tracks: PixelTracks, truth: DemoTruth) -> dict[str, float]:
+    """Pixel error of detected markers, and occlusions the tracker failed to flag."""
+    rows = [truth.marker_names.index(name) for name in tracks.marker_names]
+    cams = [truth.camera_names.index(name) for name in tracks.camera_names]
+    true_pixels = truth.pixels_px[cams][:, rows]
+    true_visible = truth.visible[cams][:, rows]
+    both = tracks.visible & true_visible
+    errors = np.linalg.norm(tracks.pixels_px - true_pixels, axis=-1)[both]
+    return {
+        "median_px": float(np.median(errors)),
+        "p95_px": float(np.percentile(errors, 95)),
+        "max_px": float(errors.max()),
+        "unflagged_occlusions": int((tracks.visible & ~true_visible).sum()),
+        "missed_visible_fraction": float(
+            (~tracks.visible & true_visible).sum() / true_visible.sum()
+        ),
+    }
+
+
+def reconstruction_errors(
+    markers: MarkerPath, poses: PosePath, truth: DemoTruth
+) -> dict[str, float]:
+    """RMS marker error (triangulated points), object position and orientation error."""
+    rows = [truth.marker_names.index(name) for name in markers.marker_names]
+    marker_errors = np.linalg.norm(markers.positions_m - truth.markers_m[:, rows], axis=-1)[
+        markers.valid
+    ]
+    valid = poses.valid
+    position_errors = np.linalg.norm(
+        poses.positions_m[valid] - truth.poses.positions_m[valid], axis=-1
+    )
+    angle_errors = rotation_angle_deg(
+        Rotation.from_quat(poses.quaternions_xyzw[valid]).as_matrix(),
+        Rotation.from_quat(truth.poses.quaternions_xyzw[valid]).as_matrix(),
+    )
+    return {
+        "marker_rms_mm": 1000 * float(np.sqrt(np.mean(marker_errors**2))),
+        "position_rms_mm": 1000 * float(np.sqrt(np.mean(position_errors**2))),
+        "orientation_rms_deg": float(np.sqrt(np.mean(angle_errors**2))),
+        "valid_pose_fraction": float(valid.mean()),
+    }
