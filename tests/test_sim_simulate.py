@@ -12,6 +12,8 @@ import numpy as np
 import pybullet
 import pytest
 
+from workbench.cli import main
+from workbench.scene import load_scene
 from workbench.sim import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
 from workbench.sim.video import read_frames
 
@@ -88,8 +90,23 @@ def _digest(folder: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def tiny_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny recipe rendered through the `workbench simulate` command."""
     tmp_path = tmp_path_factory.mktemp("tiny")
-    return simulate_scene(_tiny_recipe(tmp_path), tmp_path / "scene")
+    assert main(["simulate", str(_tiny_recipe(tmp_path)), str(tmp_path / "scene")]) == 0
+    return tmp_path / "scene"
+
+
+def test_the_scene_loads_as_a_valid_scene_folder(tiny_scene: Path) -> None:
+    scene = load_scene(tiny_scene)
+    assert scene.camera_names == ("cam0", "cam1")
+    assert [marker.name for marker in scene.hand_markers] == ["thumb"]
+    assert len(scene.calibrations["left"].robot_points.frames) == 8 * 2  # 2x2x2 grid, 2 rests
+    assert scene.demonstrations["demo"].frame_count > 0
+
+
+def test_simulate_refuses_an_existing_folder(tiny_scene: Path, capsys) -> None:
+    assert main(["simulate", "no-such-recipe.toml", str(tiny_scene)]) == 2
+    assert "already exists" in capsys.readouterr().err
 
 
 def test_layout_follows_the_scene_contract(tiny_scene: Path) -> None:

@@ -23,6 +23,7 @@ STAGE_COMMANDS = {
     "calibrate": "calibrator",
     "reconstruct": "reconstructor",
     "segment": "segmenter",
+    "bundle": "bundle_selector",
     "plan": "planner",
     "replay": "executor",
 }
@@ -43,7 +44,8 @@ def default_scene() -> Path:
 def _add_stage_options(parser: argparse.ArgumentParser, stages: Sequence[str]) -> None:
     for stage in stages:
         parser.add_argument(
-            f"--{stage}",
+            f"--{stage.replace('_', '-')}",
+            dest=stage,
             metavar="NAME",
             help=f"the {stage} implementation to use (see `workbench plugins`)",
         )
