@@ -114,7 +114,7 @@ MALFORMED = [
     ("cameras.names", ["cam0"], "cameras.names", "at least 2"),
     ("cameras.names", ["cam0", "cam0"], "cameras.names", "distinct"),
     ("calibration.reference_robot", "right", "calibration.reference_robot", "one of the robots"),
-    ("calibration.marker.color", [300, 0, 0], "calibration.marker.color", "0 to 255"),
+    ("calibration.marker.color", [300, 0, 0], "calibration.marker.color", "3 integers 0-255"),
     ("object.shape", "sphere", "object.shape", "'box'"),
     ("object.size", [0.05, 0.06], "object.size", "3 numbers"),
     ("object.size", [0.05, 0.0, 0.05], "object.size", "positive extents"),

@@ -18,6 +18,7 @@ import pybullet_data
 
 from workbench.errors import DataFileError, SceneError
 from workbench.io import read_csv
+from workbench.tomlfields import TomlFields
 from workbench.video import VideoSource, find_camera_video, open_video_file_or_folder
 
 ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
@@ -115,109 +116,12 @@ class Scene:
     settings: dict[str, Any]
 
 
-class _Fields:
-    """Typed access to the parsed scene.toml, raising SceneError with the field's path."""
-
-    def __init__(self, file: Path) -> None:
-        self.file = file
-
-    def fail(self, path: str, expected: str, found: Any) -> SceneError:
-        shown = "nothing" if found is _MISSING else repr(found)
-        return SceneError(self.file, f"expected {expected}, found {shown}", field=path)
-
-    def value(
-        self,
-        table: dict,
-        key: str,
-        path: str,
-        expected: str,
-        ok: Callable[[Any], bool],
-        optional: bool = False,
-    ) -> Any:
-        found = table.get(key, _MISSING)
-        if found is _MISSING and optional:
-            return None
-        if found is _MISSING or not ok(found):
-            raise self.fail(f"{path}{key}", expected, found)
-        return found
-
-    def table(self, table: dict, key: str, path: str = "", optional: bool = False) -> dict | None:
-        return self.value(table, key, path, "a table", lambda v: isinstance(v, dict), optional)
-
-    def text(self, table: dict, key: str, path: str = "") -> str:
-        return self.value(
-            table, key, path, "a non-empty string", lambda v: isinstance(v, str) and v.strip() != ""
-        )
-
-    def positive(self, table: dict, key: str, path: str = "") -> float:
-        return float(
-            self.value(table, key, path, "a positive number", lambda v: _is_number(v) and v > 0)
-        )
-
-    def vector(
-        self, table: dict, key: str, path: str, length: int | None, optional: bool = False
-    ) -> tuple[float, ...] | None:
-        size = f"{length} numbers" if length else "a list of numbers"
-        found = self.value(
-            table,
-            key,
-            path,
-            size,
-            lambda v: (
-                isinstance(v, list)
-                and all(map(_is_number, v))
-                and (length is None or len(v) == length)
-            ),
-            optional,
-        )
-        return None if found is None else tuple(float(x) for x in found)
-
-    def color(self, table: dict, key: str, path: str) -> tuple[int, int, int]:
-        return tuple(
-            self.value(
-                table,
-                key,
-                path,
-                "an RGB colour: 3 integers from 0 to 255",
-                lambda v: (
-                    isinstance(v, list)
-                    and len(v) == 3
-                    and all(
-                        isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in v
-                    )
-                ),
-            )
-        )
-
-    def tables(
-        self, table: dict, key: str, path: str, minimum: int, optional: bool = False
-    ) -> list[dict]:
-        return (
-            self.value(
-                table,
-                key,
-                path,
-                f"a list of at least {minimum} tables",
-                lambda v: (
-                    isinstance(v, list)
-                    and len(v) >= minimum
-                    and all(isinstance(item, dict) for item in v)
-                ),
-                optional,
-            )
-            or []
-        )
+def _scene_error(file: Path, field: str, text: str) -> SceneError:
+    return SceneError(file, f"expected {text}", field=field)
 
 
-_MISSING = object()
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-
-
-def _unique_names(fields: _Fields, items: list[dict], path: str) -> list[str]:
-    names = [fields.text(item, "name", f"{path}[{i}].") for i, item in enumerate(items)]
+def _unique_names(fields: TomlFields, items: list[dict], path: str) -> list[str]:
+    names = [fields.string(item, "name", f"{path}[{i}]") for i, item in enumerate(items)]
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise fields.fail(f"{path}", "unique names", f"{repeated} more than once")
@@ -225,14 +129,14 @@ def _unique_names(fields: _Fields, items: list[dict], path: str) -> list[str]:
 
 
 def _read_markers(
-    fields: _Fields, items: list[dict], path: str, with_position: bool
+    fields: TomlFields, items: list[dict], path: str, with_position: bool
 ) -> tuple[MarkerSpec, ...]:
     names = _unique_names(fields, items, path)
     return tuple(
         MarkerSpec(
             name=name,
-            color_rgb=fields.color(item, "color", f"{path}[{i}]."),
-            position_m=fields.vector(item, "position", f"{path}[{i}].", 3)
+            color_rgb=fields.color(item, "color", f"{path}[{i}]"),
+            position_m=fields.vector(item, "position", f"{path}[{i}]", 3)
             if with_position
             else None,
         )
@@ -240,59 +144,59 @@ def _read_markers(
     )
 
 
-def _read_object(fields: _Fields, settings: dict) -> ObjectSpec:
+def _read_object(fields: TomlFields, settings: dict) -> ObjectSpec:
     table = fields.table(settings, "object")
-    shape = fields.value(table, "shape", "object.", "'box'", lambda v: v == "box")
-    size = fields.vector(table, "size", "object.", 3)
+    shape = fields.string(table, "shape", "object", choices=("box",))
+    size = fields.vector(table, "size", "object", 3)
     if min(size) <= 0:
         raise fields.fail("object.size", "3 positive extents in metres", list(size))
     markers = _read_markers(
-        fields, fields.tables(table, "markers", "object.", 3), "object.markers", with_position=True
+        fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
     )
-    return ObjectSpec(shape, size, fields.positive(table, "mass", "object."), markers)
+    return ObjectSpec(shape, size, fields.number(table, "mass", "object", positive=True), markers)
 
 
-def _resolve_urdf(fields: _Fields, scene_root: Path, urdf: str, path: str) -> Path:
+def _resolve_urdf(fields: TomlFields, scene_root: Path, urdf: str, path: str) -> Path:
     for candidate in (scene_root / urdf, Path(pybullet_data.getDataPath()) / urdf):
         if candidate.is_file():
             return candidate.resolve()
     raise fields.fail(path, "a URDF path relative to scene.toml or inside pybullet_data", urdf)
 
 
-def _read_robots(fields: _Fields, settings: dict, root: Path) -> dict[str, RobotSpec]:
+def _read_robots(fields: TomlFields, settings: dict, root: Path) -> dict[str, RobotSpec]:
     items = fields.tables(settings, "robots", "", 1)
     names = _unique_names(fields, items, "robots")
     return {
         name: RobotSpec(
             name,
             _resolve_urdf(
-                fields, root, fields.text(item, "urdf", f"robots[{i}]."), f"robots[{i}].urdf"
+                fields, root, fields.string(item, "urdf", f"robots[{i}]"), f"robots[{i}].urdf"
             ),
         )
         for i, (name, item) in enumerate(zip(names, items, strict=True))
     }
 
 
-def _read_cell(fields: _Fields, settings: dict, robots: dict[str, RobotSpec]) -> CellSpec | None:
-    table = fields.table(settings, "cell", optional=True)
+def _read_cell(fields: TomlFields, settings: dict, robots: dict[str, RobotSpec]) -> CellSpec | None:
+    table = fields.table(settings, "cell", default=None)
     if table is None:
         return None
-    table_spec = fields.table(table, "table", "cell.")
-    placements = fields.table(table, "robots", "cell.")
+    table_spec = fields.table(table, "table", "cell")
+    placements = fields.table(table, "robots", "cell")
     return CellSpec(
-        table_height_m=fields.positive(table_spec, "height", "cell.table."),
-        table_size_m=fields.vector(table_spec, "size", "cell.table.", 2),
+        table_height_m=fields.number(table_spec, "height", "cell.table", positive=True),
+        table_size_m=fields.vector(table_spec, "size", "cell.table", 2),
         robots={name: _read_placement(fields, placements, name) for name in robots},
     )
 
 
-def _read_placement(fields: _Fields, placements: dict, name: str) -> RobotPlacement:
-    table = fields.table(placements, name, "cell.robots.")
-    path = f"cell.robots.{name}."
+def _read_placement(fields: TomlFields, placements: dict, name: str) -> RobotPlacement:
+    table = fields.table(placements, name, "cell.robots")
+    path = f"cell.robots.{name}"
     return RobotPlacement(
         base_position_m=fields.vector(table, "base_position", path, 3),
-        base_rpy_deg=fields.vector(table, "base_rpy", path, 3, optional=True) or (0.0, 0.0, 0.0),
-        joint_offsets_deg=fields.vector(table, "joint_offsets", path, None, optional=True) or (),
+        base_rpy_deg=fields.vector(table, "base_rpy", path, 3, default=(0.0, 0.0, 0.0)),
+        joint_offsets_deg=fields.vector(table, "joint_offsets", path, None, default=()),
     )
 
 
@@ -393,13 +297,13 @@ def load_scene(root: Path, open_video: VideoOpener = open_video_file_or_folder) 
     root = Path(root)
     file = root / "scene.toml"
     settings = _read_settings(file)
-    fields = _Fields(file)
+    fields = TomlFields(file, _scene_error)
     cameras_table = fields.table(settings, "cameras")
     cameras = tuple(
         fields.value(
             cameras_table,
             "names",
-            "cameras.",
+            "cameras",
             "a list of at least 2 distinct camera names",
             lambda v: (
                 isinstance(v, list)
@@ -414,25 +318,25 @@ def load_scene(root: Path, open_video: VideoOpener = open_video_file_or_folder) 
     reference = fields.value(
         calibration,
         "reference_robot",
-        "calibration.",
+        "calibration",
         f"one of the robots {sorted(robots)}",
-        lambda v: v in robots,
+        lambda v: isinstance(v, str) and v in robots,
     )
-    marker = fields.table(calibration, "marker", "calibration.")
-    hand = fields.table(settings, "hand", optional=True) or {}
+    marker = fields.table(calibration, "marker", "calibration")
+    hand = fields.table(settings, "hand", default={})
     return Scene(
         root=root.resolve(),
-        name=fields.text(settings, "name"),
+        name=fields.string(settings, "name"),
         camera_names=cameras,
-        fps=fields.positive(cameras_table, "fps", "cameras."),
+        fps=fields.number(cameras_table, "fps", "cameras", positive=True),
         reference_robot=reference,
         calibration_marker=MarkerSpec(
-            "calibration", fields.color(marker, "color", "calibration.marker.")
+            "calibration", fields.color(marker, "color", "calibration.marker")
         ),
         object=_read_object(fields, settings),
         hand_markers=_read_markers(
             fields,
-            fields.tables(hand, "markers", "hand.", 1, optional=True),
+            fields.tables(hand, "markers", "hand", 1, default=[]),
             "hand.markers",
             with_position=False,
         ),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import WorkbenchError
+from workbench.tomlfields import TomlFields, join
 
 STOCK_TABLE_HEIGHT_M = 0.625
 STOCK_TABLE_SIZE_M = (1.5, 1.0)
@@ -172,108 +172,6 @@ class Recipe:
     demonstrations: tuple[DemoSpec, ...]
 
 
-_MISSING = object()
-
-
-class _Reader:
-    """Typed field access on TOML tables, raising RecipeError with the dotted field name."""
-
-    def __init__(self, file: Path) -> None:
-        self.file = file
-
-    def fail(self, field: str, expected: str) -> RecipeError:
-        return RecipeError(self.file, field, expected)
-
-    def value(self, table: Mapping[str, Any], key: str, where: str, default: Any) -> Any:
-        if key in table:
-            return table[key]
-        if default is _MISSING:
-            raise self.fail(_join(where, key), "a value (missing)")
-        return default
-
-    def table(
-        self, table: Mapping[str, Any], key: str, where: str, default: Any = _MISSING
-    ) -> Mapping[str, Any]:
-        value = self.value(table, key, where, default)
-        if not isinstance(value, Mapping):
-            raise self.fail(_join(where, key), f"a table, got {value!r}")
-        return value
-
-    def tables(self, table: Mapping[str, Any], key: str, where: str) -> list[Mapping[str, Any]]:
-        value = self.value(table, key, where, _MISSING)
-        if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
-            raise self.fail(_join(where, key), "a non-empty array of tables")
-        return value
-
-    def number(
-        self,
-        table: Mapping[str, Any],
-        key: str,
-        where: str,
-        default: Any = _MISSING,
-        low: float = -math.inf,
-        high: float = math.inf,
-    ) -> float:
-        value = self.value(table, key, where, default)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not low <= value <= high
-        ):
-            raise self.fail(_join(where, key), f"a number in [{low}, {high}], got {value!r}")
-        return float(value)
-
-    def integer(
-        self, table: Mapping[str, Any], key: str, where: str, default: Any = _MISSING, low: int = 0
-    ) -> int:
-        value = self.value(table, key, where, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise self.fail(_join(where, key), f"an integer >= {low}, got {value!r}")
-        return value
-
-    def string(
-        self,
-        table: Mapping[str, Any],
-        key: str,
-        where: str,
-        default: Any = _MISSING,
-        choices: tuple[str, ...] = (),
-    ) -> str:
-        value = self.value(table, key, where, default)
-        if not isinstance(value, str) or not value or (choices and value not in choices):
-            expected = f"one of {list(choices)}" if choices else "a non-empty string"
-            raise self.fail(_join(where, key), f"{expected}, got {value!r}")
-        return value
-
-    def vector(
-        self, table: Mapping[str, Any], key: str, where: str, n: int, default: Any = _MISSING
-    ) -> tuple[float, ...]:
-        value = self.value(table, key, where, default)
-        numeric = isinstance(value, list | tuple) and all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in value
-        )
-        if not numeric or len(value) != n:
-            raise self.fail(_join(where, key), f"an array of {n} numbers, got {value!r}")
-        return tuple(float(v) for v in value)
-
-    def color(
-        self, table: Mapping[str, Any], key: str, where: str, default: Any = _MISSING
-    ) -> Color:
-        value = self.value(table, key, where, default)
-        valid = (
-            isinstance(value, list | tuple)
-            and len(value) == 3
-            and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in value)
-        )
-        if not valid:
-            raise self.fail(_join(where, key), f"an RGB colour of 3 integers 0-255, got {value!r}")
-        return tuple(value)
-
-
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
 def load_recipe(path: Path, overrides: Mapping[str, Any] | None = None) -> Recipe:
     """Read and validate a recipe; `overrides` maps dotted fields (e.g. "video.width") to values."""
     path = Path(path)
@@ -307,7 +205,7 @@ def _with_override(data: dict[str, Any], dotted: str, value: Any, path: Path) ->
 
 def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
     """Validate parsed TOML `data` (read from `path`, named in errors) into a Recipe."""
-    read = _Reader(path)
+    read = TomlFields(path, RecipeError)
     robots = tuple(
         _robot(read, t, f"robots[{i}]") for i, t in enumerate(read.tables(data, "robots", ""))
     )
@@ -345,21 +243,21 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
     )
 
 
-def _check_unique(read: _Reader, names: list[str], field: str, at_least: int) -> None:
+def _check_unique(read: TomlFields, names: list[str], field: str, at_least: int) -> None:
     if len(set(names)) != len(names) or len(names) < at_least:
-        raise read.fail(field, f"at least {at_least} entries with unique names, got {names}")
+        raise read.fail(field, f"at least {at_least} entries with unique names", names)
 
 
-def _check_stock_table(read: _Reader, table: Mapping[str, Any]) -> None:
+def _check_stock_table(read: TomlFields, table: Mapping[str, Any]) -> None:
     height = read.number(table, "height", "table", STOCK_TABLE_HEIGHT_M)
     size = read.vector(table, "size", "table", 2, list(STOCK_TABLE_SIZE_M))
     if abs(height - STOCK_TABLE_HEIGHT_M) > 1e-9:
-        raise read.fail("table.height", f"{STOCK_TABLE_HEIGHT_M} (pybullet_data table)")
+        raise read.fail("table.height", f"{STOCK_TABLE_HEIGHT_M} (pybullet_data table)", height)
     if max(abs(a - b) for a, b in zip(size, STOCK_TABLE_SIZE_M, strict=True)) > 1e-9:
-        raise read.fail("table.size", f"{list(STOCK_TABLE_SIZE_M)} (pybullet_data table)")
+        raise read.fail("table.size", f"{list(STOCK_TABLE_SIZE_M)} (pybullet_data table)", size)
 
 
-def _video(read: _Reader, t: Mapping[str, Any]) -> VideoSpec:
+def _video(read: TomlFields, t: Mapping[str, Any]) -> VideoSpec:
     return VideoSpec(
         width_px=read.integer(t, "width", "video", 640, low=16),
         height_px=read.integer(t, "height", "video", 416, low=16),
@@ -370,10 +268,10 @@ def _video(read: _Reader, t: Mapping[str, Any]) -> VideoSpec:
     )
 
 
-def _lighting(read: _Reader, t: Mapping[str, Any]) -> LightingSpec:
-    shadow = read.value(t, "shadow", "lighting", True)
-    if not isinstance(shadow, bool):
-        raise read.fail("lighting.shadow", f"true or false, got {shadow!r}")
+def _lighting(read: TomlFields, t: Mapping[str, Any]) -> LightingSpec:
+    shadow = read.value(
+        t, "shadow", "lighting", "true or false", lambda v: isinstance(v, bool), True
+    )
     return LightingSpec(
         direction=read.vector(t, "direction", "lighting", 3, [0.4, -0.3, 1.0]),
         ambient=read.number(t, "ambient", "lighting", 0.6, 0.0, 1.0),
@@ -383,7 +281,7 @@ def _lighting(read: _Reader, t: Mapping[str, Any]) -> LightingSpec:
     )
 
 
-def _camera(read: _Reader, t: Mapping[str, Any], where: str) -> CameraSpec:
+def _camera(read: TomlFields, t: Mapping[str, Any], where: str) -> CameraSpec:
     return CameraSpec(
         name=read.string(t, "name", where),
         eye_m=read.vector(t, "eye", where, 3),
@@ -393,7 +291,7 @@ def _camera(read: _Reader, t: Mapping[str, Any], where: str) -> CameraSpec:
     )
 
 
-def _robot(read: _Reader, t: Mapping[str, Any], where: str) -> RobotSpec:
+def _robot(read: TomlFields, t: Mapping[str, Any], where: str) -> RobotSpec:
     return RobotSpec(
         name=read.string(t, "name", where),
         urdf=read.string(t, "urdf", where, "franka_panda/panda.urdf"),
@@ -407,11 +305,13 @@ def _robot(read: _Reader, t: Mapping[str, Any], where: str) -> RobotSpec:
 
 
 def _calibration(
-    read: _Reader, t: Mapping[str, Any], robots: tuple[RobotSpec, ...]
+    read: TomlFields, t: Mapping[str, Any], robots: tuple[RobotSpec, ...]
 ) -> CalibrationSpec:
     reference = read.string(t, "reference_robot", "calibration", robots[0].name)
     if reference not in [r.name for r in robots]:
-        raise read.fail("calibration.reference_robot", f"one of {[r.name for r in robots]}")
+        raise read.fail(
+            "calibration.reference_robot", f"one of {[r.name for r in robots]}", reference
+        )
     marker = read.table(t, "marker", "calibration", {})
     return CalibrationSpec(
         reference_robot=reference,
@@ -428,7 +328,7 @@ def _calibration(
     )
 
 
-def _object(read: _Reader, t: Mapping[str, Any]) -> ObjectSpec:
+def _object(read: TomlFields, t: Mapping[str, Any]) -> ObjectSpec:
     size = read.vector(t, "size", "object", 3)
     if min(size) <= 0 or sorted(size)[1] > GRIPPER_MAX_OPENING_M - 0.01:
         raise read.fail("object.size", "positive extents, two of them <= 0.07 m (gripper opening)")
@@ -455,7 +355,7 @@ def _object(read: _Reader, t: Mapping[str, Any]) -> ObjectSpec:
     )
 
 
-def _hand(read: _Reader, t: Any) -> HandSpec:
+def _hand(read: TomlFields, t: Any) -> HandSpec:
     if not isinstance(t, Mapping):
         raise read.fail("hand", "a table")
     markers = tuple(
@@ -474,7 +374,7 @@ def _hand(read: _Reader, t: Any) -> HandSpec:
     )
 
 
-def _demo(read: _Reader, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> DemoSpec:
+def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> DemoSpec:
     steps = tuple(
         _step(read, s, f"{where}.steps[{i}]", obj)
         for i, s in enumerate(read.tables(t, "steps", where))
@@ -482,7 +382,7 @@ def _demo(read: _Reader, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> D
     return DemoSpec(name=read.string(t, "name", where), steps=steps)
 
 
-def _step(read: _Reader, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> Step:
+def _step(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> Step:
     kind = read.string(t, "kind", where, choices=STEP_KINDS)
     if kind == "rest":
         return Step(kind=kind, frames=read.integer(t, "frames", where, low=1))
@@ -495,10 +395,10 @@ def _step(read: _Reader, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> S
         return Step(**common, turn_deg=read.number(t, "turn", where, 0.0))
     axis = read.string(t, "grasp", where, "y", ("x", "y", "z"))
     if obj.size_m["xyz".index(axis)] > GRIPPER_MAX_OPENING_M - 0.01:
-        raise read.fail(_join(where, "grasp"), "an object axis no wider than 0.07 m")
-    via = read.value(t, "via", where, [])
-    if not isinstance(via, list):
-        raise read.fail(_join(where, "via"), "an array of [x, y, z] points")
+        raise read.fail(join(where, "grasp"), "an object axis no wider than 0.07 m")
+    via = read.value(
+        t, "via", where, "an array of [x, y, z] points", lambda v: isinstance(v, list), []
+    )
     return Step(
         **common,
         rotate_deg=read.vector(t, "rotate", where, 3, [0.0, 0.0, 0.0]),
