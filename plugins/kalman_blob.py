@@ -108,6 +108,7 @@ class MarkerTrack:
         self.kalman: KalmanFilter | None = None
         self.area_px = 0.0
         self.last_area_px = 0.0
+        self.candidate_pending = False
         self.missed = 0
 
     @property
@@ -117,8 +118,10 @@ class MarkerTrack:
 
     @property
     def searches_whole_frame(self) -> bool:
-        """A lost marker is searched frame-wide every `frame_wide_every` frames."""
-        return self.is_lost and self.missed % self.settings.frame_wide_every == 0
+        """A lost marker is searched frame-wide every `frame_wide_every` frames, and in the
+        frame after one where a blob of its colour was found but not yet taken."""
+        due = self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
+        return self.is_lost and due
 
     def innovation_covariance(self) -> tuple[float, float, float]:
         """Covariance (px^2) of the next measurement about the prediction: (suu, suv, svv)."""
@@ -173,6 +176,7 @@ class MarkerTrack:
         if blob is not None:
             self.last_area_px = float(blob.area_px)
         whole = blob is not None and blob.area_px >= self.settings.min_area_fraction * usual
+        self.candidate_pending = blob is not None
         if whole and not (emerging and growing):
             self._accept(blob, usual)
             return (blob.u, blob.v), True, False

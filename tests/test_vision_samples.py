@@ -62,6 +62,7 @@ def test_tracking_is_accurate_and_flags_every_occlusion(processed) -> None:
         assert figures["p95_px"] <= 1.5, (demo, figures)
         assert figures["unflagged_occlusions"] == 0, (demo, figures)
         assert figures["max_px"] < 5.0, (demo, figures)  # no identity swap
+        assert figures["max_reacquisition_frames"] <= 2, (demo, figures)
 
 
 def test_reconstruction_meets_its_figures(processed) -> None:

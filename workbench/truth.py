@@ -17,6 +17,8 @@ from workbench.geometry import rotation_angle_deg
 from workbench.io import read_json
 from workbench.model import MarkerPath, PixelTracks, PosePath
 
+WHOLE_FRACTION = 0.8  # a marker this much in view has reappeared (its centroid is right)
+
 
 def _rows(path: Path) -> list[dict[str, str]]:
     with path.open(encoding="utf-8") as stream:
@@ -34,6 +36,7 @@ class DemoTruth:
     camera_names: list[str]
     pixels_px: np.ndarray  # [C, M, F, 2]
     visible: np.ndarray  # [C, M, F]
+    visible_fraction: np.ndarray  # [C, M, F]: share of the marker's unoccluded disc in view
 
 
 def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
@@ -57,11 +60,13 @@ def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
     cameras = list(dict.fromkeys(row["camera"] for row in view_rows))
     pixels = np.full((len(cameras), len(names), len(frames), 2), np.nan)
     visible = np.zeros((len(cameras), len(names), len(frames)), bool)
+    fraction = np.zeros(visible.shape)
     for row in view_rows:
         where = (cameras.index(row["camera"]), names.index(row["marker"]), int(row["frame"]))
         pixels[where] = float(row["u"]), float(row["v"])
         visible[where] = row["visible"] == "1"
-    return DemoTruth(poses, labels, names, markers, cameras, pixels, visible)
+        fraction[where] = float(row["fraction"])
+    return DemoTruth(poses, labels, names, markers, cameras, pixels, visible, fraction)
 
 
 def true_robot_transforms(scene_root: Path) -> dict[str, np.ndarray]:
@@ -70,14 +75,40 @@ def true_robot_transforms(scene_root: Path) -> dict[str, np.ndarray]:
     return {name: np.array(entry["T_ref_from_robot"]) for name, entry in robots.items()}
 
 
+def reacquisition_delays(
+    tracked_visible: np.ndarray, fraction: np.ndarray, whole: float = WHOLE_FRACTION
+) -> list[int]:
+    """For one marker in one camera ([F] each): after every occlusion, the frames from its
+    reappearance (the first frame at least `whole` of it is in view, before it hides again) to
+    the tracker seeing it again."""
+    hidden = fraction < 0.3
+    delays = []
+    for end in np.flatnonzero(hidden[:-1] & ~hidden[1:]) + 1:
+        run_end = end + (np.argmax(hidden[end:]) if hidden[end:].any() else len(hidden) - end)
+        whole_frames = np.flatnonzero(fraction[end:run_end] >= whole)
+        if len(whole_frames):
+            seen = np.flatnonzero(tracked_visible[end:run_end])
+            first_seen = seen[0] if len(seen) else run_end - end
+            delays.append(int(max(first_seen - whole_frames[0], 0)))
+    return delays
+
+
 def tracking_errors(tracks: PixelTracks, truth: DemoTruth) -> dict[str, float]:
-    """Pixel error of detected markers, and occlusions the tracker failed to flag."""
+    """Pixel error of detected markers, occlusions the tracker failed to flag, and the
+    longest delay in frames to re-acquire a marker after it reappears whole."""
     rows = [truth.marker_names.index(name) for name in tracks.marker_names]
     cams = [truth.camera_names.index(name) for name in tracks.camera_names]
     true_pixels = truth.pixels_px[cams][:, rows]
     true_visible = truth.visible[cams][:, rows]
+    fraction = truth.visible_fraction[cams][:, rows]
     both = tracks.visible & true_visible
     errors = np.linalg.norm(tracks.pixels_px - true_pixels, axis=-1)[both]
+    delays = [
+        delay
+        for camera in range(len(cams))
+        for marker in range(len(rows))
+        for delay in reacquisition_delays(tracks.visible[camera, marker], fraction[camera, marker])
+    ]
     return {
         "median_px": float(np.median(errors)),
         "p95_px": float(np.percentile(errors, 95)),
@@ -86,6 +117,8 @@ def tracking_errors(tracks: PixelTracks, truth: DemoTruth) -> dict[str, float]:
         "missed_visible_fraction": float(
             (~tracks.visible & true_visible).sum() / true_visible.sum()
         ),
+        "reappearances": len(delays),
+        "max_reacquisition_frames": max(delays, default=0),
     }
 
 

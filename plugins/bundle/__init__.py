@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,7 +14,10 @@ from workbench.model import BundleMember, Calibration, PosePath, TrajectoryBundl
 from workbench.scene import Scene
 from workbench.stages import Parameter, Progress, StageImplementation
 from workbench_plugins.bundle.align import align_paths, energy_cost_m2, mean_and_envelope
-from workbench_plugins.bundle.feasibility import FeasibilityChecker, FeasibilityLimits, PathCheck
+from workbench_plugins.bundle.limits import FeasibilityLimits
+
+if TYPE_CHECKING:
+    from workbench_plugins.bundle.feasibility import PathCheck
 
 WORKBENCH_HOOK_API = 1
 
@@ -51,6 +55,8 @@ class EnergySelector:
         )
         mean, envelope = mean_and_envelope(resampled)
         members = []
+        from workbench_plugins.bundle.feasibility import FeasibilityChecker  # loads PyBullet
+
         with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
             for done, name in enumerate(names):
                 progress("checking bundle members", done, len(names))

@@ -28,23 +28,10 @@ from workbench_plugins.bundle.kinematics import (
     manipulability,
     solve_ik,
 )
+from workbench_plugins.bundle.limits import FeasibilityLimits
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])
 """The gripper's orientation at zero yaw: x along the base's x, z pointing down."""
-
-
-@dataclass(frozen=True)
-class FeasibilityLimits:
-    """What a robot must achieve at every checked sample, and how densely samples are taken."""
-
-    position_tolerance_m: float = 0.001
-    angle_tolerance_deg: float = 1.0
-    joint_margin_rad: float = 0.01
-    min_manipulability: float = 0.01
-    max_iterations: int = 200
-    residual_m: float = 1e-5
-    step_m: float = 0.01
-    step_deg: float = 5.0
 
 
 @dataclass(frozen=True)

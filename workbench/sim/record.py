@@ -27,7 +27,8 @@ class TrackedMarker:
 
 @dataclass(frozen=True)
 class Visibility:
-    """One marker seen by one camera in one frame: true pixel of its centre and visibility."""
+    """One marker seen by one camera in one frame: true pixel of its centre, the fraction of its
+    unoccluded disc that shows, and whether that makes it visible."""
 
     frame: int
     camera: str
@@ -35,6 +36,7 @@ class Visibility:
     u_px: float
     v_px: float
     visible: bool
+    fraction: float
 
 
 def record(
@@ -105,6 +107,9 @@ def _visibility(
         shown = counts[marker.body] if marker.body < len(counts) else 0
         disc_px = np.pi * (camera.focal_px() * marker.radius_m / max(depth, 1e-6)) ** 2
         inside = 0 <= u <= camera.width_px - 1 and 0 <= v <= camera.height_px - 1
-        visible = bool(depth > 0 and inside and shown >= VISIBLE_FRACTION * disc_px)
-        rows.append(Visibility(frame, camera.name, marker.name, float(u), float(v), visible))
+        fraction = float(shown / disc_px) if depth > 0 and inside else 0.0
+        visible = fraction >= VISIBLE_FRACTION
+        rows.append(
+            Visibility(frame, camera.name, marker.name, float(u), float(v), visible, fraction)
+        )
     return rows

@@ -206,12 +206,21 @@ def write_markers_csv(
 
 
 def write_visibility_csv(path: Path, rows: list[Visibility]) -> None:
-    """visibility.csv: frame,camera,marker,u,v,visible (true pixel of the centre, 0/1)."""
+    """visibility.csv: frame,camera,marker,u,v,visible,fraction (true pixel of the centre,
+    0/1, and the fraction of the unoccluded disc that shows)."""
     write_csv(
         path,
-        ["frame", "camera", "marker", "u", "v", "visible"],
+        ["frame", "camera", "marker", "u", "v", "visible", "fraction"],
         [
-            [r.frame, r.camera, r.marker, round(r.u_px, 4), round(r.v_px, 4), int(r.visible)]
+            [
+                r.frame,
+                r.camera,
+                r.marker,
+                round(r.u_px, 4),
+                round(r.v_px, 4),
+                int(r.visible),
+                round(r.fraction, 3),
+            ]
             for r in rows
         ],
     )
