@@ -1,0 +1,862 @@
+# ruff: noqa: E402  (the imports follow the sys.path fix below)
+"""What the notebooks share: reading a run folder, making a default run, and drawing figures.
+
+No algorithm lives here. Every number drawn comes from a run folder's files (loaded with
+`workbench.model`), from the scene's videos and robot.csv, or from a `workbench` function;
+what this module adds is matplotlib drawing and tables of figures already computed.
+
+Plotting uses matplotlib with the Agg backend: figures are rendered to static PNG images,
+which need no display (headless servers, CI), survive `marimo export html` and are viewable
+offline (no JavaScript plotting library fetched from a CDN).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+# notebooks/workbench.py would shadow the `workbench` package for code run from this folder
+# (a script's folder comes first on sys.path): import the package with this folder left out.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_PATH = list(sys.path)
+sys.path[:] = [entry for entry in _PATH if os.path.abspath(entry or ".") != _HERE]
+import workbench  # noqa: F401  (the package, now in sys.modules)
+
+sys.path[:] = _PATH
+
+import matplotlib
+
+matplotlib.use("Agg")  # static images: headless, exportable, offline (see the module docstring)
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+from workbench.errors import WorkbenchError
+from workbench.geometry import transform_points
+from workbench.io import write_json
+from workbench.model import (
+    Calibration,
+    MarkerPath,
+    PixelTracks,
+    PosePath,
+    Segmentation,
+    TrajectoryBundle,
+    load_segmentations,
+)
+from workbench.pipeline import Pipeline, StageChoice
+from workbench.plugins import PluginManager
+from workbench.runfolder import RunFolder
+from workbench.scene import Scene, load_scene
+from workbench.stages import Progress, no_progress
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLE_DATA = REPO / "sample_data"
+KIND_COLOURS = {"rest": "#8c8c8c", "constrained": "#1f77b4", "unconstrained": "#ff7f0e"}
+PERCEPTION_STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector")
+FIGURE_DPI = 80
+
+# Pass/fail tolerances of the report's metrics table (the project's accuracy targets).
+TOLERANCES = {
+    "reprojection_rms_px": 0.5,
+    "leave_one_out_rms_mm": 2.0,
+    "tracking_median_px": 0.5,
+    "tracking_p95_px": 1.5,
+    "position_rms_mm": 2.0,
+    "orientation_rms_deg": 1.0,
+}
+
+
+# --- scenes and run folders --------------------------------------------------------------
+
+
+def sample_scenes() -> dict[str, Path]:
+    """The shipped scenes, by folder name."""
+    return {path.parent.name: path.parent for path in sorted(SAMPLE_DATA.glob("*/scene.toml"))}
+
+
+def cli_path(value: Any) -> Path | None:
+    """A path given on the command line (`mo.cli_args()`), or None when not given."""
+    if value is None or value == "" or isinstance(value, bool):
+        return None
+    return Path(str(value)).expanduser()
+
+
+def make_run(
+    scene_dir: Path,
+    stages: Iterable[str],
+    out_dir: Path,
+    progress: Progress = no_progress,
+    choices: Mapping[str, StageChoice] | None = None,
+) -> Path:
+    """Run `stages` (with default plugins unless `choices` says otherwise) into `out_dir`.
+
+    A stage already recorded in out_dir's run.json is not run again: the run folder is the
+    cache of the notebooks' default runs.
+    """
+    run = RunFolder(Path(out_dir))
+    scene = load_scene(Path(scene_dir))
+    done = run.read_record().get("stages", {})
+    if "scene" not in run.read_record():
+        run.start(scene.root)
+    pipeline = Pipeline(PluginManager.discover(), choices, progress)
+    for stage in stages:
+        if stage not in done:
+            pipeline.run_stage(stage, scene, run)
+    return run.root
+
+
+def default_run_dir(scene_dir: Path, purpose: str) -> Path:
+    """Where a notebook keeps the run it makes itself when given none."""
+    return Path(tempfile.gettempdir()) / f"workbench-notebook-{purpose}-{Path(scene_dir).name}"
+
+
+def stage_key(*parts: Any) -> str:
+    """A short stable key of a stage's inputs (names, parameters, upstream folders)."""
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def merge_runs(sources: Iterable[Path], target: Path) -> None:
+    """Copy every stage's files of `sources` into `target` and merge their run.json records."""
+    target.mkdir(parents=True, exist_ok=True)
+    record = RunFolder(target).read_record()
+    for source in sources:
+        for path in source.rglob("*"):
+            if path.is_file() and path.name != "run.json" and not path.name.endswith(".part"):
+                destination = target / path.relative_to(source)
+                destination.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, destination)
+        other = RunFolder(source).read_record()
+        for key, value in other.items():
+            if key == "stages":
+                record.setdefault("stages", {}).update(value)
+            else:
+                record.setdefault(key, value)
+    write_json(RunFolder(target).record_path, record)
+
+
+def run_stage_cached(
+    manager: PluginManager,
+    scene: Scene,
+    stage: str,
+    choice: StageChoice,
+    upstream: Iterable[Path],
+    cache_dir: Path,
+    progress: Progress = no_progress,
+) -> Path:
+    """The run folder holding `stage` run with `choice` on the upstream stages' folders.
+
+    Each folder is named by a key of the scene, the choice and the upstream folders, so the
+    same inputs are never run twice (also across sessions): moving a slider back is free.
+    """
+    upstream = list(upstream)
+    key = stage_key(str(scene.root), stage, choice.name, choice.parameters, upstream)
+    folder = cache_dir / f"{stage}-{key}"
+    if stage in RunFolder(folder).read_record().get("stages", {}):
+        return folder
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{stage}-", dir=cache_dir))
+    try:
+        merge_runs(upstream, work)
+        RunFolder(work).start(scene.root)
+        Pipeline(manager, {stage: choice}, progress).run_stage(stage, scene, RunFolder(work))
+        shutil.rmtree(folder, ignore_errors=True)
+        os.replace(work, folder)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return folder
+
+
+@dataclass
+class RunView:
+    """Whatever a run folder holds, loaded with the model classes (missing files: absent)."""
+
+    root: Path
+    record: dict[str, Any]
+    scene: Scene | None
+    scene_problem: str = ""
+    calibration: Calibration | None = None
+    tracks: dict[str, PixelTracks] = field(default_factory=dict)
+    markers: dict[str, MarkerPath] = field(default_factory=dict)
+    poses: dict[str, PosePath] = field(default_factory=dict)
+    segmentations: dict[str, Segmentation] = field(default_factory=dict)
+    bundle: TrajectoryBundle | None = None
+
+    @property
+    def demos(self) -> list[str]:
+        found = set(self.tracks) | set(self.poses) | set(self.segmentations)
+        if self.scene is not None:
+            return [demo for demo in self.scene.demonstrations if demo in found] or sorted(found)
+        return sorted(found)
+
+
+def load_run(root: Path) -> RunView:
+    """Load a run folder; raises WorkbenchError when it has no run.json."""
+    run = RunFolder(Path(root))
+    if not run.record_path.exists():
+        raise WorkbenchError(f"{run.root}: not a run folder (no run.json)")
+    record = run.read_record()
+    scene, problem = None, ""
+    try:
+        scene = load_scene(run.scene_root())
+    except WorkbenchError as error:
+        problem = str(error)
+    view = RunView(run.root, record, scene, problem)
+    if run.calibration_path.exists():
+        view.calibration = Calibration.load_json(run.calibration_path)
+    for folder in sorted(path for path in run.root.iterdir() if path.is_dir()):
+        demo = folder.name
+        if (folder / "tracks.npz").exists():
+            view.tracks[demo] = PixelTracks.load(folder / "tracks.npz")
+        if (folder / "markers.csv").exists():
+            view.markers[demo] = MarkerPath.load(folder / "markers.csv")
+        if (folder / "poses.csv").exists():
+            view.poses[demo] = PosePath.load(folder / "poses.csv")
+    if run.segments_path.exists():
+        view.segmentations = load_segmentations(run.segments_path)
+    if run.bundle_path.exists():
+        view.bundle = TrajectoryBundle.load_json(run.bundle_path)
+    return view
+
+
+def video_frame(scene: Scene, recording: str, camera: str, frame: int) -> np.ndarray:
+    """One RGB frame of a demonstration (or, failing that, a calibration) recording."""
+    source = scene.demonstrations.get(recording) or scene.calibrations[recording]
+    video = source.videos[camera]
+    frame = int(np.clip(frame, 0, video.frame_count - 1))
+    return next(iter(video.frames(frame, frame + 1)))
+
+
+def marker_colours(scene: Scene | None, names: list[str]) -> dict[str, tuple[float, ...]]:
+    """Each marker's colour from scene.toml (matplotlib RGB 0..1), tab10 when unknown."""
+    known = {}
+    if scene is not None:
+        for marker in (*scene.object.markers, *scene.hand_markers):
+            known[marker.name] = tuple(channel / 255 for channel in marker.color_rgb)
+    palette = plt.get_cmap("tab10")
+    return {name: known.get(name, palette(i % 10)) for i, name in enumerate(names)}
+
+
+# --- calibration grid: observed pixels and reprojections ---------------------------------
+
+
+@dataclass(frozen=True)
+class GridView:
+    """A robot's grid points (reference frame, m), observed and reprojected pixels per camera."""
+
+    robot: str
+    points_m: np.ndarray
+    observed_px: dict[str, np.ndarray]
+    reprojected_px: dict[str, np.ndarray]
+
+    def residuals_px(self, camera: str) -> np.ndarray:
+        return np.linalg.norm(self.reprojected_px[camera] - self.observed_px[camera], axis=-1)
+
+
+def calibration_grids(view: RunView, manager: PluginManager | None = None) -> list[GridView]:
+    """The grid observations of the run's calibrator, reprojected by the saved calibration.
+
+    The calibrator's own `observe` (the `dlt` plugin has one) finds the marker pixels again
+    from the calibration videos; a calibrator without it gives no grid figures.
+    """
+    if view.scene is None or view.calibration is None or "calibrator" not in view.record["stages"]:
+        return []
+    entry = view.record["stages"]["calibrator"]
+    manager = manager or PluginManager.discover()
+    try:
+        worker = manager.get("calibrator", entry["name"]).create(entry["parameters"])
+    except WorkbenchError:
+        return []
+    if not hasattr(worker, "observe") or not hasattr(worker, "colour_tolerances"):
+        return []
+    from workbench.blobs import ColourMatch
+
+    colour = ColourMatch.from_rgb(
+        view.scene.calibration_marker.color_rgb, **worker.colour_tolerances
+    )
+    grids = []
+    for robot, recording in view.scene.calibrations.items():
+        grid = worker.observe(recording, colour, no_progress)
+        if robot not in view.calibration.robots:
+            continue
+        points = transform_points(view.calibration.robots[robot].T_ref_from_robot, grid.points_m)
+        reprojected = {
+            camera: view.calibration.pixels_from_points(points, camera) for camera in grid.pixels_px
+        }
+        grids.append(GridView(robot, points, dict(grid.pixels_px), reprojected))
+    return grids
+
+
+# --- drawing -----------------------------------------------------------------------------
+
+
+def png(figure: Figure) -> bytes:
+    """The figure as PNG bytes; the figure is closed."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def _image_axes(image: np.ndarray, title: str, width_in: float = 5.0) -> tuple[Figure, Any]:
+    height, width = image.shape[:2]
+    figure, axes = plt.subplots(figsize=(width_in, width_in * height / width + 0.4))
+    axes.imshow(image)
+    axes.set_title(title, fontsize=9)
+    axes.set_axis_off()
+    return figure, axes
+
+
+def tracks_on_frame(
+    image: np.ndarray,
+    tracks: PixelTracks,
+    camera: str,
+    frame: int,
+    colours: Mapping[str, Any],
+    trail_frames: int = 20,
+    zoom_px: float = 60.0,
+) -> Figure:
+    """A video frame with each marker: detected (circle) or predicted (square), its recent
+    path and its name; the view is cropped to the markers plus `zoom_px` (0: whole frame)."""
+    c = tracks.camera_names.index(camera)
+    figure, axes = _image_axes(image, f"{camera}, frame {frame}: o detected, □ predicted")
+    start = max(0, frame - trail_frames)
+    for m, name in enumerate(tracks.marker_names):
+        colour = colours[name]
+        trail = tracks.pixels_px[c, m, start : frame + 1]
+        axes.plot(trail[:, 0], trail[:, 1], "-", color=colour, linewidth=1, alpha=0.7)
+        u, v = tracks.pixels_px[c, m, frame]
+        if not np.isfinite(u):
+            continue
+        if tracks.visible[c, m, frame]:
+            axes.plot(u, v, "o", markersize=9, markerfacecolor="none", color="white", mew=2.5)
+            axes.plot(u, v, "o", markersize=9, markerfacecolor="none", color=colour, mew=1.5)
+        else:
+            axes.plot(u, v, "s", markersize=12, markerfacecolor="none", color="black", mew=2.5)
+            axes.plot(u, v, "s", markersize=12, markerfacecolor="none", color=colour, mew=1.5)
+        axes.annotate(name, (u, v), xytext=(6, -6), textcoords="offset points", fontsize=7)
+    seen = tracks.pixels_px[c, :, frame]
+    seen = seen[np.all(np.isfinite(seen), axis=-1)]
+    if zoom_px and len(seen):
+        low, high = seen.min(axis=0) - zoom_px, seen.max(axis=0) + zoom_px
+        axes.set_xlim(max(low[0], 0), min(high[0], image.shape[1]))
+        axes.set_ylim(min(high[1], image.shape[0]), max(low[1], 0))
+    return figure
+
+
+def visibility_chart(tracks: PixelTracks, frame: int | None = None) -> Figure:
+    """Per camera, each marker's state over the frames: detected, predicted or lost."""
+    cameras = len(tracks.camera_names)
+    figure, axes = plt.subplots(
+        cameras, 1, figsize=(6, 0.35 * len(tracks.marker_names) * cameras + 0.8), squeeze=False
+    )
+    state = np.where(tracks.visible, 2, np.where(tracks.predicted, 1, 0))
+    colours = matplotlib.colors.ListedColormap(["#d62728", "#ffbf00", "#2ca02c"])
+    for c, camera in enumerate(tracks.camera_names):
+        ax = axes[c, 0]
+        ax.imshow(state[c], aspect="auto", cmap=colours, vmin=0, vmax=2, interpolation="nearest")
+        ax.set_yticks(range(len(tracks.marker_names)), tracks.marker_names, fontsize=7)
+        ax.set_title(f"{camera}: green detected, amber predicted, red lost", fontsize=8)
+        if frame is not None:
+            ax.axvline(frame, color="black", linewidth=1)
+    axes[-1, 0].set_xlabel("frame")
+    figure.tight_layout()
+    return figure
+
+
+def grid_on_frame(image: np.ndarray, grid: GridView, camera: str) -> Figure:
+    """A calibration frame with the grid's observed pixels (o) and reprojections (+)."""
+    rms = float(np.sqrt(np.nanmean(grid.residuals_px(camera) ** 2)))
+    figure, axes = _image_axes(
+        image, f"{grid.robot}, {camera}: o observed, + reprojected (RMS {rms:.2f} px)"
+    )
+    observed, reprojected = grid.observed_px[camera], grid.reprojected_px[camera]
+    axes.plot(observed[:, 0], observed[:, 1], "o", mfc="none", color="cyan", markersize=7)
+    axes.plot(reprojected[:, 0], reprojected[:, 1], "+", color="red", markersize=7)
+    return figure
+
+
+def residual_bars(grids: list[GridView]) -> Figure:
+    """Reprojection residual (px) of every grid point, per robot and camera."""
+    figure, axes = plt.subplots(figsize=(6, 2.4))
+    offset = 0
+    for grid in grids:
+        cameras = list(grid.observed_px)
+        width = 0.8 / len(cameras)
+        for index, camera in enumerate(cameras):
+            residuals = grid.residuals_px(camera)
+            x = offset + np.arange(len(residuals)) + index * width
+            axes.bar(x, residuals, width=width, label=f"{grid.robot} {camera}")
+        offset += len(grid.points_m) + 1
+    axes.set_xlabel("grid point")
+    axes.set_ylabel("residual (px)")
+    axes.set_title("reprojection residual per grid point", fontsize=9)
+    axes.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def _axes_3d(title: str, size: tuple[float, float] = (5.0, 4.2)) -> tuple[Figure, Any]:
+    figure = plt.figure(figsize=size)
+    axes = figure.add_subplot(projection="3d")
+    axes.set_title(title, fontsize=9)
+    axes.set_xlabel("x (m)", fontsize=7)
+    axes.set_ylabel("y (m)", fontsize=7)
+    axes.set_zlabel("z (m)", fontsize=7)
+    axes.tick_params(labelsize=6)
+    return figure, axes
+
+
+def _equal_aspect(axes: Any, points: np.ndarray) -> None:
+    points = points[np.all(np.isfinite(points), axis=-1)]
+    if len(points) == 0:
+        return
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
+    half = max(float((points.max(axis=0) - points.min(axis=0)).max()) / 2, 0.01)
+    axes.set_xlim(centre[0] - half, centre[0] + half)
+    axes.set_ylim(centre[1] - half, centre[1] + half)
+    axes.set_zlim(centre[2] - half, centre[2] + half)
+
+
+def robot_frames(calibration: Calibration, grids: list[GridView]) -> Figure:
+    """Each robot's base frame (x red, y green, z blue) and grid in the reference frame."""
+    figure, axes = _axes_3d(f"robot frames in the reference frame ({calibration.reference_robot})")
+    everything = [np.zeros((1, 3))]
+    for grid in grids:
+        axes.scatter(*grid.points_m.T, s=6, label=f"{grid.robot} grid")
+        everything.append(grid.points_m)
+    length = 0.1
+    for robot, entry in calibration.robots.items():
+        transform = entry.T_ref_from_robot
+        origin = transform[:3, 3]
+        for axis, colour in zip(range(3), ("red", "green", "blue"), strict=True):
+            tip = origin + length * transform[:3, axis]
+            axes.plot(*np.stack([origin, tip]).T, color=colour, linewidth=2)
+        axes.text(*origin, f" {robot}", fontsize=8)
+        everything.append(origin[None])
+    _equal_aspect(axes, np.concatenate(everything))
+    axes.legend(fontsize=7)
+    return figure
+
+
+def _plane_patch(points: np.ndarray, plane: np.ndarray, margin_m: float = 0.02) -> np.ndarray:
+    """Corners of a rectangle on `plane` under `points` (for drawing only)."""
+    normal, offset = plane[:3], plane[3]
+    on_plane = points - (points @ normal + offset)[:, None] * normal
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    first = np.cross(normal, helper)
+    first /= np.linalg.norm(first)
+    second = np.cross(normal, first)
+    centre = on_plane.mean(axis=0)
+    a, b = (on_plane - centre) @ first, (on_plane - centre) @ second
+    corners = [(a.min(), b.min()), (a.max(), b.min()), (a.max(), b.max()), (a.min(), b.max())]
+    return np.array(
+        [
+            centre
+            + (s + math.copysign(margin_m, s)) * first
+            + (t + math.copysign(margin_m, t)) * second
+            for s, t in corners
+        ]
+    )
+
+
+def segments_3d(poses: PosePath, segmentation: Segmentation, title: str) -> Figure:
+    """The object path coloured by segment kind, with the constrained segments' planes."""
+    figure, axes = _axes_3d(title)
+    positions = np.where(poses.valid[:, None], poses.positions_m, np.nan)
+    axes.plot(*positions.T, color="#cccccc", linewidth=0.8)
+    index_of = {int(frame): i for i, frame in enumerate(poses.frames)}
+    shown = set()
+    for segment in segmentation.segments:
+        rows = [index_of[f] for f in range(segment.start, segment.end + 1) if f in index_of]
+        points = positions[rows]
+        points = points[np.all(np.isfinite(points), axis=-1)]
+        if len(points) == 0:
+            continue
+        label = None if segment.kind in shown else segment.kind
+        shown.add(segment.kind)
+        colour = KIND_COLOURS[segment.kind]
+        if segment.kind == "rest":
+            axes.scatter(*points.mean(axis=0), color=colour, s=30, label=label)
+        else:
+            axes.plot(*points.T, color=colour, linewidth=2.5, label=label)
+        if segment.plane is not None:
+            patch = Poly3DCollection([_plane_patch(points, segment.plane)], alpha=0.25)
+            patch.set_facecolor(colour)
+            axes.add_collection3d(patch)
+    _equal_aspect(axes, positions)
+    axes.legend(fontsize=7)
+    return figure
+
+
+def speed_profile(poses: PosePath, segmentation: Segmentation | None, title: str) -> Figure:
+    """Object speed over time (finite differences of the path), segments shaded by kind."""
+    figure, axes = plt.subplots(figsize=(6, 2.4))
+    positions = np.where(poses.valid[:, None], poses.positions_m, np.nan)
+    speed = np.linalg.norm(np.gradient(positions, poses.times_s, axis=0), axis=-1)
+    axes.plot(poses.times_s, speed, color="black", linewidth=1)
+    if segmentation is not None:
+        time_of = dict(zip(poses.frames.tolist(), poses.times_s.tolist(), strict=True))
+        shown = set()
+        for segment in segmentation.segments:
+            start, end = time_of.get(segment.start), time_of.get(segment.end)
+            if start is None or end is None:
+                continue
+            label = None if segment.kind in shown else segment.kind
+            shown.add(segment.kind)
+            axes.axvspan(start, end, color=KIND_COLOURS[segment.kind], alpha=0.25, label=label)
+            axes.axvline(start, color="black", linewidth=0.5, linestyle=":")
+        axes.legend(fontsize=7, loc="upper right")
+    axes.set_xlabel("time (s)")
+    axes.set_ylabel("speed (m/s)")
+    axes.set_title(title, fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def bundle_paths(bundle: TrajectoryBundle) -> Figure:
+    """Every member's aligned path, the chosen one highlighted, the mean dashed."""
+    figure, axes = _axes_3d(f"trajectory bundle: selected {bundle.selected}")
+    for index, member in enumerate(bundle.members):
+        path = bundle.member_positions_m[index]
+        chosen = member.demo == bundle.selected
+        axes.plot(
+            *path.T,
+            linewidth=3 if chosen else 1,
+            alpha=1.0 if chosen else 0.6,
+            label=f"{member.demo}{' (selected)' if chosen else ''}"
+            f"{'' if member.feasible else ' infeasible'}",
+        )
+    axes.plot(*bundle.mean_m.T, "k--", linewidth=1, label="mean")
+    _equal_aspect(axes, bundle.member_positions_m.reshape(-1, 3))
+    axes.legend(fontsize=7)
+    return figure
+
+
+def bundle_envelope(bundle: TrajectoryBundle) -> Figure:
+    """The bundle's envelope (largest member distance from the mean) along progress."""
+    figure, axes = plt.subplots(figsize=(6, 2.0))
+    axes.plot(bundle.progress, 1000 * bundle.envelope_m, color="black")
+    axes.set_xlabel("progress")
+    axes.set_ylabel("envelope (mm)")
+    axes.set_title("bundle envelope", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+# --- tables of figures -------------------------------------------------------------------
+
+
+def calibration_rows(calibration: Calibration) -> list[dict[str, Any]]:
+    rows = [
+        {
+            "item": f"camera {name}",
+            "figure": "reprojection RMS (px)",
+            "value": camera.reprojection_rms_px,
+        }
+        for name, camera in calibration.cameras.items()
+    ]
+    rows += [
+        {"item": f"robot {name}", "figure": "grid fit RMS (mm)", "value": 1000 * robot.rms_m}
+        for name, robot in calibration.robots.items()
+    ]
+    rows += [
+        {"item": "quality", "figure": key, "value": value}
+        for key, value in calibration.quality.items()
+    ]
+    return [dict(row, value=round(float(row["value"]), 4)) for row in rows]
+
+
+def tracking_rows(demo: str, tracks: PixelTracks) -> list[dict[str, Any]]:
+    return [
+        {
+            "demo": demo,
+            "camera": camera,
+            "marker": marker,
+            "visible_fraction": round(float(tracks.visible[c, m].mean()), 3),
+            "predicted_fraction": round(float(tracks.predicted[c, m].mean()), 3),
+            "lost_frames": int((~tracks.visible[c, m] & ~tracks.predicted[c, m]).sum()),
+        }
+        for c, camera in enumerate(tracks.camera_names)
+        for m, marker in enumerate(tracks.marker_names)
+    ]
+
+
+def segment_rows(demo: str, segmentation: Segmentation, poses: PosePath | None) -> list[dict]:
+    time_of = {}
+    if poses is not None:
+        time_of = dict(zip(poses.frames.tolist(), poses.times_s.tolist(), strict=True))
+    rows = []
+    for segment in segmentation.segments:
+        start, end = time_of.get(segment.start), time_of.get(segment.end)
+        rows.append(
+            {
+                "demo": demo,
+                "kind": segment.kind,
+                "start": segment.start,
+                "end": segment.end,
+                "duration_s": None if start is None or end is None else round(end - start, 3),
+                "plane": None if segment.plane is None else np.round(segment.plane, 4).tolist(),
+                "residual_mm": None
+                if segment.residual_m is None
+                else round(1000 * segment.residual_m, 3),
+            }
+        )
+    return rows
+
+
+def bundle_rows(bundle: TrajectoryBundle) -> list[dict[str, Any]]:
+    return [
+        {
+            "demo": member.demo,
+            "selected": member.demo == bundle.selected,
+            "cost_m2": round(member.cost_m2, 6),
+            "feasible": member.feasible,
+            "reason": member.reason,
+        }
+        for member in bundle.members
+    ]
+
+
+def stage_rows(record: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The run.json record of each stage: plugin, parameters, seconds."""
+    return [
+        {
+            "stage": stage,
+            "plugin": entry["name"],
+            "seconds": entry.get("seconds"),
+            "parameters": ", ".join(f"{k}={v}" for k, v in entry.get("parameters", {}).items()),
+        }
+        for stage, entry in record.get("stages", {}).items()
+    ]
+
+
+def _check(metric: str, value: float, tolerance: float, source: str) -> dict[str, Any]:
+    return {
+        "metric": metric,
+        "value": round(value, 4),
+        "tolerance": f"<= {tolerance}",
+        "result": "pass" if value <= tolerance else "FAIL",
+        "source": source,
+    }
+
+
+def _note(metric: str, text: str) -> dict[str, Any]:
+    return {"metric": metric, "value": text, "tolerance": "", "result": "", "source": ""}
+
+
+def metric_rows(view: RunView) -> list[dict[str, Any]]:
+    """The run's headline figures, graded against the tolerances (truth/ where it exists)."""
+    from workbench.truth import load_demo_truth, reconstruction_errors, tracking_errors
+
+    rows = []
+    if view.calibration is not None:
+        for name, camera in view.calibration.cameras.items():
+            rows.append(
+                _check(
+                    f"calibration {name} reprojection RMS (px)",
+                    camera.reprojection_rms_px,
+                    TOLERANCES["reprojection_rms_px"],
+                    "calibration.json",
+                )
+            )
+        if "leave_one_out_rms_mm" in view.calibration.quality:
+            rows.append(
+                _check(
+                    "calibration leave-one-out RMS (mm)",
+                    view.calibration.quality["leave_one_out_rms_mm"],
+                    TOLERANCES["leave_one_out_rms_mm"],
+                    "calibration.json",
+                )
+            )
+    for stage, entry in view.record.get("stages", {}).items():
+        for demo, figures in entry.get("figures", {}).items():
+            if isinstance(figures, dict):
+                for key, value in figures.items():
+                    if isinstance(value, int | float) and not isinstance(value, bool):
+                        rows.append(
+                            {
+                                "metric": f"{stage} {demo} {key}",
+                                "value": value,
+                                "tolerance": "",
+                                "result": "",
+                                "source": "run.json",
+                            }
+                        )
+    truth_root = view.scene.root / "truth" if view.scene is not None else None
+    if truth_root is None or not truth_root.is_dir():
+        return rows
+    for demo in view.demos:
+        if not (truth_root / demo).is_dir():
+            continue
+        try:
+            truth = load_demo_truth(view.scene.root, demo)
+        except (OSError, KeyError, ValueError) as error:
+            rows.append(_note(f"truth/{demo}", f"cannot be read: {type(error).__name__} {error}"))
+            continue
+        if demo in view.tracks:
+            errors = tracking_errors(view.tracks[demo], truth)
+            source = f"truth/{demo}"
+            rows.append(
+                _check(
+                    f"tracking {demo} median error (px)",
+                    errors["median_px"],
+                    TOLERANCES["tracking_median_px"],
+                    source,
+                )
+            )
+            rows.append(
+                _check(
+                    f"tracking {demo} 95th percentile error (px)",
+                    errors["p95_px"],
+                    TOLERANCES["tracking_p95_px"],
+                    source,
+                )
+            )
+        if demo in view.markers and demo in view.poses:
+            errors = reconstruction_errors(view.markers[demo], view.poses[demo], truth)
+            source = f"truth/{demo}"
+            rows.append(
+                _check(
+                    f"object {demo} position RMS (mm)",
+                    errors["position_rms_mm"],
+                    TOLERANCES["position_rms_mm"],
+                    source,
+                )
+            )
+            rows.append(
+                _check(
+                    f"object {demo} orientation RMS (deg)",
+                    errors["orientation_rms_deg"],
+                    TOLERANCES["orientation_rms_deg"],
+                    source,
+                )
+            )
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """A Markdown table of `rows` (static HTML once rendered: survives export as is)."""
+    if not rows:
+        return "_(none)_"
+    columns = list(rows[0])
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for row in rows:
+        cells = ["" if row.get(c) is None else str(row.get(c)) for c in columns]
+        lines.append("| " + " | ".join(cell.replace("|", "/") for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def throttled_progress(show: Callable[[str], None], steps: int = 10) -> Progress:
+    """A Progress that calls `show(text)` only when a label starts or passes a 1/steps mark."""
+    shown: dict[str, int] = {}
+
+    def progress(label: str, done: int, total: int) -> None:
+        mark = int(steps * done / total) if total else 0
+        if shown.get(label) != mark:
+            shown[label] = mark
+            show(f"{label}: {done}/{total}")
+
+    return progress
+
+
+def resolve_run(
+    given: str, scene_dir: Path, stages: Iterable[str], purpose: str, progress: Progress
+) -> Path:
+    """The run folder `given` (a path), or else a run of `stages` this notebook makes itself
+    on `scene_dir` (kept in the temporary folder and reused)."""
+    if given.strip():
+        return Path(given.strip()).expanduser()
+    return make_run(scene_dir, stages, default_run_dir(scene_dir, purpose), progress)
+
+
+# --- each stage's pictures, as (PNG, alt text) pairs -------------------------------------
+
+Picture = tuple[bytes, str]
+
+
+def calibration_pictures(view: RunView, grids: list[GridView]) -> list[Picture]:
+    """Grid observations vs reprojections per robot and camera, residuals, robot frames."""
+    pictures = []
+    for grid in grids:
+        first_rest = int(view.scene.calibrations[grid.robot].robot_points.frames[0])
+        for camera in grid.observed_px:
+            image = video_frame(view.scene, grid.robot, camera, first_rest)
+            pictures.append(
+                (
+                    png(grid_on_frame(image, grid, camera)),
+                    f"figure: calibration grid {grid.robot} {camera}",
+                )
+            )
+    if grids:
+        pictures.append((png(residual_bars(grids)), "figure: calibration residuals"))
+    pictures.append((png(robot_frames(view.calibration, grids)), "figure: robot frames"))
+    return pictures
+
+
+def tracking_pictures(
+    view: RunView, demo: str, frame: int, zoom_px: float = 60.0, chart: bool = True
+) -> list[Picture]:
+    """The tracked markers on each camera's frame, and the visibility chart."""
+    tracks = view.tracks[demo]
+    colours = marker_colours(view.scene, tracks.marker_names)
+    pictures = [
+        (
+            png(
+                tracks_on_frame(
+                    video_frame(view.scene, demo, camera, frame),
+                    tracks,
+                    camera,
+                    frame,
+                    colours,
+                    zoom_px=zoom_px,
+                )
+            ),
+            f"figure: tracks on {camera} frame {frame} ({demo})",
+        )
+        for camera in tracks.camera_names
+    ]
+    if chart:
+        pictures.append(
+            (png(visibility_chart(tracks, frame)), f"figure: tracking visibility ({demo})")
+        )
+    return pictures
+
+
+def segment_pictures(view: RunView, demo: str) -> list[Picture]:
+    """The object path coloured by segment kind with planes, and the speed profile."""
+    poses, segmentation = view.poses[demo], view.segmentations.get(demo)
+    pictures = []
+    if segmentation is not None:
+        pictures.append(
+            (
+                png(segments_3d(poses, segmentation, f"{demo}: object path by segment")),
+                f"figure: segments 3D ({demo})",
+            )
+        )
+    pictures.append(
+        (
+            png(speed_profile(poses, segmentation, f"{demo}: speed")),
+            f"figure: speed profile ({demo})",
+        )
+    )
+    return pictures
+
+
+def bundle_pictures(bundle: TrajectoryBundle) -> list[Picture]:
+    return [
+        (png(bundle_paths(bundle)), "figure: bundle paths"),
+        (png(bundle_envelope(bundle)), "figure: bundle envelope"),
+    ]

@@ -1,0 +1,134 @@
+"""Report: a read-only view of one run folder, every figure it has files for, and its metrics.
+
+    marimo export html notebooks/report.py -o report.html -- --run RUN_DIR
+    python notebooks/report.py --run RUN_DIR     (no --run: makes a run of push_pick_push)
+
+Tables are Markdown (static HTML in the export); figures are matplotlib PNG images.
+"""
+
+import marimo
+
+__generated_with = "0.26.0"
+app = marimo.App(width="medium", app_title="Workbench run report")
+
+with app.setup:
+    import sys
+    from pathlib import Path
+
+    import marimo as mo
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
+    import figures
+
+    def show(pictures):
+        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
+        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
+
+
+@app.cell
+def _():
+    with mo.status.spinner(title="Loading the run") as _spinner:
+        run_dir = figures.resolve_run(
+            str(figures.cli_path(mo.cli_args().get("run")) or ""),
+            figures.SAMPLE_DATA / "push_pick_push",
+            figures.PERCEPTION_STAGES,
+            "report",
+            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
+        )
+        view = figures.load_run(run_dir)
+    _scene = (
+        f"`{view.scene.name}` (`{view.scene.root}`): cameras {', '.join(view.scene.camera_names)}"
+        f" at {view.scene.fps:g} fps; robots {', '.join(view.scene.robots)} (reference "
+        f"`{view.scene.reference_robot}`); demonstrations {', '.join(view.scene.demonstrations)}"
+        if view.scene is not None
+        else f"not readable: {view.scene_problem}"
+    )
+    _versions = ", ".join(f"{k} {v}" for k, v in view.record.get("versions", {}).items())
+    mo.md(
+        f"""
+        # Run report
+
+        - **Run:** `{view.root}`, started {view.record.get("started", "?")}
+        - **Scene:** {_scene}
+        - **Versions:** {_versions or "not recorded"}
+        """
+    )
+    return (view,)
+
+
+@app.cell
+def _(view):
+    _table = figures.markdown_table(figures.stage_rows(view.record))
+    mo.md(f"## Stages: plugins and parameters\n\n{_table}")
+    return
+
+
+@app.cell
+def _(view):
+    with mo.status.spinner(title="Grading against the tolerances"):
+        _rows = figures.metric_rows(view)
+    _truth = (
+        "graded against the scene's `truth/`"
+        if view.scene is not None and (view.scene.root / "truth").is_dir()
+        else "no `truth/` in the scene: only the run's own figures"
+    )
+    mo.md(f"## Metrics\n\n{_truth}.\n\n{figures.markdown_table(_rows)}")
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(view.calibration is None or view.scene is None)
+    with mo.status.spinner(title="Calibration figures (finding the grid markers again)"):
+        _pictures = figures.calibration_pictures(view, figures.calibration_grids(view))
+    mo.vstack(
+        [
+            mo.md("## Calibration"),
+            show(_pictures),
+            mo.md(figures.markdown_table(figures.calibration_rows(view.calibration))),
+        ]
+    )
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(not view.tracks or view.scene is None)
+    _parts = [mo.md("## Tracking")]
+    for _demo, _tracks in view.tracks.items():
+        _parts += [
+            mo.md(f"### {_demo}: visible fraction {_tracks.visible.mean():.3f}"),
+            show(figures.tracking_pictures(view, _demo, _tracks.frame_count // 3)),
+        ]
+    mo.vstack(_parts)
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(not view.poses)
+    _parts = [mo.md("## Object path and segments")]
+    for _demo in view.poses:
+        _parts += [mo.md(f"### {_demo}"), show(figures.segment_pictures(view, _demo))]
+        if _demo in view.segmentations:
+            _rows = figures.segment_rows(_demo, view.segmentations[_demo], view.poses[_demo])
+            _parts.append(mo.md(figures.markdown_table(_rows)))
+    mo.vstack(_parts)
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(view.bundle is None)
+    mo.vstack(
+        [
+            mo.md(f"## Trajectory bundle: selected `{view.bundle.selected}`"),
+            show(figures.bundle_pictures(view.bundle)),
+            mo.md(figures.markdown_table(figures.bundle_rows(view.bundle))),
+        ]
+    )
+    return
+
+
+if __name__ == "__main__":
+    app.run()

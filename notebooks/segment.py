@@ -1,0 +1,104 @@
+"""Segmentation: a saved run's object path cut into rest, constrained and unconstrained motion.
+
+marimo edit notebooks/segment.py -- --run RUN_DIR
+python notebooks/segment.py --run RUN_DIR     (no --run: makes a run of push_pick_push)
+"""
+
+import marimo
+
+__generated_with = "0.26.0"
+app = marimo.App(width="medium")
+
+with app.setup:
+    import sys
+    from pathlib import Path
+
+    import marimo as mo
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
+    import figures
+
+    def show(pictures):
+        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
+        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
+
+
+@app.cell
+def _():
+    mo.md("""
+    # Segmentation
+
+    The object path coloured by segment kind (grey rest, blue constrained: pushed on the
+    plane drawn under it, orange unconstrained: picked and placed), and its speed over time.
+    """)
+    return
+
+
+@app.cell
+def _():
+    run_text = mo.ui.text(
+        value=str(figures.cli_path(mo.cli_args().get("run")) or ""),
+        placeholder="empty: a run of sample_data/push_pick_push made by this notebook",
+        label="run folder",
+        full_width=True,
+    )
+    mo.output.replace(run_text)
+    return (run_text,)
+
+
+@app.cell
+def _(run_text):
+    with mo.status.spinner(title="Loading the run") as _spinner:
+        run_dir = figures.resolve_run(
+            run_text.value,
+            figures.SAMPLE_DATA / "push_pick_push",
+            ["tracker", "calibrator", "reconstructor", "segmenter"],
+            "segment",
+            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
+        )
+        view = figures.load_run(run_dir)
+    mo.stop(not view.segmentations, mo.md(f"**{run_dir} has no segments.json** yet."))
+    _entry = view.record["stages"].get("segmenter", {})
+    mo.md(f"Run `{view.root}`, segmenter `{_entry.get('name', '?')}`")
+    return (view,)
+
+
+@app.cell
+def _(view):
+    demo = mo.ui.dropdown(
+        list(view.segmentations), value=next(iter(view.segmentations)), label="demonstration"
+    )
+    mo.output.replace(demo)
+    return (demo,)
+
+
+@app.cell
+def _(demo, view):
+    mo.stop(demo.value not in view.poses, mo.md(f"No poses.csv for {demo.value}."))
+    show(figures.segment_pictures(view, demo.value))
+    return
+
+
+@app.cell
+def _(demo, view):
+    _segmentation = view.segmentations[demo.value]
+    _planes = [
+        {"plane": index, "n_x": p[0], "n_y": p[1], "n_z": p[2], "d_m": p[3]}
+        for index, p in enumerate(_segmentation.support_planes.round(4).tolist())
+    ]
+    mo.vstack(
+        [
+            mo.md("## Segments"),
+            mo.ui.table(
+                figures.segment_rows(demo.value, _segmentation, view.poses.get(demo.value)),
+                selection=None,
+            ),
+            mo.md("## Support planes (n.x + d = 0)"),
+            mo.ui.table(_planes, selection=None) if _planes else mo.md("none found"),
+        ]
+    )
+    return
+
+
+if __name__ == "__main__":
+    app.run()

@@ -1,0 +1,449 @@
+"""The workbench: the pipeline stage by stage on a scene, each stage's plugin and parameters
+chosen here, each result drawn.
+
+    marimo edit notebooks/workbench.py
+    marimo run notebooks/workbench.py -- --scene sample_data/bundle --out runs/mine
+    python notebooks/workbench.py [--scene SCENE_DIR] [--out DIR] [--stages tracker,calibrator]
+
+Every stage runs through `workbench.pipeline.Pipeline.run_stage` into its own run folder
+under DIR/.stages (DIR defaults to runs/notebook-<scene>), named by a key of its plugin, its
+parameters and its inputs: a change re-runs only the stages that depend on it, and a setting
+tried before is not run again. The complete run is copied to DIR/latest.
+"""
+
+import marimo
+
+__generated_with = "0.26.0"
+app = marimo.App(width="medium", app_title="Teach-by-showing workbench")
+
+with app.setup:
+    import shutil
+    import sys
+    from pathlib import Path
+
+    import marimo as mo
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
+    import figures  # first: it imports the workbench package, not this file (same name)
+
+    from workbench.pipeline import StageChoice
+    from workbench.plugins import PluginManager
+    from workbench.scene import load_scene
+    from workbench.stages import DEFAULT_NAMES
+
+    def show(pictures):
+        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
+        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
+
+    def stage_picker(manager, stage):
+        """A dropdown of every installed implementation of `stage` (entry points)."""
+        names = list(manager.implementations(stage))
+        default = DEFAULT_NAMES[stage] if DEFAULT_NAMES[stage] in names else names[0]
+        return mo.ui.dropdown(names, value=default, label=f"{stage} plugin")
+
+    def parameter_controls(implementation):
+        """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
+        controls = {}
+        for parameter in implementation.parameters:
+            default, unit = parameter.default, f" ({parameter.unit})" if parameter.unit else ""
+            label = f"{parameter.description}{unit}"  # the dictionary shows the name beside it
+            if isinstance(default, bool):
+                controls[parameter.name] = mo.ui.checkbox(value=default, label=label)
+            elif isinstance(default, int):
+                controls[parameter.name] = mo.ui.slider(
+                    0, max(2 * default, 10), step=1, value=default, label=label,
+                    show_value=True, include_input=True,
+                )  # fmt: skip
+            elif isinstance(default, float) and default > 0:
+                controls[parameter.name] = mo.ui.slider(
+                    0.0, 3 * default, step=default / 20, value=default, label=label,
+                    show_value=True, include_input=True,
+                )  # fmt: skip
+            elif isinstance(default, float):
+                controls[parameter.name] = mo.ui.number(value=default, step=0.1, label=label)
+            else:
+                controls[parameter.name] = mo.ui.text(value=str(default), label=label)
+        return mo.ui.dictionary(controls)
+
+    def stage_choice(picker, controls, manager, stage):
+        """The StageChoice of a picker and its controls, values of the parameters' types."""
+        implementation = manager.get(stage, picker.value)
+        kinds = {parameter.name: type(parameter.default) for parameter in implementation.parameters}
+        values = {name: kinds[name](value) for name, value in controls.value.items()}
+        return StageChoice(picker.value, values)
+
+    def run_stage(manager, scene, stage, choice, upstream, cache_dir):
+        """Run (or find already run) one stage, showing progress; its run folder."""
+        with mo.status.spinner(title=f"{stage}: {choice.name}") as spinner:
+            progress = figures.throttled_progress(lambda text: spinner.update(subtitle=text))
+            return figures.run_stage_cached(
+                manager, scene, stage, choice, upstream, cache_dir, progress
+            )
+
+    def stage_panel(stage, picker, controls, manager):
+        """A stage's plugin dropdown, its description and its parameters."""
+        implementation = manager.get(stage, picker.value)
+        return mo.vstack(
+            [
+                picker,
+                mo.md(f"_{implementation.description}_"),
+                mo.accordion({f"parameters ({len(implementation.parameters)})": controls})
+                if implementation.parameters
+                else mo.md("_no parameters_"),
+            ]
+        )
+
+
+@app.cell
+def _():
+    mo.md("""
+    # Teach-by-showing workbench
+
+    Pick a scene, then for each stage a plugin (every implementation installed through the
+    `workbench` entry points is listed) and its parameters. Each stage runs when its inputs
+    change, and only then; its result is drawn below it.
+    """)
+    return
+
+
+@app.cell
+def _():
+    _args = mo.cli_args()
+    _scenes = figures.sample_scenes()
+    _given = figures.cli_path(_args.get("scene"))
+    scene_pick = mo.ui.dropdown(
+        list(_scenes), value="push_pick_push" if "push_pick_push" in _scenes else None,
+        label="sample scene",
+    )  # fmt: skip
+    scene_text = mo.ui.text(
+        value=str(_given or ""), placeholder="or another scene folder", full_width=True
+    )
+    _stages = str(_args.get("stages") or ",".join(figures.PERCEPTION_STAGES))
+    wanted_stages = [stage.strip() for stage in _stages.split(",") if stage.strip()]
+    out_arg = figures.cli_path(_args.get("out"))
+    mo.output.replace(mo.hstack([scene_pick, scene_text], widths=[1, 2]))
+    return out_arg, scene_pick, scene_text, wanted_stages
+
+
+@app.cell
+def _(out_arg, scene_pick, scene_text):
+    _folder = (
+        Path(scene_text.value.strip()).expanduser()
+        if scene_text.value.strip()
+        else figures.sample_scenes()[scene_pick.value]
+    )
+    with mo.status.spinner(title=f"Reading the scene {_folder}"):
+        scene = load_scene(_folder)
+        manager = PluginManager.discover()
+    base_dir = out_arg or figures.REPO / "runs" / f"notebook-{scene.name}"
+    cache_dir = base_dir / ".stages"
+    _problems = "\n".join(f"- {problem}" for problem in manager.problems)
+    mo.output.replace(
+        mo.md(
+            f"**Scene** `{scene.name}`: cameras {', '.join(scene.camera_names)}, robots "
+            f"{', '.join(scene.robots)}, demonstrations {', '.join(scene.demonstrations)}. "
+            f"Runs in `{base_dir}`."
+            + (f"\n\n**Plugin problems:**\n{_problems}" if _problems else "")
+        )
+    )
+    return base_dir, cache_dir, manager, scene
+
+
+@app.cell
+def _(manager):
+    tracker_pick = stage_picker(manager, "tracker")
+    calibrator_pick = stage_picker(manager, "calibrator")
+    reconstructor_pick = stage_picker(manager, "reconstructor")
+    segmenter_pick = stage_picker(manager, "segmenter")
+    bundle_pick = stage_picker(manager, "bundle_selector")
+    return bundle_pick, calibrator_pick, reconstructor_pick, segmenter_pick, tracker_pick
+
+
+@app.cell
+def _(manager, tracker_pick):
+    tracker_controls = parameter_controls(manager.get("tracker", tracker_pick.value))
+    return (tracker_controls,)
+
+
+@app.cell
+def _(calibrator_pick, manager):
+    calibrator_controls = parameter_controls(manager.get("calibrator", calibrator_pick.value))
+    return (calibrator_controls,)
+
+
+@app.cell
+def _(manager, reconstructor_pick):
+    reconstructor_controls = parameter_controls(
+        manager.get("reconstructor", reconstructor_pick.value)
+    )
+    return (reconstructor_controls,)
+
+
+@app.cell
+def _(manager, segmenter_pick):
+    segmenter_controls = parameter_controls(manager.get("segmenter", segmenter_pick.value))
+    return (segmenter_controls,)
+
+
+@app.cell
+def _(bundle_pick, manager):
+    bundle_controls = parameter_controls(manager.get("bundle_selector", bundle_pick.value))
+    return (bundle_controls,)
+
+
+@app.cell
+def _(manager, tracker_controls, tracker_pick):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 1. Tracking"),
+                stage_panel("tracker", tracker_pick, tracker_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(cache_dir, manager, scene, tracker_controls, tracker_pick, wanted_stages):
+    mo.stop("tracker" not in wanted_stages, mo.md("_tracker not run (--stages)_"))
+    tracker_dir = run_stage(
+        manager,
+        scene,
+        "tracker",
+        stage_choice(tracker_pick, tracker_controls, manager, "tracker"),
+        [],
+        cache_dir,
+    )
+    tracked = figures.load_run(tracker_dir)
+    return tracked, tracker_dir
+
+
+@app.cell
+def _(tracked):
+    track_demo = mo.ui.dropdown(list(tracked.tracks), value=tracked.demos[0], label="demo")
+    return (track_demo,)
+
+
+@app.cell
+def _(track_demo, tracked):
+    _frames = tracked.tracks[track_demo.value].frame_count
+    track_frame = mo.ui.slider(
+        0, _frames - 1, value=_frames // 3, label="frame", show_value=True, full_width=True
+    )
+    mo.output.replace(mo.hstack([track_demo, track_frame], widths=[1, 3]))
+    return (track_frame,)
+
+
+@app.cell
+def _(track_demo, track_frame, tracked):
+    _tracks = tracked.tracks[track_demo.value]
+    mo.output.replace(
+        mo.vstack(
+            [
+                show(figures.tracking_pictures(tracked, track_demo.value, track_frame.value)),
+                mo.md(f"Visible fraction: **{_tracks.visible.mean():.3f}**"),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(calibrator_controls, calibrator_pick, manager):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 2. Calibration"),
+                stage_panel("calibrator", calibrator_pick, calibrator_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(cache_dir, calibrator_controls, calibrator_pick, manager, scene, wanted_stages):
+    mo.stop("calibrator" not in wanted_stages, mo.md("_calibrator not run (--stages)_"))
+    calibrator_dir = run_stage(
+        manager,
+        scene,
+        "calibrator",
+        stage_choice(calibrator_pick, calibrator_controls, manager, "calibrator"),
+        [],
+        cache_dir,
+    )
+    calibrated = figures.load_run(calibrator_dir)
+    return calibrated, calibrator_dir
+
+
+@app.cell
+def _(calibrated, manager):
+    with mo.status.spinner(title="Calibration figures (finding the grid markers again)"):
+        _pictures = figures.calibration_pictures(
+            calibrated, figures.calibration_grids(calibrated, manager)
+        )
+    mo.output.replace(
+        mo.vstack(
+            [
+                show(_pictures),
+                mo.ui.table(figures.calibration_rows(calibrated.calibration), selection=None),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(manager, reconstructor_controls, reconstructor_pick):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 3. Reconstruction"),
+                stage_panel("reconstructor", reconstructor_pick, reconstructor_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(
+    cache_dir,
+    calibrator_dir,
+    manager,
+    reconstructor_controls,
+    reconstructor_pick,
+    scene,
+    tracker_dir,
+    wanted_stages,
+):
+    mo.stop("reconstructor" not in wanted_stages, mo.md("_reconstructor not run (--stages)_"))
+    reconstructor_dir = run_stage(
+        manager,
+        scene,
+        "reconstructor",
+        stage_choice(reconstructor_pick, reconstructor_controls, manager, "reconstructor"),
+        [tracker_dir, calibrator_dir],
+        cache_dir,
+    )
+    reconstructed = figures.load_run(reconstructor_dir)
+    _rows = [
+        {"demo": demo, "valid_pose_fraction": round(float(poses.valid.mean()), 4)}
+        for demo, poses in reconstructed.poses.items()
+    ]
+    mo.output.replace(mo.ui.table(_rows, selection=None))
+    return (reconstructor_dir,)
+
+
+@app.cell
+def _(manager, segmenter_controls, segmenter_pick):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 4. Segmentation"),
+                stage_panel("segmenter", segmenter_pick, segmenter_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(
+    cache_dir,
+    manager,
+    reconstructor_dir,
+    scene,
+    segmenter_controls,
+    segmenter_pick,
+    wanted_stages,
+):
+    mo.stop("segmenter" not in wanted_stages, mo.md("_segmenter not run (--stages)_"))
+    segmenter_dir = run_stage(
+        manager,
+        scene,
+        "segmenter",
+        stage_choice(segmenter_pick, segmenter_controls, manager, "segmenter"),
+        [reconstructor_dir],
+        cache_dir,
+    )
+    segmented = figures.load_run(segmenter_dir)
+    _parts = []
+    for _demo in segmented.demos:
+        _parts += [
+            mo.md(f"### {_demo}"),
+            show(figures.segment_pictures(segmented, _demo)),
+            mo.ui.table(
+                figures.segment_rows(_demo, segmented.segmentations[_demo], segmented.poses[_demo]),
+                selection=None,
+            ),
+        ]
+    mo.output.replace(mo.vstack(_parts))
+    return (segmenter_dir,)
+
+
+@app.cell
+def _(bundle_controls, bundle_pick, manager):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 5. Trajectory bundle"),
+                stage_panel("bundle_selector", bundle_pick, bundle_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(
+    bundle_controls,
+    bundle_pick,
+    cache_dir,
+    manager,
+    reconstructor_dir,
+    scene,
+    wanted_stages,
+):
+    mo.stop("bundle_selector" not in wanted_stages, mo.md("_bundle_selector not run (--stages)_"))
+    bundle_dir = run_stage(
+        manager,
+        scene,
+        "bundle_selector",
+        stage_choice(bundle_pick, bundle_controls, manager, "bundle_selector"),
+        [reconstructor_dir],
+        cache_dir,
+    )
+    _bundle = figures.load_run(bundle_dir).bundle
+    mo.output.replace(
+        mo.vstack(
+            [
+                show(figures.bundle_pictures(_bundle)),
+                mo.ui.table(figures.bundle_rows(_bundle), selection=None),
+            ]
+        )
+    )
+    return (bundle_dir,)
+
+
+@app.cell
+def _(base_dir, bundle_dir, segmenter_dir):
+    latest = base_dir / "latest"
+    shutil.rmtree(latest, ignore_errors=True)
+    figures.merge_runs([segmenter_dir, bundle_dir], latest)
+    mo.output.replace(
+        mo.md(
+            f"""
+            ## The run
+
+            Every stage's files are in `{latest}`. Its report:
+            `marimo export html notebooks/report.py -o report.html -- --run {latest}`
+            """
+        )
+    )
+    return
+
+
+if __name__ == "__main__":
+    app.run()

@@ -1,0 +1,128 @@
+"""The marimo notebooks run as plain scripts and the report exports to HTML, headless."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from workbench.io import read_json
+from workbench.pipeline import Pipeline
+from workbench.plugins import PluginManager
+from workbench.runfolder import RunFolder
+from workbench.scene import load_scene
+
+REPO = Path(__file__).resolve().parent.parent
+NOTEBOOKS = REPO / "notebooks"
+SCENE = REPO / "sample_data" / "push_pick_push"
+STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector")
+TIMEOUT_S = 120
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run of every perception stage on push_pick_push, made once per session."""
+    root = tmp_path_factory.mktemp("notebook-run")
+    run = RunFolder(root)
+    scene = load_scene(SCENE)
+    run.start(scene.root)
+    pipeline = Pipeline(PluginManager.discover())
+    for stage in STAGES:
+        pipeline.run_stage(stage, scene, run)
+    return root
+
+
+def _run(arguments: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
+    """Run a command headless (no DISPLAY), temporary files under tmp_path, no bytecode
+    written beside the notebooks."""
+    environment = {
+        **os.environ,
+        "TMPDIR": str(tmp_path),
+        "MPLBACKEND": "Agg",
+        "PYTHONDONTWRITEBYTECODE": "1",
+    }
+    environment.pop("DISPLAY", None)
+    result = subprocess.run(
+        arguments,
+        cwd=tmp_path,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert result.returncode == 0, f"{arguments} failed:\n{result.stdout}\n{result.stderr}"
+    return result
+
+
+@pytest.mark.parametrize("notebook", ["track", "calibrate", "segment", "bundle", "report"])
+def test_stage_notebook_runs_as_script_on_a_run(notebook: str, run_dir: Path, tmp_path: Path):
+    _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run_dir)], tmp_path)
+
+
+def test_cli_arguments_after_a_double_dash_work_too(run_dir: Path, tmp_path: Path):
+    _run([sys.executable, str(NOTEBOOKS / "track.py"), "--", "--run", str(run_dir)], tmp_path)
+
+
+def test_bundle_notebook_makes_its_own_run_of_the_bundle_scene(tmp_path: Path):
+    _run([sys.executable, str(NOTEBOOKS / "bundle.py")], tmp_path)
+    made = tmp_path / "workbench-notebook-bundle-bundle"
+    bundle = read_json(made / "bundle.json")
+    assert len(bundle["members"]) == 3
+
+
+def test_workbench_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path):
+    out = tmp_path / "out"
+    arguments = [sys.executable, str(NOTEBOOKS / "workbench.py"), "--scene", str(SCENE)]
+    _run([*arguments, "--out", str(out)], tmp_path)
+    record = read_json(out / "latest" / "run.json")
+    assert set(record["stages"]) == set(STAGES)
+    for name in ("calibration.json", "segments.json", "bundle.json", "demo/tracks.npz"):
+        assert (out / "latest" / name).exists(), name
+    before = sorted(path.name for path in (out / ".stages").iterdir())
+    _run([*arguments, "--out", str(out), "--stages", "tracker,calibrator"], tmp_path)
+    assert sorted(path.name for path in (out / ".stages").iterdir()) == before  # cached
+
+
+@pytest.fixture
+def no_session_snapshot():
+    """Remove the session snapshot `marimo export` leaves in notebooks/__marimo__/."""
+    folder = NOTEBOOKS / "__marimo__"
+    existed = folder.exists()
+    yield
+    if existed:
+        (folder / "session" / "report.py.json").unlink(missing_ok=True)
+    else:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_report_exports_to_html_with_every_figure_and_the_metrics(run_dir: Path, tmp_path: Path):
+    marimo = Path(sys.executable).parent / "marimo"
+    html = tmp_path / "report.html"
+    notebook = str(NOTEBOOKS / "report.py")
+    _run([str(marimo), "export", "html", notebook, "-o", str(html), "--", "--run", str(run_dir)],
+         tmp_path)  # fmt: skip
+    text = html.read_text(encoding="utf-8")
+    for alt in (
+        "figure: calibration grid left cam0",
+        "figure: calibration grid left cam1",
+        "figure: calibration residuals",
+        "figure: robot frames",
+        "figure: tracks on cam0",
+        "figure: tracks on cam1",
+        "figure: tracking visibility (demo)",
+        "figure: segments 3D (demo)",
+        "figure: speed profile (demo)",
+        "figure: bundle paths",
+        "figure: bundle envelope",
+    ):
+        assert alt in text, alt
+    assert text.count("data:image/png") >= 11
+    assert "Metrics" in text
+    assert "calibration cam0 reprojection RMS (px)" in text
+    assert "calibration leave-one-out RMS (mm)" in text
+    assert "Stages: plugins and parameters" in text
