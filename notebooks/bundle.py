@@ -18,10 +18,6 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
 
 @app.cell
 def _():
@@ -36,28 +32,21 @@ def _():
 
 @app.cell
 def _():
-    run_text = mo.ui.text(
-        value=str(figures.cli_path(mo.cli_args().get("run")) or ""),
-        placeholder="empty: a run of sample_data/bundle (3 demonstrations) made here",
-        label="run folder",
-        full_width=True,
-    )
+    run_text = figures.run_field(mo, "bundle")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    with mo.status.spinner(title="Loading the run") as _spinner:
-        run_dir = figures.resolve_run(
-            run_text.value,
-            figures.SAMPLE_DATA / "bundle",
-            ["tracker", "calibrator", "reconstructor", "bundle_selector"],
-            "bundle",
-            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
-        )
-        view = figures.load_run(run_dir)
-    mo.stop(view.bundle is None, mo.md(f"**{run_dir} has no bundle.json** yet."))
+    view = figures.open_run(
+        mo,
+        run_text.value,
+        "bundle",
+        ["tracker", "calibrator", "reconstructor", "bundle_selector"],
+        "bundle",
+    )
+    mo.stop(view.bundle is None, mo.md(f"**{view.root} has no bundle.json** yet."))
     mo.md(
         f"Run `{view.root}`: {len(view.bundle.members)} members, selected `{view.bundle.selected}`"
     )
@@ -66,7 +55,7 @@ def _(run_text):
 
 @app.cell
 def _(view):
-    show(figures.bundle_pictures(view.bundle))
+    figures.show(mo, figures.bundle_pictures(view.bundle))
     return
 
 

@@ -18,10 +18,6 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
 
 @app.cell
 def _():
@@ -37,30 +33,16 @@ def _():
 
 @app.cell
 def _():
-    run_text = mo.ui.text(
-        value=str(figures.cli_path(mo.cli_args().get("run")) or ""),
-        placeholder="empty: a run of sample_data/push_pick_push made by this notebook",
-        label="run folder",
-        full_width=True,
-    )
+    run_text = figures.run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    with mo.status.spinner(title="Loading the run") as _spinner:
-        _progress = figures.throttled_progress(lambda text: _spinner.update(subtitle=text))
-        run_dir = figures.resolve_run(
-            run_text.value,
-            figures.SAMPLE_DATA / "push_pick_push",
-            ["calibrator"],
-            "calibrate",
-            _progress,
-        )
-        view = figures.load_run(run_dir)
-        mo.stop(view.calibration is None, mo.md(f"**{run_dir} has no calibration.json** yet."))
-        _spinner.update(title="Finding the grid markers again (calibration videos)")
+    view = figures.open_run(mo, run_text.value, "push_pick_push", ["calibrator"], "calibrate")
+    mo.stop(view.calibration is None, mo.md(f"**{view.root} has no calibration.json** yet."))
+    with mo.status.spinner(title="Finding the grid markers again (calibration videos)"):
         grids = figures.calibration_grids(view)
     mo.md(f"Run `{view.root}`, reference robot `{view.calibration.reference_robot}`")
     return grids, view
@@ -69,7 +51,7 @@ def _(run_text):
 @app.cell
 def _(grids, view):
     _missing = "" if grids else "The calibrator of this run cannot show its grid observations."
-    mo.vstack([mo.md(_missing), show(figures.calibration_pictures(view, grids))])
+    mo.vstack([mo.md(_missing), figures.show(mo, figures.calibration_pictures(view, grids))])
     return
 
 

@@ -860,3 +860,37 @@ def bundle_pictures(bundle: TrajectoryBundle) -> list[Picture]:
         (png(bundle_paths(bundle)), "figure: bundle paths"),
         (png(bundle_envelope(bundle)), "figure: bundle envelope"),
     ]
+
+
+# --- the controls every stage notebook opens with (marimo passed in: the package and this
+# module's drawing code never import it) ------------------------------------------------
+
+
+def show(mo: Any, pictures: Iterable[Picture]) -> Any:
+    """Figures side by side, wrapping; alt texts name them in the exported HTML."""
+    return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
+
+
+def run_field(mo: Any, default_scene: str) -> Any:
+    """The run-folder text field, filled from `--run` on the command line."""
+    return mo.ui.text(
+        value=str(cli_path(mo.cli_args().get("run")) or ""),
+        placeholder=f"empty: a run of sample_data/{default_scene} made by this notebook",
+        label="run folder",
+        full_width=True,
+    )
+
+
+def open_run(
+    mo: Any, given: str, default_scene: str, stages: Iterable[str], purpose: str
+) -> RunView:
+    """The run folder typed in `given`, or one this notebook makes, loaded, with a spinner."""
+    with mo.status.spinner(title="Loading the run") as spinner:
+        run_dir = resolve_run(
+            given,
+            SAMPLE_DATA / default_scene,
+            stages,
+            purpose,
+            throttled_progress(lambda text: spinner.update(subtitle=text)),
+        )
+        return load_run(run_dir)

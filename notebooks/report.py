@@ -20,22 +20,11 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
 
 @app.cell
 def _():
-    with mo.status.spinner(title="Loading the run") as _spinner:
-        run_dir = figures.resolve_run(
-            str(figures.cli_path(mo.cli_args().get("run")) or ""),
-            figures.SAMPLE_DATA / "push_pick_push",
-            figures.PERCEPTION_STAGES,
-            "report",
-            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
-        )
-        view = figures.load_run(run_dir)
+    _given = str(figures.cli_path(mo.cli_args().get("run")) or "")
+    view = figures.open_run(mo, _given, "push_pick_push", figures.PERCEPTION_STAGES, "report")
     _scene = (
         f"`{view.scene.name}` (`{view.scene.root}`): cameras {', '.join(view.scene.camera_names)}"
         f" at {view.scene.fps:g} fps; robots {', '.join(view.scene.robots)} (reference "
@@ -84,7 +73,7 @@ def _(view):
     mo.vstack(
         [
             mo.md("## Calibration"),
-            show(_pictures),
+            figures.show(mo, _pictures),
             mo.md(figures.markdown_table(figures.calibration_rows(view.calibration))),
         ]
     )
@@ -98,7 +87,7 @@ def _(view):
     for _demo, _tracks in view.tracks.items():
         _parts += [
             mo.md(f"### {_demo}: visible fraction {_tracks.visible.mean():.3f}"),
-            show(figures.tracking_pictures(view, _demo, _tracks.frame_count // 3)),
+            figures.show(mo, figures.tracking_pictures(view, _demo, _tracks.frame_count // 3)),
         ]
     mo.vstack(_parts)
     return
@@ -109,7 +98,7 @@ def _(view):
     mo.stop(not view.poses)
     _parts = [mo.md("## Object path and segments")]
     for _demo in view.poses:
-        _parts += [mo.md(f"### {_demo}"), show(figures.segment_pictures(view, _demo))]
+        _parts += [mo.md(f"### {_demo}"), figures.show(mo, figures.segment_pictures(view, _demo))]
         if _demo in view.segmentations:
             _rows = figures.segment_rows(_demo, view.segmentations[_demo], view.poses[_demo])
             _parts.append(mo.md(figures.markdown_table(_rows)))
@@ -123,7 +112,7 @@ def _(view):
     mo.vstack(
         [
             mo.md(f"## Trajectory bundle: selected `{view.bundle.selected}`"),
-            show(figures.bundle_pictures(view.bundle)),
+            figures.show(mo, figures.bundle_pictures(view.bundle)),
             mo.md(figures.markdown_table(figures.bundle_rows(view.bundle))),
         ]
     )

@@ -18,10 +18,6 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
 
 @app.cell
 def _():
@@ -36,28 +32,21 @@ def _():
 
 @app.cell
 def _():
-    run_text = mo.ui.text(
-        value=str(figures.cli_path(mo.cli_args().get("run")) or ""),
-        placeholder="empty: a run of sample_data/push_pick_push made by this notebook",
-        label="run folder",
-        full_width=True,
-    )
+    run_text = figures.run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    with mo.status.spinner(title="Loading the run") as _spinner:
-        run_dir = figures.resolve_run(
-            run_text.value,
-            figures.SAMPLE_DATA / "push_pick_push",
-            ["tracker", "calibrator", "reconstructor", "segmenter"],
-            "segment",
-            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
-        )
-        view = figures.load_run(run_dir)
-    mo.stop(not view.segmentations, mo.md(f"**{run_dir} has no segments.json** yet."))
+    view = figures.open_run(
+        mo,
+        run_text.value,
+        "push_pick_push",
+        ["tracker", "calibrator", "reconstructor", "segmenter"],
+        "segment",
+    )
+    mo.stop(not view.segmentations, mo.md(f"**{view.root} has no segments.json** yet."))
     _entry = view.record["stages"].get("segmenter", {})
     mo.md(f"Run `{view.root}`, segmenter `{_entry.get('name', '?')}`")
     return (view,)
@@ -75,7 +64,7 @@ def _(view):
 @app.cell
 def _(demo, view):
     mo.stop(demo.value not in view.poses, mo.md(f"No poses.csv for {demo.value}."))
-    show(figures.segment_pictures(view, demo.value))
+    figures.show(mo, figures.segment_pictures(view, demo.value))
     return
 
 

@@ -18,10 +18,6 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
 
 @app.cell
 def _():
@@ -36,28 +32,15 @@ def _():
 
 @app.cell
 def _():
-    run_text = mo.ui.text(
-        value=str(figures.cli_path(mo.cli_args().get("run")) or ""),
-        placeholder="empty: a run of sample_data/push_pick_push made by this notebook",
-        label="run folder",
-        full_width=True,
-    )
+    run_text = figures.run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    with mo.status.spinner(title="Loading the run") as _spinner:
-        run_dir = figures.resolve_run(
-            run_text.value,
-            figures.SAMPLE_DATA / "push_pick_push",
-            ["tracker"],
-            "track",
-            figures.throttled_progress(lambda text: _spinner.update(subtitle=text)),
-        )
-        view = figures.load_run(run_dir)
-    mo.stop(not view.tracks, mo.md(f"**{run_dir} has no tracks** (run the tracker first)."))
+    view = figures.open_run(mo, run_text.value, "push_pick_push", ["tracker"], "track")
+    mo.stop(not view.tracks, mo.md(f"**{view.root} has no tracks** (run the tracker first)."))
     mo.md(f"Run `{view.root}`, scene `{view.scene.root if view.scene else view.scene_problem}`")
     return (view,)
 
@@ -88,7 +71,9 @@ def _(demo, view):
 @app.cell
 def _(demo, frame, view, zoom):
     mo.stop(view.scene is None, mo.md(f"No video: {view.scene_problem}"))
-    show(figures.tracking_pictures(view, demo.value, frame.value, 60.0 if zoom.value else 0.0))
+    figures.show(
+        mo, figures.tracking_pictures(view, demo.value, frame.value, 60.0 if zoom.value else 0.0)
+    )
     return
 
 

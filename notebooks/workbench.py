@@ -31,10 +31,6 @@ with app.setup:
     from workbench.scene import load_scene
     from workbench.stages import DEFAULT_NAMES
 
-    def show(pictures):
-        """Figures side by side, wrapping; alt texts name them in the exported HTML."""
-        return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
-
     def stage_picker(manager, stage):
         """A dropdown of every installed implementation of `stage` (entry points)."""
         names = list(manager.implementations(stage))
@@ -241,7 +237,9 @@ def _(track_demo, track_frame, tracked):
     mo.output.replace(
         mo.vstack(
             [
-                show(figures.tracking_pictures(tracked, track_demo.value, track_frame.value)),
+                figures.show(
+                    mo, figures.tracking_pictures(tracked, track_demo.value, track_frame.value)
+                ),
                 mo.md(f"Visible fraction: **{_tracks.visible.mean():.3f}**"),
             ]
         )
@@ -286,7 +284,7 @@ def _(calibrated, manager):
     mo.output.replace(
         mo.vstack(
             [
-                show(_pictures),
+                figures.show(mo, _pictures),
                 mo.ui.table(figures.calibration_rows(calibrated.calibration), selection=None),
             ]
         )
@@ -373,7 +371,7 @@ def _(
     for _demo in segmented.demos:
         _parts += [
             mo.md(f"### {_demo}"),
-            show(figures.segment_pictures(segmented, _demo)),
+            figures.show(mo, figures.segment_pictures(segmented, _demo)),
             mo.ui.table(
                 figures.segment_rows(_demo, segmented.segmentations[_demo], segmented.poses[_demo]),
                 selection=None,
@@ -419,7 +417,7 @@ def _(
     mo.output.replace(
         mo.vstack(
             [
-                show(figures.bundle_pictures(_bundle)),
+                figures.show(mo, figures.bundle_pictures(_bundle)),
                 mo.ui.table(figures.bundle_rows(_bundle), selection=None),
             ]
         )
