@@ -77,29 +77,29 @@ def _normaliser(values: np.ndarray) -> np.ndarray:
     return transform
 
 
-def _linear_matrix(points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """Homogeneous least-squares solution (3x4) of the DLT equations, Hartley-normalised."""
+def _normalised_system(
+    points: np.ndarray, pixels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The DLT equations A p = 0 in Hartley-normalised coordinates, and the two normalisers."""
     point_norm, pixel_norm = _normaliser(points), _normaliser(pixels)
     x = np.c_[points, np.ones(len(points))] @ point_norm.T
     uv = np.c_[pixels, np.ones(len(pixels))] @ pixel_norm.T
     zeros = np.zeros_like(x)
     rows_u = np.hstack([x, zeros, -uv[:, :1] * x])
     rows_v = np.hstack([zeros, x, -uv[:, 1:2] * x])
-    _, _, vt = np.linalg.svd(np.vstack([rows_u, rows_v]))
-    normalised = vt[-1].reshape(3, 4)
-    return np.linalg.inv(pixel_norm) @ normalised @ point_norm
+    return np.vstack([rows_u, rows_v]), point_norm, pixel_norm
+
+
+def _linear_matrix(points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """Homogeneous least-squares solution (3x4) of the DLT equations, Hartley-normalised."""
+    system, point_norm, pixel_norm = _normalised_system(points, pixels)
+    _, _, vt = np.linalg.svd(system)
+    return np.linalg.inv(pixel_norm) @ vt[-1].reshape(3, 4) @ point_norm
 
 
 def dlt_condition_number(points: np.ndarray, pixels: np.ndarray) -> float:
     """Condition number of the normalised DLT system (large: badly determined camera)."""
-    point_norm, pixel_norm = _normaliser(points), _normaliser(pixels)
-    x = np.c_[points, np.ones(len(points))] @ point_norm.T
-    uv = np.c_[pixels, np.ones(len(pixels))] @ pixel_norm.T
-    zeros = np.zeros_like(x)
-    system = np.vstack(
-        [np.hstack([x, zeros, -uv[:, :1] * x]), np.hstack([zeros, x, -uv[:, 1:2] * x])]
-    )
-    singular = np.linalg.svd(system, compute_uv=False)
+    singular = np.linalg.svd(_normalised_system(points, pixels)[0], compute_uv=False)
     return float(singular[0] / singular[-2])
 
 

@@ -119,8 +119,7 @@ class PluginManager:
             name = (
                 DEFAULT_NAMES[stage] if DEFAULT_NAMES[stage] in available else next(iter(available))
             )
-        if name not in available:
-            raise UnknownImplementationError(stage, name, list(available))
+        self.check_name(stage, name)
         return available[name]
 
     def describe(self) -> list[PluginInfo]:
