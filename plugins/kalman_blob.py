@@ -4,14 +4,18 @@ Each marker's constant-velocity filter (filterpy) predicts its next pixel; only 
 around the prediction, sized from the filter's innovation covariance, is searched, and
 blobs outside the gate are rejected. A marker not found (occluded, or shrunk below a fraction
 of its usual area by partial occlusion) keeps its prediction and is flagged `predicted`;
-after a few missed frames it is searched frame-wide and re-acquired.
+after a few missed frames it is searched frame-wide and re-acquired. The filters of a
+camera's markers run as one block-diagonal filterpy filter, and video is decoded in a
+background thread while frames are tracked.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
 
+import cv2
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
@@ -28,11 +32,12 @@ from workbench.hookspecs import hookimpl
 from workbench.model import PixelTracks
 from workbench.scene import MarkerSpec
 from workbench.stages import Parameter, Progress, StageImplementation
-from workbench.video import VideoSource
+from workbench.video import VideoSource, prefetched
 
 WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
 EMERGING_GROWTH = 1.2  # a marker coming out of hiding is taken once its blob grows less than this
+COARSE = 2  # frame-wide searches find candidates in the frame reduced this many times
 
 
 class TrackingError(WorkbenchError):
@@ -86,26 +91,74 @@ PARAMETERS = COLOUR_PARAMETERS + tuple(
 )
 
 
-def constant_velocity_filter(settings: TrackerSettings, pixel: tuple[float, float]) -> KalmanFilter:
-    """A filter with state (u, v, du, dv) per frame that measures (u, v), started at `pixel`."""
-    kalman = KalmanFilter(dim_x=4, dim_z=2)
-    kalman.F = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
-    kalman.H = np.eye(2, 4)
-    kalman.R = np.eye(2) * settings.measurement_sigma_px**2
+def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFilter:
+    """One filter for `count` markers: each marker's state (u, v, du, dv) per frame, measured
+    (u, v), is a block of its own (block-diagonal F, Q, H, R), so the markers never couple."""
+    single = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
     white_acceleration = np.array([[0.25, 0.5], [0.5, 1.0]]) * settings.acceleration_sigma_px**2
-    kalman.Q = np.kron(white_acceleration, np.eye(2))
-    kalman.x = np.array([pixel[0], pixel[1], 0.0, 0.0])
-    kalman.P = np.diag([settings.measurement_sigma_px**2] * 2 + [100.0, 100.0])
+    kalman = KalmanFilter(dim_x=4 * count, dim_z=2 * count)
+    kalman.F = np.kron(np.eye(count), single)
+    kalman.H = np.kron(np.eye(count), np.eye(2, 4))
+    kalman.R = np.eye(2 * count) * settings.measurement_sigma_px**2
+    kalman.Q = np.kron(np.eye(count), np.kron(white_acceleration, np.eye(2)))
+    kalman.x = np.zeros(4 * count)
     return kalman
+
+
+class CameraFilters:
+    """The constant-velocity Kalman filters of every marker in one camera, run as one filterpy
+    filter whose blocks never couple: one predict and one update per frame for all markers."""
+
+    def __init__(self, settings: TrackerSettings, count: int) -> None:
+        self.noise_px2 = settings.measurement_sigma_px**2
+        self.kalman = constant_velocity_filter(settings, count)
+
+    def start(self, marker: int, pixel: tuple[float, float]) -> None:
+        """Start a marker's filter at `pixel`, at rest."""
+        block = slice(4 * marker, 4 * marker + 4)
+        self.kalman.x[block] = [pixel[0], pixel[1], 0.0, 0.0]
+        self.kalman.P[block, block] = np.diag([self.noise_px2] * 2 + [100.0, 100.0])
+
+    def predict(self) -> None:
+        """Advance every marker one frame."""
+        self.kalman.predict()
+
+    def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
+        """Correct the markers measured this frame (marker index -> pixel)."""
+        if measured:
+            rows = np.ravel([(2 * marker, 2 * marker + 1) for marker in measured])
+            self.kalman.update(
+                np.ravel(list(measured.values())),
+                R=self.kalman.R[np.ix_(rows, rows)],
+                H=self.kalman.H[rows],
+            )
+
+    def pixel(self, marker: int) -> tuple[float, float]:
+        """A marker's predicted (or corrected) pixel."""
+        return float(self.kalman.x[4 * marker]), float(self.kalman.x[4 * marker + 1])
+
+    def innovation_covariance(self, marker: int) -> tuple[float, float, float]:
+        """Covariance (px^2) of a marker's next measurement about its prediction: (suu, suv,
+        svv)."""
+        covariance, at = self.kalman.P, 4 * marker
+        return (
+            covariance[at, at] + self.noise_px2,
+            covariance[at, at + 1],
+            covariance[at + 1, at + 1] + self.noise_px2,
+        )
 
 
 class MarkerTrack:
     """One marker in one camera: its filter, its usual blob area, its run of missed frames."""
 
-    def __init__(self, colour: ColourMatch, settings: TrackerSettings) -> None:
+    def __init__(
+        self, colour: ColourMatch, settings: TrackerSettings, filters: CameraFilters, index: int
+    ) -> None:
         self.colour = colour
         self.settings = settings
-        self.kalman: KalmanFilter | None = None
+        self.filters = filters
+        self.index = index
+        self.started = False
         self.area_px = 0.0
         self.last_area_px = 0.0
         self.candidate_pending = False
@@ -114,7 +167,7 @@ class MarkerTrack:
     @property
     def is_lost(self) -> bool:
         """True until first found, and after `reacquire_after` missed frames."""
-        return self.kalman is None or self.missed >= self.settings.reacquire_after
+        return not self.started or self.missed >= self.settings.reacquire_after
 
     @property
     def searches_whole_frame(self) -> bool:
@@ -123,28 +176,23 @@ class MarkerTrack:
         due = self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
         return self.is_lost and due
 
-    def innovation_covariance(self) -> tuple[float, float, float]:
-        """Covariance (px^2) of the next measurement about the prediction: (suu, suv, svv)."""
-        covariance, noise = self.kalman.P, self.settings.measurement_sigma_px**2
-        return covariance[0, 0] + noise, covariance[0, 1], covariance[1, 1] + noise
-
     def window(self) -> tuple[tuple[float, float], float]:
         """Centre and half-width (px) of the search window around the prediction."""
-        suu, suv, svv = self.innovation_covariance()
-        largest = 0.5 * (suu + svv) + np.hypot(0.5 * (suu - svv), suv)
-        radius = self.settings.gate_sigma * np.sqrt(largest) + np.sqrt(self.area_px / np.pi)
+        suu, suv, svv = self.filters.innovation_covariance(self.index)
+        largest = 0.5 * (suu + svv) + math.hypot(0.5 * (suu - svv), suv)
+        radius = self.settings.gate_sigma * math.sqrt(largest) + math.sqrt(self.area_px / math.pi)
         radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
-        return (float(self.kalman.x[0]), float(self.kalman.x[1])), float(radius)
+        return self.filters.pixel(self.index), radius
 
     def choose(self, blobs: Sequence[Blob]) -> Blob | None:
         """The blob that is this marker: inside the gate (or nearest when re-acquiring)."""
         if not blobs:
             return None
-        if self.kalman is None:
+        if not self.started:
             return blobs[0]
-        suu, suv, svv = self.innovation_covariance()
+        suu, suv, svv = self.filters.innovation_covariance(self.index)
         determinant = suu * svv - suv * suv
-        u, v = self.kalman.x[0], self.kalman.x[1]
+        u, v = self.filters.pixel(self.index)
 
         def mahalanobis_squared(blob: Blob) -> float:
             du, dv = blob.u - u, blob.v - v
@@ -155,16 +203,11 @@ class MarkerTrack:
             return best
         return None
 
-    def propose(self, blobs_for: Callable[[MarkerTrack], list[Blob]]) -> Blob | None:
-        """Start a frame: predict, search, and return the blob that would be this marker."""
-        if self.kalman is not None:
-            self.kalman.predict()
-        return self.choose(blobs_for(self))
-
     def settle(
         self, blob: Blob | None, peer_area_px: float
     ) -> tuple[tuple[float, float], bool, bool]:
-        """End a frame with the proposed blob. Returns (pixel, visible, predicted).
+        """End a frame with the proposed blob. Returns (pixel, visible, predicted); a visible
+        pixel is the measurement the camera's filters are then updated with.
 
         A blob smaller than `min_area_fraction` of the marker's usual area (its own, or a
         fraction of the other markers' when that is larger: a marker first seen partly
@@ -181,18 +224,17 @@ class MarkerTrack:
             self._accept(blob, usual)
             return (blob.u, blob.v), True, False
         self.missed += 1
-        if self.kalman is None:
+        if not self.started:
             return (np.nan, np.nan), False, False
-        return (float(self.kalman.x[0]), float(self.kalman.x[1])), False, True
+        return self.filters.pixel(self.index), False, True
 
     def _accept(self, blob: Blob, usual_area_px: float) -> None:
-        if self.kalman is None:
-            self.kalman = constant_velocity_filter(self.settings, (blob.u, blob.v))
+        if not self.started:
+            self.filters.start(self.index, (blob.u, blob.v))
+            self.started = True
             self.area_px = float(blob.area_px)
-        else:
-            self.kalman.update(np.array([blob.u, blob.v]))
-            if blob.area_px >= WHOLE_AREA_FRACTION * usual_area_px:
-                self.area_px = 0.8 * self.area_px + 0.2 * blob.area_px
+        elif blob.area_px >= WHOLE_AREA_FRACTION * usual_area_px:
+            self.area_px = 0.8 * self.area_px + 0.2 * blob.area_px
         self.missed = 0
 
 
@@ -200,7 +242,7 @@ def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) ->
     """Median usual area (px) of the markers in this frame: a tracked marker's running area,
     a newly found one's blob area; 0 when none is found."""
     areas = [
-        track.area_px if track.kalman is not None else blob.area_px
+        track.area_px if track.started else blob.area_px
         for track, blob in zip(tracks, proposed, strict=True)
         if blob is not None
     ]
@@ -208,27 +250,54 @@ def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) ->
 
 
 class FrameSearch:
-    """Blob search in one frame; the whole frame is converted to HSV at most once."""
+    """Blob search in one frame.
+
+    A window is converted to HSV and searched at full resolution. A frame-wide search looks
+    for candidates in the frame reduced `COARSE` times (converted once per frame) and measures
+    each in a full-resolution window around it.
+    """
 
     def __init__(self, frame: np.ndarray, min_area_px: int) -> None:
         self.frame = frame
         self.min_area_px = min_area_px
-        self._whole_hsv: np.ndarray | None = None
         self.size_px = (frame.shape[1], frame.shape[0])
+        self._coarse_hsv: np.ndarray | None = None
 
     def __call__(self, track: MarkerTrack) -> list[Blob]:
         if track.searches_whole_frame:
-            if self._whole_hsv is None:
-                self._whole_hsv = hsv_from_rgb(self.frame)
-            return find_blobs(self._whole_hsv, track.colour, self.min_area_px)
-        if track.kalman is None:
+            return self.frame_wide(track.colour)
+        if not track.started:
             return []
-        centre, radius = track.window()
-        left, top, right, bottom = window_bounds(centre, radius, self.size_px)
+        return self.window(*track.window(), track.colour)
+
+    def window(
+        self, centre: tuple[float, float], radius_px: float, colour: ColourMatch
+    ) -> list[Blob]:
+        """Blobs of `colour` in the square window of half-width `radius_px` around `centre`."""
+        left, top, right, bottom = window_bounds(centre, radius_px, self.size_px)
         if right <= left or bottom <= top:
             return []
         hsv = hsv_from_rgb(np.ascontiguousarray(self.frame[top:bottom, left:right]))
-        return find_blobs(hsv, track.colour, self.min_area_px, origin=(left, top))
+        return find_blobs(hsv, colour, self.min_area_px, origin=(left, top))
+
+    def frame_wide(self, colour: ColourMatch) -> list[Blob]:
+        """Blobs of `colour` anywhere in the frame, largest first."""
+        if self._coarse_hsv is None:
+            width, height = self.size_px
+            reduced = cv2.resize(
+                self.frame, (width // COARSE, height // COARSE), interpolation=cv2.INTER_AREA
+            )
+            self._coarse_hsv = hsv_from_rgb(reduced)
+        found: list[Blob] = []
+        for candidate in find_blobs(self._coarse_hsv, colour, min_area_px=1):
+            centre = (COARSE * (candidate.u + 0.5) - 0.5, COARSE * (candidate.v + 0.5) - 0.5)
+            radius = COARSE * (math.sqrt(candidate.area_px) + 2)
+            found += [
+                blob
+                for blob in self.window(centre, radius, colour)
+                if all(math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in found)
+            ]
+        return sorted(found, key=lambda blob: -blob.area_px)
 
 
 class KalmanBlobTracker:
@@ -273,22 +342,30 @@ class KalmanBlobTracker:
         progress: Progress | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Track markers through frames: pixels [M, F, 2], visible [M, F], predicted [M, F]."""
+        filters = CameraFilters(self.settings, len(markers))
         tracks = [
-            MarkerTrack(self.settings.colour_match(m.color_rgb), self.settings) for m in markers
+            MarkerTrack(self.settings.colour_match(marker.color_rgb), self.settings, filters, index)
+            for index, marker in enumerate(markers)
         ]
         pixels = np.full((len(markers), frame_count, 2), np.nan)
         visible = np.zeros((len(markers), frame_count), bool)
         predicted = np.zeros((len(markers), frame_count), bool)
-        for frame_index, frame in enumerate(frames):
+        source = frames if isinstance(frames, Sequence) else prefetched(frames)
+        for frame_index, frame in enumerate(source):
+            filters.predict()
             search = FrameSearch(frame, self.settings.min_area_px)
-            proposed = [track.propose(search) for track in tracks]
+            proposed = [track.choose(search(track)) for track in tracks]
             peers = peer_area(tracks, proposed)
+            measured = {}
             for marker_index, (track, blob) in enumerate(zip(tracks, proposed, strict=True)):
-                (
-                    pixels[marker_index, frame_index],
-                    visible[marker_index, frame_index],
-                    predicted[marker_index, frame_index],
-                ) = track.settle(blob, peers)
+                correcting = track.started  # a marker found the first time starts its filter
+                pixel, seen, guessed = track.settle(blob, peers)
+                pixels[marker_index, frame_index] = pixel
+                visible[marker_index, frame_index] = seen
+                predicted[marker_index, frame_index] = guessed
+                if seen and correcting:
+                    measured[marker_index] = pixel
+            filters.update(measured)
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):
                 progress(label, frame_index + 1, frame_count)
         return pixels, visible, predicted

@@ -6,15 +6,17 @@ uncertainty propagated from pixel noise. The object's pose per frame is the Kabs
 markers' known object-frame positions to the triangulated ones; with 4 markers, one hidden
 marker leaves 3 for the fit and its position is estimated from the pose. Each pose is then
 refined by the reprojection error of all its markers' pixels, those seen by one camera only
-too. Frames without a pose (fewer than 3 markers seen, or a poor fit) are left out (pose NaN,
-valid 0), not interpolated.
+too, with a robust (soft L1) loss. Frames without a pose (fewer than 3 markers seen, or a
+poor fit) are left out (pose NaN, valid 0), not interpolated.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
-from scipy.ndimage import median_filter
 from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
 from workbench import dlt
@@ -30,14 +32,17 @@ MIN_STEREO_MARKERS = 2  # a pose from pixels needs two markers seen by two camer
 
 
 def smooth_valid_runs(values: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
-    """Median-filter values [F, ...] over each run of valid frames (steps and ramps stay sharp)."""
+    """Savitzky-Golay filter (local quadratic, `window` frames, made odd) over each run of
+    valid frames of values [F, ...]: rests and steady motion pass unchanged, noise is averaged;
+    runs shorter than the window are left as they are, and nothing crosses a gap."""
     if window < 3:
         return values
+    window += 1 - window % 2
     smoothed = values.copy()
     edges = np.flatnonzero(np.diff(np.r_[0, valid.astype(int), 0]))
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        size = (window,) + (1,) * (values.ndim - 1)
-        smoothed[start:stop] = median_filter(values[start:stop], size=size, mode="nearest")
+        if stop - start >= window:
+            smoothed[start:stop] = savgol_filter(values[start:stop], window, 2, axis=0)
     return smoothed
 
 
@@ -51,12 +56,14 @@ class TriangulateKabsch:
         min_markers: int,
         smoothing_frames: int,
         refine_pose: bool,
+        robust_scale_px: float,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
         self.min_markers = max(3, min_markers)
         self.smoothing_frames = smoothing_frames
         self.refine_pose = refine_pose
+        self.robust_scale_px = robust_scale_px
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -65,6 +72,7 @@ class TriangulateKabsch:
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
         seen = tracks.visible
+        tracks = self._smoothed(tracks)
         points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
         residual = dlt.reprojection_residuals(dlts, points, tracks.pixels_px, seen)
         valid = np.all(np.isfinite(points), axis=-1) & (residual <= self.max_residual_px)
@@ -72,8 +80,6 @@ class TriangulateKabsch:
         residual[~valid] = np.nan
         covariance = dlt.triangulation_covariance(dlts, points, seen, self.pixel_sigma_px)
         sigma = np.where(valid, np.sqrt(np.trace(covariance, axis1=-2, axis2=-1)), np.nan)
-        for marker in range(len(points)):
-            points[marker] = smooth_valid_runs(points[marker], valid[marker], self.smoothing_frames)
         progress("reconstructing", 1, 2)
         poses, estimated_points = self._poses(tracks, dlts, scene, points, valid)
         estimated = ~valid & np.all(np.isfinite(estimated_points), axis=-1)
@@ -90,6 +96,18 @@ class TriangulateKabsch:
         )
         progress("reconstructing", 2, 2)
         return markers, poses
+
+    def _smoothed(self, tracks: PixelTracks) -> PixelTracks:
+        """The tracks with each camera's marker pixels smoothed over their runs of visible
+        frames (`smoothing_frames`; unchanged when off)."""
+        if self.smoothing_frames < 3:
+            return tracks
+        pixels = tracks.pixels_px.copy()
+        for camera, marker in np.ndindex(pixels.shape[:2]):
+            pixels[camera, marker] = smooth_valid_runs(
+                pixels[camera, marker], tracks.visible[camera, marker], self.smoothing_frames
+            )
+        return dataclasses.replace(tracks, pixels_px=pixels)
 
     def _poses(
         self,
@@ -152,7 +170,11 @@ class TriangulateKabsch:
                 continue
             start = np.r_[Rotation.from_matrix(rotation[last]).as_rotvec(), translation[last]]
             fitted, rms = pose_from_pixels(
-                dlts[cameras], model[markers], pixels[cameras, markers, frame], start
+                dlts[cameras],
+                model[markers],
+                pixels[cameras, markers, frame],
+                start,
+                self.robust_scale_px,
             )
             if rms <= self.max_residual_px:
                 rotation[frame] = Rotation.from_rotvec(fitted[:3]).as_matrix()
@@ -162,10 +184,18 @@ class TriangulateKabsch:
 
 
 def pose_from_pixels(
-    dlts: np.ndarray, model: np.ndarray, pixels: np.ndarray, start: np.ndarray
+    dlts: np.ndarray,
+    model: np.ndarray,
+    pixels: np.ndarray,
+    start: np.ndarray,
+    robust_scale_px: float = 0.0,
 ) -> tuple[np.ndarray, float]:
     """The pose (rotation vector, translation) putting object-frame points `model` [N, 3]
-    onto their pixels [N, 2] in cameras `dlts` [N, 11]; returns it and its RMS error (px)."""
+    onto their pixels [N, 2] in cameras `dlts` [N, 11]; returns it and its RMS error (px).
+
+    With `robust_scale_px` > 0 the loss is soft L1 at that scale: a pixel farther off than
+    that (a marker partly hidden, its centroid pulled aside) pulls less than its square.
+    """
     matrices = np.stack([dlt.matrix_from_dlt(coefficients) for coefficients in dlts])
 
     def residuals(pose: np.ndarray) -> np.ndarray:
@@ -173,7 +203,12 @@ def pose_from_pixels(
         homogeneous = np.einsum("nij,nj->ni", matrices[:, :, :3], points) + matrices[:, :, 3]
         return (homogeneous[:, :2] / homogeneous[:, 2:] - pixels).ravel()
 
-    solution = least_squares(residuals, start, method="lm", x_scale="jac")
+    if robust_scale_px > 0:
+        solution = least_squares(
+            residuals, start, loss="soft_l1", f_scale=robust_scale_px, x_scale="jac"
+        )
+    else:
+        solution = least_squares(residuals, start, method="lm", x_scale="jac")
     rms = float(np.sqrt(np.mean(np.sum(solution.fun.reshape(-1, 2) ** 2, axis=1))))
     return solution.x, rms
 
@@ -182,8 +217,9 @@ PARAMETERS = (
     Parameter("pixel_sigma_px", 0.3, "px", "pixel noise assumed for the uncertainty estimate"),
     Parameter("max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out"),
     Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)"),
-    Parameter("smoothing_frames", 0, "frames", "median-filter window on marker paths (0: off)"),
+    Parameter("smoothing_frames", 0, "frames", "Savitzky-Golay window on marker pixels (0: off)"),
     Parameter("refine_pose", True, "", "refine each pose by the reprojection error of all pixels"),
+    Parameter("robust_scale_px", 0.5, "px", "soft-L1 scale of the pose refinement (0: squares)"),
 )
 
 

@@ -21,6 +21,7 @@ from workbench.pipeline import Pipeline
 from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
+from workbench_plugins.reconstruction import smooth_valid_runs
 
 HIDDEN = {("cam0", frame): {"red"} for frame in range(10, 15)} | {
     ("cam0", 20): {"green", "blue"},  # frame 20: two markers hidden from both cameras
@@ -152,3 +153,16 @@ def test_too_few_or_flat_grid_points_are_errors(single, tmp_path: Path, change, 
     _rewrite_robot_csv(root, change)
     with pytest.raises(CalibrationInputError, match=message):
         run_stages(root, tmp_path / "run", "calibrator")
+
+
+def test_smoothing_keeps_rests_and_ramps_and_stops_at_gaps() -> None:
+    frames = np.arange(40.0)
+    clean = np.where(frames < 20, 5.0, 5.0 + 0.8 * (frames - 20))[:, None]  # rest, then a ramp
+    noise = np.random.default_rng(1).normal(0.0, 0.3, clean.shape)
+    valid = np.ones(40, bool)
+    valid[35] = False
+    smoothed = smooth_valid_runs(clean + noise, valid, 7)
+    exact = smooth_valid_runs(clean, valid, 7)
+    assert np.abs(exact - clean)[(frames < 17) | ((frames > 23) & (frames < 35))].max() < 1e-9
+    assert np.sqrt(np.mean((smoothed - clean)[:35] ** 2)) < 0.7 * np.sqrt(np.mean(noise**2))
+    np.testing.assert_array_equal(smoothed[36:], (clean + noise)[36:])  # a run shorter than 7

@@ -8,6 +8,7 @@ import pytest
 
 from workbench.blobs import ColourMatch, find_blobs, hsv_from_rgb
 from workbench.scene import MarkerSpec
+from workbench.video import prefetched
 from workbench_plugins.kalman_blob import KalmanBlobTracker, TrackingError
 
 SIZE_PX = (320, 240)
@@ -131,3 +132,16 @@ def test_colour_match_separates_the_sample_colours() -> None:
         matched = ColourMatch.from_rgb(colour).mask(hsv)[0] > 0
         assert matched[index] and matched.sum() == 1, colour
     assert find_blobs(hsv, ColourMatch.from_rgb(colours[0]), min_area_px=1)[0].u == 0.0
+
+
+def test_prefetched_frames_keep_their_order_and_raise_where_reading_fails() -> None:
+    def frames():
+        yield from (np.full((2, 2, 3), index, np.uint8) for index in range(20))
+        raise ValueError("frame 20 cannot be read")
+
+    seen = []
+    with pytest.raises(ValueError, match="frame 20"):
+        for frame in prefetched(frames(), depth=3):
+            seen.append(int(frame[0, 0, 0]))
+    assert seen == list(range(20))
+    assert [int(f[0, 0, 0]) for f in prefetched(iter([np.zeros((1, 1, 3), np.uint8)]))] == [0]

@@ -6,7 +6,9 @@ driver, another container) plug in through the `workbench_open_video` hook.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import queue
+import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -116,6 +118,49 @@ def _read_png(file: Path) -> np.ndarray:
     if image is None:
         raise SceneError(file, "not a readable PNG image")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def prefetched(frames: Iterable[np.ndarray], depth: int = 8) -> Iterator[np.ndarray]:
+    """Yield `frames` in order while a background thread reads up to `depth` frames ahead.
+
+    Decoding releases the GIL, so it overlaps the caller's work on the frames before; an error
+    raised while reading is raised here, at the frame where it happened.
+    """
+    buffer: queue.Queue = queue.Queue(maxsize=depth)
+    stopped = threading.Event()
+    end = object()
+
+    def offer(item: object) -> bool:
+        while not stopped.is_set():
+            try:
+                buffer.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def read() -> None:
+        source = iter(frames)
+        try:
+            for frame in source:
+                if not offer(frame):
+                    return
+            offer(end)
+        except Exception as error:  # handed to the consumer, raised there
+            offer(error)
+        finally:
+            getattr(source, "close", lambda: None)()
+
+    reader = threading.Thread(target=read, name="frame-reader", daemon=True)
+    reader.start()
+    try:
+        while (item := buffer.get()) is not end:
+            if isinstance(item, Exception):
+                raise item
+            yield item
+    finally:
+        stopped.set()
+        reader.join()
 
 
 def open_video_file_or_folder(path: Path) -> VideoSource | None:
