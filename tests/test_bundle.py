@@ -20,6 +20,7 @@ from workbench.truth import load_demo_truth
 from workbench_plugins.bundle.align import (
     align_paths,
     energy_cost_m2,
+    lost_frames,
     mean_and_envelope,
 )
 from workbench_plugins.bundle.feasibility import (
@@ -128,13 +129,25 @@ def test_envelope_is_the_largest_distance_from_the_mean():
     assert envelope[1] == pytest.approx(np.linalg.norm([0.1 / 3 - 0, 0.3 - 0.1]))
 
 
-def test_energy_cost_fills_gaps_with_their_least_energy():
-    steps = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]])
-    assert energy_cost_m2(steps) == pytest.approx(3 * 0.01)
+def test_energy_cost_bridges_gaps_as_the_motion_goes_on():
+    steps = np.arange(10)[:, None] * [0.1, 0.0, 0.0]
+    assert energy_cost_m2(steps) == pytest.approx(9 * 0.01)
     gapped = steps.copy()
-    gapped[1] = np.nan
-    assert energy_cost_m2(gapped) == pytest.approx(3 * 0.01)
-    assert energy_cost_m2(np.vstack([[np.nan] * 3, steps, [np.nan] * 3])) == pytest.approx(0.03)
+    gapped[4:6] = np.nan
+    assert energy_cost_m2(gapped) == pytest.approx(9 * 0.01)  # the bridge keeps the speed
+    assert energy_cost_m2(np.vstack([[np.nan] * 3, steps, [np.nan] * 3])) == pytest.approx(0.09)
+
+
+def test_a_gap_at_the_start_of_a_motion_costs_more_than_a_linear_fill():
+    """A rest, then a minimum-jerk reach of 0.3 m in 40 frames; frames 12-35 lost."""
+    tau = np.clip((np.arange(60) - 10) / 40, 0, 1)
+    path = (tau**3 * (10 - 15 * tau + 6 * tau**2))[:, None] * [0.3, 0.0, 0.0]
+    gapped = path.copy()
+    gapped[12:36] = np.nan
+    linear = path.copy()
+    linear[12:36] = np.linspace(path[11], path[36], 26)[1:-1]
+    assert energy_cost_m2(linear) < energy_cost_m2(gapped) <= energy_cost_m2(path) * 1.05
+    assert lost_frames(gapped) == 24 and lost_frames(path) == 0
 
 
 # --- kinematics ------------------------------------------------------------------------------
@@ -269,6 +282,23 @@ def test_the_next_member_is_chosen_when_the_cheapest_is_out_of_reach(scene, trut
     assert member.reason.startswith("robot 'left': IK at frame 0: missed by")
     assert member.cost_m2 == pytest.approx(ranked[0].cost_m2)
     assert bundle.selected == ranked[1].demo
+
+
+def test_a_member_with_lost_frames_is_ranked_after_complete_ones(scene, truth_poses):
+    """demo2 with frames 37-71 lost (as reconstructed) looks cheapest; demo1 is chosen."""
+    poses = dict(truth_poses)
+    lost = poses["demo2"]
+    positions = lost.positions_m.copy()
+    positions[37:72] = np.nan
+    valid = np.isfinite(positions).all(axis=1)
+    poses["demo2"] = PosePath(lost.frames, lost.times_s, positions, lost.quaternions_xyzw, valid)
+    bundle = bundle_plugin.EnergySelector(50, 0.005, True).select(
+        scene, calibration(), poses, no_progress
+    )
+    costs = {member.demo: member for member in bundle.members}
+    assert costs["demo2"].cost_m2 < costs["demo1"].cost_m2 < costs["demo3"].cost_m2
+    assert costs["demo2"].feasible and "cost bridges 35 lost frames" in costs["demo2"].reason
+    assert bundle.selected == "demo1"
 
 
 def test_no_feasible_member_selects_none(scene, truth_poses):

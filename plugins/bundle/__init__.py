@@ -13,7 +13,12 @@ from workbench.hookspecs import hookimpl
 from workbench.model import BundleMember, Calibration, PosePath, TrajectoryBundle
 from workbench.scene import Scene
 from workbench.stages import Parameter, Progress, StageImplementation
-from workbench_plugins.bundle.align import align_paths, energy_cost_m2, mean_and_envelope
+from workbench_plugins.bundle.align import (
+    align_paths,
+    energy_cost_m2,
+    lost_frames,
+    mean_and_envelope,
+)
 from workbench_plugins.bundle.limits import FeasibilityLimits
 
 if TYPE_CHECKING:
@@ -28,6 +33,11 @@ def _reason(checks: list[PathCheck]) -> str:
     if last.feasible:
         return f"robot '{last.robot}', min manipulability {last.min_manipulability:.4f}"
     return "; ".join(f"robot '{check.robot}': {check.reason}" for check in checks)
+
+
+def _bridged_note(lost: int) -> str:
+    """What the reason declares about frames the cost bridged, if any."""
+    return f"; cost bridges {lost} lost frames, ranked after complete members" if lost else ""
 
 
 class EnergySelector:
@@ -48,24 +58,28 @@ class EnergySelector:
         poses: Mapping[str, PosePath],
         progress: Progress,
     ) -> TrajectoryBundle:
-        """Align the demonstrations, cost each, check each against the robots, pick the best."""
+        """Align the demonstrations, cost each, check each against the robots, pick the best:
+        the cheapest feasible member, those with lost frames (an estimated cost) last."""
         names = list(poses)
         samples, resampled = align_paths(
             [poses[name].positions_m for name in names], self.sample_count, self.alignment_step_m
         )
         mean, envelope = mean_and_envelope(resampled)
         members = []
+        lost = {name: lost_frames(poses[name].positions_m) for name in names}
         from workbench_plugins.bundle.feasibility import FeasibilityChecker  # loads PyBullet
 
         with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
             for done, name in enumerate(names):
                 progress("checking bundle members", done, len(names))
                 checks = checker.check(poses[name])
+                reason = _reason(checks) + _bridged_note(lost[name])
                 cost = energy_cost_m2(poses[name].positions_m)
-                members.append(BundleMember(name, cost, checks[-1].feasible, _reason(checks)))
+                members.append(BundleMember(name, cost, checks[-1].feasible, reason))
         progress("checking bundle members", len(names), len(names))
         feasible = [member for member in members if member.feasible]
-        selected = min(feasible, key=lambda member: member.cost_m2).demo if feasible else None
+        ranked = sorted(feasible, key=lambda member: (lost[member.demo] > 0, member.cost_m2))
+        selected = ranked[0].demo if ranked else None
         return TrajectoryBundle(members, samples, resampled, mean, envelope, selected)
 
     def _robots(self, scene: Scene, calibration: Calibration) -> dict[str, tuple[Path, np.ndarray]]:

@@ -7,20 +7,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from workbench_plugins.segmentation.gaps import bridged_values
+
 
 def fill_gaps(positions_m: np.ndarray) -> np.ndarray:
-    """The positions from the first to the last finite frame, interior gaps filled linearly."""
-    finite = np.flatnonzero(np.all(np.isfinite(positions_m), axis=1))
-    if len(finite) == 0:
+    """The positions from the first to the last finite frame, interior gaps bridged by the
+    minimum-jerk path that keeps the velocities at their ends (`segmentation.gaps`)."""
+    finite = np.all(np.isfinite(positions_m), axis=1)
+    if not finite.any():
         raise ValueError("a path needs at least one valid frame")
-    frames = np.arange(finite[0], finite[-1] + 1)
-    return np.stack(
-        [np.interp(frames, finite, positions_m[finite, axis]) for axis in range(3)], axis=1
-    )
+    first, last = np.flatnonzero(finite)[[0, -1]]
+    return bridged_values(positions_m[first : last + 1], finite[first : last + 1])
+
+
+def lost_frames(positions_m: np.ndarray) -> int:
+    """Frames without a position between the first and the last finite one."""
+    finite = np.flatnonzero(np.all(np.isfinite(positions_m), axis=1))
+    return int(finite[-1] - finite[0] + 1 - len(finite)) if len(finite) else 0
 
 
 def energy_cost_m2(positions_m: np.ndarray) -> float:
-    """sum_k |x_k - x_(k-1)|^2 over frames (m^2), gaps filled linearly (their least energy)."""
+    """sum_k |x_k - x_(k-1)|^2 over frames (m^2), gaps bridged as the motion goes on (a linear
+    fill would be the least energy a gap can have, and make a member with lost frames cheap)."""
     return float(np.sum(np.diff(fill_gaps(positions_m), axis=0) ** 2))
 
 

@@ -13,7 +13,7 @@ class FeasibilityLimits:
     position_tolerance_m: float = 0.001
     angle_tolerance_deg: float = 1.0
     joint_margin_rad: float = 0.01
-    min_manipulability: float = 0.01
+    min_manipulability: float = 0.007
     max_iterations: int = 200
     residual_m: float = 1e-5
     step_m: float = 0.01

@@ -13,10 +13,11 @@ from functools import cache, cached_property
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, label, median_filter, uniform_filter1d
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from workbench.model import PosePath, Segment
 from workbench.stages import Parameter, ParameterValue
+from workbench_plugins.segmentation.gaps import bridged
 
 CORE_FACTOR = 3.0
 """A motion must somewhere be this many times faster than the rest thresholds."""
@@ -36,7 +37,10 @@ SMOOTHING_STEP_FRAMES = 0.25
 
 FLOOR_SPEED_M_PER_S = 1e-5
 FLOOR_RATE_DEG_PER_S = 1e-3
-"""Rest thresholds for exact poses: numerical round-off is not motion."""
+"""Noise levels of the speeds for exact poses: numerical round-off is not motion."""
+
+EXACT_NOISE_DEG = 1e-4
+"""Orientations with less measured noise are exact: they are smoothed no more than positions."""
 
 REST, FREE, MOVING = -1, -2, -3
 """Frame labels besides a plane's index (>= 0): at rest, moving free, moving (not yet tested
@@ -85,35 +89,20 @@ class Track:
 
 
 def track_from_poses(poses: PosePath) -> Track:
-    """The poses with invalid frames and outliers (jumps that come straight back) bridged:
-    positions linearly, orientations by slerp, the ends holding the nearest kept pose."""
+    """The poses with invalid frames and outliers (jumps that come straight back) bridged
+    (`gaps.bridged`: minimum-jerk bridges, the ends holding the nearest kept pose)."""
     valid = poses.valid & np.isfinite(poses.positions_m).all(axis=1)
     valid &= np.isfinite(poses.quaternions_xyzw).all(axis=1)
     if not valid.any():
         raise ValueError("PosePath: no valid pose to segment")
-    positions, rotations = _bridged(poses, valid)
+    positions, rotations = bridged(poses.positions_m, poses.quaternions_xyzw, valid)
     noise_m, noise_deg = _noise(positions, rotations, valid)
     kept = valid & ~_outliers(positions, rotations, noise_m, noise_deg)
     if kept.any() and not np.array_equal(kept, valid):
-        positions, rotations = _bridged(poses, kept)
+        positions, rotations = bridged(poses.positions_m, poses.quaternions_xyzw, kept)
     times = poses.times_s[valid]
     period = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
     return Track(poses.frames, positions, rotations, period, noise_m, noise_deg)
-
-
-def _bridged(poses: PosePath, kept: np.ndarray) -> tuple[np.ndarray, Rotation]:
-    """Positions and rotations of every frame from the `kept` frames."""
-    index = np.arange(len(poses.frames))
-    known = index[kept]
-    positions = np.column_stack(
-        [np.interp(index, known, poses.positions_m[kept, axis]) for axis in range(3)]
-    )
-    rotations = Rotation.from_quat(poses.quaternions_xyzw[kept])
-    if len(known) == 1:
-        rotations = Rotation.concatenate([rotations] * len(index))
-    elif len(known) < len(index):
-        rotations = Slerp(known, rotations)(np.clip(index, known[0], known[-1]))
-    return positions, rotations
 
 
 def _outliers(
@@ -132,14 +121,16 @@ def _outliers(
     return far_m | (off_deg > OUTLIER_FACTOR * noise_deg + OUTLIER_FLOOR_DEG)
 
 
-def smoothed(track: Track, smoothing_frames: float) -> Track:
-    """The track with positions and orientations smoothed (Gaussian, sigma in frames)."""
-    if smoothing_frames <= 0:
-        return track
-    positions = gaussian_filter1d(track.positions_m, smoothing_frames, axis=0, mode="nearest")
-    quaternions = _continuous(track.rotations.as_quat())
-    quaternions = gaussian_filter1d(quaternions, smoothing_frames, axis=0, mode="nearest")
-    return replace(track, positions_m=positions, rotations=Rotation.from_quat(quaternions))
+def smoothed(track: Track, position_frames: float, rotation_frames: float) -> Track:
+    """The track with positions and orientations smoothed (Gaussian, sigmas in frames)."""
+    positions, rotations = track.positions_m, track.rotations
+    if position_frames > 0:
+        positions = gaussian_filter1d(positions, position_frames, axis=0, mode="nearest")
+    if rotation_frames > 0:
+        quaternions = _continuous(rotations.as_quat())
+        quaternions = gaussian_filter1d(quaternions, rotation_frames, axis=0, mode="nearest")
+        rotations = Rotation.from_quat(quaternions)
+    return replace(track, positions_m=positions, rotations=rotations)
 
 
 def _noise(positions: np.ndarray, rotations: Rotation, valid: np.ndarray) -> tuple[float, float]:
@@ -189,28 +180,41 @@ def speeds(track: Track) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class RestLimits:
-    """The smoothing chosen for a track (frames) and the rest thresholds that go with it."""
+    """The smoothing chosen for a track (sigmas in frames), the rest thresholds that go with
+    it, and the noise level of the smoothed speed (the ramps' floor)."""
 
     smoothing_frames: float
+    rotation_smoothing_frames: float
     speed_m_per_s: float
     rate_deg_per_s: float
+    noise_speed_m_per_s: float
 
 
 def rest_limits(raw: Track, settings: MotionSettings) -> RestLimits:
     """The least smoothing (steps of `SMOOTHING_STEP_FRAMES`, up to `settings.smoothing_frames`)
-    under which the speed noise times `noise_factor` is within both rest targets; the rest
-    thresholds are that noise times the factor (exact poses: numerical floors).
+    under which the speed noise times `noise_factor` is within both rest targets; noisy
+    orientations get the most smoothing (their wobble while the hand hides markers is not
+    white). The noise levels of speed and rate are the smoothed noise times the factor (exact
+    poses: numerical floors); the rest thresholds are those levels, at least the rest targets.
     """
     steps = np.arange(
         0.0, settings.smoothing_frames + SMOOTHING_STEP_FRAMES / 2, SMOOTHING_STEP_FRAMES
     )
+    gain = settings.noise_factor / raw.period_s
     for sigma in steps:
-        gain = settings.noise_factor * _derivative_gain(sigma) / raw.period_s
-        speed, rate = gain * raw.noise_m, gain * raw.noise_deg
+        speed = gain * _derivative_gain(sigma) * raw.noise_m
+        rate = gain * _derivative_gain(sigma) * raw.noise_deg
         if speed <= settings.rest_speed_m_per_s and rate <= settings.rest_rate_deg_per_s:
             break
+    turning = settings.smoothing_frames if raw.noise_deg > EXACT_NOISE_DEG else sigma
+    speed = max(speed, FLOOR_SPEED_M_PER_S)
+    rate = max(gain * _derivative_gain(turning) * raw.noise_deg, FLOOR_RATE_DEG_PER_S)
     return RestLimits(
-        float(sigma), max(speed, FLOOR_SPEED_M_PER_S), max(rate, FLOOR_RATE_DEG_PER_S)
+        float(sigma),
+        float(turning),
+        max(speed, settings.rest_speed_m_per_s),
+        max(rate, settings.rest_rate_deg_per_s),
+        speed,
     )
 
 
@@ -218,7 +222,8 @@ def rest_mask(track: Track, limits: RestLimits) -> np.ndarray:
     """True where the object rests: below both rest thresholds, except inside a motion.
 
     A motion is a run of frames above either threshold that somewhere exceeds it
-    `CORE_FACTOR` times; shorter excursions are noise.
+    `CORE_FACTOR` times (shorter excursions are noise), extended outwards over the ramps
+    that lead into it: while the speed keeps falling and stays above its noise level.
     """
     speed, rate = speeds(track)
     ratio = np.maximum(speed / limits.speed_m_per_s, rate / limits.rate_deg_per_s)
@@ -226,7 +231,23 @@ def rest_mask(track: Track, limits: RestLimits) -> np.ndarray:
     peaks = np.zeros(count + 1)
     np.maximum.at(peaks, regions, ratio)
     peaks[0] = 0.0
-    return peaks[regions] < CORE_FACTOR
+    rest = peaks[regions] < CORE_FACTOR
+    return _ramps_added(rest, speed / limits.noise_speed_m_per_s)
+
+
+def _ramps_added(rest: np.ndarray, ratio: np.ndarray) -> np.ndarray:
+    """`rest` with each motion grown outwards while `ratio` falls and stays above 1."""
+    rest = rest.copy()
+    moving = ~rest
+    starts = np.flatnonzero(moving & ~np.r_[False, moving[:-1]])
+    ends = np.flatnonzero(moving & ~np.r_[moving[1:], False])
+    for edge, step in [*((start, -1) for start in starts), *((end, 1) for end in ends)]:
+        while 0 <= edge + step < len(rest) and rest[edge + step]:
+            if not 1.0 < ratio[edge + step] < ratio[edge]:
+                break
+            edge += step
+            rest[edge] = False
+    return rest
 
 
 def _derivative_gain(smoothing_frames: float) -> float:
@@ -288,8 +309,8 @@ def segment_from_run(
 
 MOTION_PARAMETERS = (
     Parameter("smoothing_frames", 3.0, "frames", "most Gaussian smoothing of the path (sigma)"),
-    Parameter("rest_speed_m_per_s", 0.007, "m/s", "rest speed threshold the smoothing aims under"),
-    Parameter("rest_rate_deg_per_s", 2.0, "deg/s", "rest turning rate the smoothing aims under"),
+    Parameter("rest_speed_m_per_s", 0.007, "m/s", "least rest speed threshold, smoothing aim"),
+    Parameter("rest_rate_deg_per_s", 2.0, "deg/s", "least rest turning-rate threshold"),
     Parameter("noise_factor", 5.0, "", "rest thresholds in multiples of the speed noise"),
     Parameter("min_run_frames", 5, "frames", "shorter runs join a neighbouring run"),
     Parameter("plane_residual_m", 0.003, "m", "RMS height of the lowest points above a support"),

@@ -365,7 +365,7 @@ class SupportSegmenter:
         motion = replace(self.settings, half_size_m=np.asarray(box_size_m, dtype=float) / 2)
         raw = track_from_poses(poses)
         limits = rest_limits(raw, motion)
-        track = smoothed(raw, limits.smoothing_frames)
+        track = smoothed(raw, limits.smoothing_frames, limits.rotation_smoothing_frames)
         progress("segment", 1, 3)
         rest = rest_mask(track, limits)
         planes = find_support_planes(track, raw, rest, motion, self.hough)
