@@ -59,7 +59,7 @@ from workbench.pipeline import Pipeline, StageChoice
 from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
-from workbench.stages import Progress, no_progress
+from workbench.stages import STAGES, Progress, no_progress
 
 REPO = Path(__file__).resolve().parent.parent
 SAMPLE_DATA = REPO / "sample_data"
@@ -628,6 +628,11 @@ def bundle_rows(bundle: TrajectoryBundle) -> list[dict[str, Any]]:
         }
         for member in bundle.members
     ]
+
+
+def missing_stages(record: Mapping[str, Any]) -> list[str]:
+    """The pipeline's stages that run.json does not record (not run, or not installed)."""
+    return [stage for stage in STAGES if stage not in record.get("stages", {})]
 
 
 def stage_rows(record: Mapping[str, Any]) -> list[dict[str, Any]]:

@@ -1,5 +1,6 @@
 """Report: a read-only view of one run folder, every figure it has files for, and its metrics.
 
+    workbench report RUN_DIR      (RUN_DIR/report/index.html, viewable without network)
     marimo export html notebooks/report.py -o report.html -- --run RUN_DIR
     python notebooks/report.py --run RUN_DIR     (no --run: makes a run of push_pick_push)
 
@@ -48,7 +49,9 @@ def _():
 @app.cell
 def _(view):
     _table = figures.markdown_table(figures.stage_rows(view.record))
-    mo.md(f"## Stages: plugins and parameters\n\n{_table}")
+    _missing = ", ".join(f"`{stage}`" for stage in figures.missing_stages(view.record))
+    _note = f"\n\nNot in this run (no files, nothing shown): {_missing}." if _missing else ""
+    mo.md(f"## Stages: plugins and parameters\n\n{_table}{_note}")
     return
 
 

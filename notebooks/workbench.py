@@ -435,8 +435,8 @@ def _(base_dir, bundle_dir, segmenter_dir):
             f"""
             ## The run
 
-            Every stage's files are in `{latest}`. Its report:
-            `marimo export html notebooks/report.py -o report.html -- --run {latest}`
+            Every stage's files are in `{latest}`. Its report, viewable without network:
+            `workbench report {latest}`
             """
         )
     )

@@ -10,30 +10,17 @@ from pathlib import Path
 
 import pytest
 
+from workbench.cli import main
+from workbench.errors import StageNotInstalledError
 from workbench.io import read_json
 from workbench.pipeline import Pipeline
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
-from workbench.scene import load_scene
+from workbench.scene import Scene
 
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS = REPO / "notebooks"
 SCENE = REPO / "sample_data" / "push_pick_push"
 STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector")
 TIMEOUT_S = 120
-
-
-@pytest.fixture(scope="session")
-def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A run of every perception stage on push_pick_push, made once per session."""
-    root = tmp_path_factory.mktemp("notebook-run")
-    run = RunFolder(root)
-    scene = load_scene(SCENE)
-    run.start(scene.root)
-    pipeline = Pipeline(PluginManager.discover())
-    for stage in STAGES:
-        pipeline.run_stage(stage, scene, run)
-    return root
 
 
 def _run(arguments: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
@@ -126,3 +113,29 @@ def test_report_exports_to_html_with_every_figure_and_the_metrics(run_dir: Path,
     assert "calibration cam0 reprojection RMS (px)" in text
     assert "calibration leave-one-out RMS (mm)" in text
     assert "Stages: plugins and parameters" in text
+
+
+def test_workbench_run_writes_the_report_also_when_a_later_stage_is_missing(
+    run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+):
+    out = tmp_path / "run"
+
+    def stop_at_the_planner(pipeline: Pipeline, scene: Scene, out_dir: Path) -> None:
+        """The perception stages' files, as the pipeline writes them, then no planner."""
+        shutil.copytree(run_dir, out_dir, ignore=shutil.ignore_patterns("report"))
+        raise StageNotInstalledError("planner")
+
+    monkeypatch.setattr(Pipeline, "run", stop_at_the_planner)
+    assert main(["run", str(SCENE), "--out", str(out)]) == 2
+    assert "no implementation of stage 'planner'" in capsys.readouterr().err
+    page = (out / "report" / "index.html").read_text(encoding="utf-8")
+    assert "figure: bundle envelope" in page and "Not in this run" in page
+    assert "cdn.jsdelivr.net" not in page
+    assert (out / "report" / "assets").is_dir()
+    assert not list(out.glob(".report-*"))  # the temporary folder is gone
+
+
+def test_report_of_a_folder_that_is_no_run(tmp_path: Path, capsys: pytest.CaptureFixture):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "not a run folder (no run.json)" in capsys.readouterr().err
+    assert not (tmp_path / "report").exists()

@@ -96,6 +96,15 @@ def _build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("recipe", type=Path, help="recipe file, e.g. sample_data/recipes/*.toml")
     simulate.add_argument("out", type=Path, help="scene folder to write (must not exist)")
 
+    report = commands.add_parser(
+        "report",
+        help="write a run's report, viewable without network access",
+        description="Export notebooks/report.py for RUN into RUN/report/index.html, with "
+        "marimo's frontend files beside it; view it with "
+        "`python -m http.server --directory RUN/report`.",
+    )
+    report.add_argument("run", type=Path, help="run folder")
+
     for command, stage in STAGE_COMMANDS.items():
         if stage in SCENE_STAGES:
             sub = commands.add_parser(
@@ -112,6 +121,11 @@ def _build_parser() -> argparse.ArgumentParser:
                 description=f"Run the {stage} on the saved outputs of RUN.",
             )
             sub.add_argument("run", type=Path, help="run folder holding the earlier stages' output")
+        if stage == "executor":
+            sub.description += " RUN may also be a program.json, replayed on its own."
+            sub.add_argument(
+                "--out-file", type=Path, help="replay result of a program.json (default: beside it)"
+            )
         _add_stage_options(sub, (stage,))
     return parser
 
@@ -169,14 +183,56 @@ def _command_run(arguments: argparse.Namespace) -> int:
     pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress())
     scene = _load_scene(arguments.scene or default_scene(), manager)
     out = arguments.out or Path("runs") / scene.name
-    summary = pipeline.run(scene, out)
+    try:
+        summary = pipeline.run(scene, out)
+    except WorkbenchError:
+        if RunFolder(out).read_record().get("stages"):
+            _write_report(out)  # what the stages before the failing one wrote
+        raise
+    _write_report(out)
     print(f"run of scene '{scene.name}' written to {out}")
     for stage in STAGES:
         print(f"  {stage:<14} {summary[stage]}")
     return 0
 
 
+def _write_report(run: Path) -> None:
+    """Write the run's report; a report that cannot be made is a warning, the run stands."""
+    from workbench.report import write_report
+
+    try:
+        print(f"report written to {write_report(run)}")
+    except WorkbenchError as error:
+        print(f"warning: no report written: {error}", file=sys.stderr)
+
+
+def _command_report(arguments: argparse.Namespace) -> int:
+    from workbench.report import write_report
+
+    page = write_report(arguments.run)
+    print(f"report written to {page}")
+    print(f"view it: python -m http.server --directory {page.parent} 8000, open localhost:8000")
+    return 0
+
+
+def _command_replay_program(arguments: argparse.Namespace) -> int:
+    """Replay a program.json on its own: the demonstration it grades against is the one in the
+    run folder it was written to."""
+    from workbench.pipeline import replay_program
+
+    manager = _discover()
+    executor = Pipeline(manager, _stage_choices(arguments, ("executor",))).implementation_object(
+        "executor"
+    )
+    out = arguments.out_file or arguments.run.with_name("replay_of_program.json")
+    figures = replay_program(executor, arguments.run, out, manager, TerminalProgress())
+    print(f"replay of {arguments.run} written to {out}: {figures}")
+    return 0
+
+
 def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
+    if stage == "executor" and arguments.run.suffix == ".json":
+        return _command_replay_program(arguments)
     manager = _discover()
     pipeline = Pipeline(manager, _stage_choices(arguments, (stage,)), TerminalProgress())
     if stage in SCENE_STAGES:
@@ -212,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _command_run(arguments)
         if arguments.command == "simulate":
             return _command_simulate(arguments)
+        if arguments.command == "report":
+            return _command_report(arguments)
         return _command_stage(arguments, STAGE_COMMANDS[arguments.command])
     except WorkbenchError as error:
         print(f"workbench: error: {error}", file=sys.stderr)

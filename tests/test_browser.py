@@ -1,0 +1,231 @@
+"""The notebooks in a real browser: headless Chromium (Debian's, driven by Playwright).
+
+- the report that `workbench report` writes renders with every network request refused;
+- the workbench app served by `marimo run` re-runs a stage when its plugin dropdown changes.
+
+Screenshots go to $WORKBENCH_TEST_ARTIFACTS (default: the test's temporary folder); with
+WORKBENCH_UPDATE_DOCS=1 they also replace docs/report.png and docs/workbench.png.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pytest
+
+from workbench.errors import DataFileError
+from workbench.io import read_json
+from workbench.plugins import PluginManager
+
+if TYPE_CHECKING:  # imported where used: without Playwright only these tests fail
+    from playwright.sync_api import Browser, BrowserContext, Page, Route
+
+REPO = Path(__file__).resolve().parent.parent
+SCENE = REPO / "sample_data" / "push_pick_push"
+CHROMIUM = Path(os.environ.get("WORKBENCH_CHROMIUM", "/usr/bin/chromium"))
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+VIEWPORT = {"width": 1200, "height": 900}
+BIN = Path(sys.executable).parent
+REPORT_FIGURES = 11  # calibration 4, tracking 3, segments 2, bundle 2 (see test_notebooks.py)
+APP_TIMEOUT_S = 240
+SERVER_START_S = 60
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@contextlib.contextmanager
+def _serving(command: list[str], url: str, log: Path, **options: Any) -> Iterator[None]:
+    """Run a server `command` (output to `log`) until `url` answers; stop it afterwards."""
+    with log.open("w") as output:
+        server = subprocess.Popen(command, stdout=output, stderr=subprocess.STDOUT, **options)
+    try:
+        deadline = time.monotonic() + SERVER_START_S
+        while True:
+            assert server.poll() is None, f"server ended:\n{log.read_text()}"
+            assert time.monotonic() < deadline, f"{url} did not answer:\n{log.read_text()}"
+            try:
+                with urllib.request.urlopen(url, timeout=2):
+                    break
+            except OSError:
+                time.sleep(0.25)
+        yield
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+def _screenshot(page: Page, name: str, tmp_path: Path, docs: bool = False) -> Path:
+    """Save a screenshot as a test artifact (`docs`: also in docs/ if WORKBENCH_UPDATE_DOCS=1)."""
+    folder = Path(os.environ.get("WORKBENCH_TEST_ARTIFACTS") or tmp_path)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    page.screenshot(path=path)
+    if docs and os.environ.get("WORKBENCH_UPDATE_DOCS") == "1":
+        shutil.copy(path, REPO / "docs" / name)
+    return path
+
+
+@pytest.fixture
+def server_environment(tmp_path: Path) -> dict[str, str]:
+    """Headless, temporary files under tmp_path, no bytecode beside the notebooks."""
+    environment = {**os.environ, "TMPDIR": str(tmp_path), "PYTHONDONTWRITEBYTECODE": "1"}
+    environment.pop("DISPLAY", None)
+    return environment
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    """Debian's Chromium, headless; missing Chromium is a failure (CI installs it)."""
+    from playwright.sync_api import sync_playwright
+
+    if not CHROMIUM.is_file():
+        pytest.fail(f"{CHROMIUM} not found: apt-get install chromium (or set WORKBENCH_CHROMIUM)")
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+class LocalOnly:
+    """A browser context that lets requests to one local origin through and refuses the rest."""
+
+    def __init__(self, browser: Browser, origin: str) -> None:
+        self.origin = origin
+        self.refused: list[str] = []
+        self.context: BrowserContext = browser.new_context(viewport=VIEWPORT)
+        self.context.route("**/*", self._route)
+
+    def _route(self, route: Route) -> None:
+        url = route.request.url
+        if url.startswith((f"{self.origin}/", "data:", "blob:")):
+            route.continue_()
+        else:
+            self.refused.append(url)
+            route.abort("internetdisconnected")
+
+
+@pytest.fixture
+def report_server(
+    run_dir: Path, tmp_path: Path, server_environment: dict[str, str]
+) -> Iterator[str]:
+    """`workbench report RUN` (on a copy of the run), then the report folder served as
+    docs/notebooks.md says."""
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    result = subprocess.run(
+        [str(BIN / "workbench"), "report", str(run)],
+        env=server_environment,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    folder = run / "report"
+    assert (folder / "index.html").is_file() and (folder / "assets").is_dir()
+    port = _free_port()
+    command = [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"]
+    url = f"http://127.0.0.1:{port}"
+    with _serving([*command, "--directory", str(folder)], f"{url}/", tmp_path / "http.log"):
+        yield url
+
+
+def test_report_renders_its_figures_and_metrics_without_network(
+    browser: Browser, report_server: str, tmp_path: Path
+):
+    guard = LocalOnly(browser, report_server)
+    page = guard.context.new_page()
+    page.goto(f"{report_server}/")
+    figures = page.locator("img[alt^='figure:']")
+    figures.nth(REPORT_FIGURES - 1).wait_for(timeout=60_000)
+    sizes = figures.evaluate_all(
+        "images => images.map(i => [i.alt, i.naturalWidth, i.getBoundingClientRect().width])"
+    )
+    assert len(sizes) >= REPORT_FIGURES
+    for alt, natural_width, shown_width in sizes:
+        assert natural_width > 0 and shown_width > 0, alt
+    metrics = page.locator("table", has=page.locator("th", has_text="tolerance"))
+    row = metrics.locator("tr", has_text="calibration leave-one-out RMS (mm)")
+    assert row.is_visible()
+    assert "pass" in row.inner_text()
+    assert metrics.locator("tr", has_text="calibration cam0 reprojection RMS (px)").is_visible()
+    assert page.get_by_text("Not in this run").is_visible()
+    assert "planner" in page.get_by_text("Not in this run").inner_text()
+    _screenshot(page, "report.png", tmp_path, docs=True)
+    assert guard.refused == []  # nothing beyond the local server was even asked for
+    guard.context.close()
+
+
+@pytest.fixture
+def workbench_app(tmp_path: Path, server_environment: dict[str, str]) -> Iterator[tuple[str, Path]]:
+    """`marimo run notebooks/workbench.py` on push_pick_push; its URL and output folder."""
+    port, out = _free_port(), tmp_path / "out"
+    notebook = ["run", str(REPO / "notebooks" / "workbench.py"), "--headless", "--no-token"]
+    arguments = ["--", "--scene", str(SCENE), "--out", str(out)]
+    command = [str(BIN / "marimo"), *notebook, "--port", str(port), *arguments]
+    url = f"http://127.0.0.1:{port}"
+    log = tmp_path / "marimo.log"
+    with _serving(command, f"{url}/", log, cwd=tmp_path, env=server_environment):
+        yield url, out
+
+
+def _latest_segmenter(out: Path, expected: str, timeout_s: float = 60) -> str:
+    """The segmenter out/latest/run.json records, polled until it is `expected` or time is up."""
+    deadline, name = time.monotonic() + timeout_s, ""
+    while name != expected and time.monotonic() < deadline:
+        time.sleep(0.5)
+        with contextlib.suppress(DataFileError):  # latest/ is being rewritten
+            name = read_json(out / "latest" / "run.json")["stages"]["segmenter"]["name"]
+    return name
+
+
+def test_served_workbench_reruns_the_segmenter_chosen_in_its_dropdown(
+    browser: Browser, workbench_app: tuple[str, Path], tmp_path: Path
+):
+    url, out = workbench_app
+    described = PluginManager.discover().implementations("segmenter")
+    guard = LocalOnly(browser, url)
+    page = guard.context.new_page()
+    page.goto(f"{url}/")
+    page.get_by_role("heading", name="The run").wait_for(timeout=APP_TIMEOUT_S * 1000)
+    segments = page.locator("img[alt^='figure: segments 3D']")
+    drawn_before = segments.get_attribute("src")
+    picker = page.locator("marimo-dropdown[data-label*='segmenter plugin'] select")
+    assert picker.input_value() == "hough-plane"
+    assert page.get_by_text(described["hough-plane"].description).is_visible()
+    _screenshot(page, "workbench.png", tmp_path, docs=True)
+
+    picker.select_option("velocity-breaks")
+    page.get_by_text(described["velocity-breaks"].description).wait_for(timeout=60_000)
+    assert page.get_by_text(described["hough-plane"].description).count() == 0
+    page.wait_for_function(
+        "before => document.querySelector(\"img[alt^='figure: segments 3D']\")"
+        "?.getAttribute('src') !== before",
+        arg=drawn_before,
+        timeout=60_000,
+    )
+    assert _latest_segmenter(out, "velocity-breaks") == "velocity-breaks"
+    page.get_by_role("heading", name="4. Segmentation").scroll_into_view_if_needed()
+    _screenshot(page, "workbench-velocity-breaks.png", tmp_path)
+    assert guard.refused == []
+    guard.context.close()
