@@ -13,7 +13,7 @@ from itertools import pairwise
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from workbench.model import PosePath, Segmentation
+from workbench.model import PosePath, Segment, Segmentation
 
 FPS = 15.0
 SIZE_M = (0.05, 0.06, 0.08)
@@ -163,3 +163,39 @@ def grade(segmentation: Segmentation, labels: list[str], table_plane: np.ndarray
     normal_deg = [np.degrees(np.arccos(min(1.0, p[:3] @ table_plane[:3]))) for p in planes]
     offsets = [abs(p[3] - table_plane[3]) for p in planes]
     return Grade(accuracy, unmatched, worst, max(normal_deg, default=0.0), max(offsets, default=0))
+
+
+def carry_demonstration(
+    start_xy_m: tuple[float, float],
+    end_xy_m: tuple[float, float],
+    turn_deg: float,
+    lift_m: float = 0.1,
+    centre_height_m: float = 0.04,
+    rest_frames: int = 10,
+    moving_frames: int = 60,
+    fps: float = 15.0,
+) -> tuple[PosePath, Segmentation]:
+    """An upright carton carried from one spot on the table (z = 0) to another, lifted and
+    turned about the vertical on the way, with rests before and after: its poses and its true
+    segmentation."""
+    count = 2 * rest_frames + moving_frames
+    progress = np.clip((np.arange(count) - rest_frames) / (moving_frames - 1), 0.0, 1.0)
+    smooth = 3 * progress**2 - 2 * progress**3
+    start, end = np.array(start_xy_m), np.array(end_xy_m)
+    xy = start + smooth[:, None] * (end - start)
+    z = centre_height_m + lift_m * np.sin(np.pi * smooth)
+    quaternions = Rotation.from_euler("z", (smooth * turn_deg)[:, None], degrees=True).as_quat()
+    poses = PosePath(
+        np.arange(count),
+        np.arange(count) / fps,
+        np.column_stack([xy, z]),
+        quaternions,
+        np.ones(count, bool),
+    )
+    last = rest_frames + moving_frames
+    segments = [
+        Segment("rest", 0, rest_frames - 1),
+        Segment("unconstrained", rest_frames, last - 1),
+        Segment("rest", last, count - 1),
+    ]
+    return poses, Segmentation(segments, np.array([[0.0, 0.0, 1.0, 0.0]]))

@@ -162,6 +162,11 @@ def plans(draw) -> Plan:
             quaternions_xyzw=draw(float_arrays(samples, 4)),
             joint_positions_rad=draw(float_arrays(samples, joints)),
             gripper_opening_m=draw(float_arrays(samples)),
+            object_positions_m=draw(float_arrays(samples, 3)),
+            object_quaternions_xyzw=draw(float_arrays(samples, 4)),
+            phases=draw(
+                st.lists(st.sampled_from(["transit", "push"]), min_size=samples, max_size=samples)
+            ),
         )
 
     return Plan(robots[0], robots, [operation() for _ in range(draw(st.integers(0, 3)))])
@@ -178,6 +183,7 @@ def replay_results(draw) -> ReplayResult:
         events=[ReplayEvent(draw(FINITE), draw(NAMES), draw(st.none() | NAMES), draw(st.text()))],
         max_slip_m=draw(FLOATS),
         feedback_used=draw(st.booleans()),
+        uncalibrated_error_m=draw(FLOATS),
         path=draw(pose_paths()),
     )
 
@@ -263,7 +269,7 @@ def test_equality_sees_a_changed_value() -> None:
 
 def test_wrong_shape_is_refused_with_the_field_named() -> None:
     with pytest.raises(ValueError, match=r"at least one sample"):
-        Operation("push", "left", "demo", 0, "", [], [], [], np.zeros((0, 7)), [])
+        Operation("push", "left", "demo", 0, "", [], [], [], np.zeros((0, 7)), [], [], [])
     with pytest.raises(ValueError, match=r"PosePath.positions_m: expected shape \(N, 3\)"):
         PosePath([0], [0.0], [[0.1, 0.2]], [[0, 0, 0, 1]], [True])
     with pytest.raises(ValueError, match="expected 2 frames"):

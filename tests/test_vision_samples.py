@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from workbench.geometry import rotation_angle_deg
 from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
-from workbench.pipeline import Pipeline
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
-from workbench.scene import load_scene
 from workbench.truth import (
     load_demo_truth,
     reconstruction_errors,
@@ -20,20 +14,13 @@ from workbench.truth import (
     true_robot_transforms,
 )
 
-SAMPLES = Path(__file__).parents[1] / "sample_data"
 SCENES = ["push_pick_push", "regrasp", "dual", "bundle"]  # the scenes without robot error
 
 
-@pytest.fixture(scope="module", params=SCENES)
-def processed(request, tmp_path_factory):
-    """A scene run through calibration, tracking and reconstruction."""
-    scene = load_scene(SAMPLES / request.param)
-    run = RunFolder(tmp_path_factory.mktemp(request.param))
-    run.start(scene.root)
-    pipeline = Pipeline(PluginManager.discover())
-    for stage in ("calibrator", "tracker", "reconstructor"):
-        pipeline.run_stage(stage, scene, run)
-    return scene, run
+@pytest.fixture(params=SCENES)
+def processed(request, reconstructed):
+    """A scene run through calibration, tracking and reconstruction (once per session)."""
+    return reconstructed(request.param)
 
 
 def test_calibration_meets_its_figures(processed) -> None:

@@ -48,3 +48,7 @@ class UnknownImplementationError(PluginError):
         self.valid = valid
         listing = ", ".join(valid) if valid else "none installed"
         super().__init__(f"unknown {stage} '{name}'; valid names: {listing}")
+
+
+class PlanningError(WorkbenchError):
+    """No feasible robot motion was found; the message names the segment, robot and check."""

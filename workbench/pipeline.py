@@ -22,12 +22,15 @@ from workbench.model import (
     PixelTracks,
     Plan,
     PosePath,
+    ReplayResult,
+    load_program,
     load_segmentations,
+    save_program,
     save_segmentations,
 )
 from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
-from workbench.scene import Scene
+from workbench.scene import Scene, load_scene
 from workbench.stages import STAGES, ParameterValue, Progress, no_progress
 
 Figures = dict[str, Any]
@@ -128,7 +131,11 @@ def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fig
         poses = PosePath.load(run.demo_path(demo, "poses.csv"))
         plan = planner.plan(scene, calibration, demo, poses, segmentations[demo], progress)
         plan.save_json(run.plan_path(demo))
-        figures[demo] = {"operations": [operation.kind for operation in plan.operations]}
+        save_program(run.program_path(demo), plan, scene.root, demo)
+        figures[demo] = {
+            "operations": [f"{op.kind} ({op.robot})" for op in plan.operations],
+            "duration_s": round(float(plan.operations[-1].times_s[-1]), 2),
+        }
     return figures
 
 
@@ -140,14 +147,41 @@ def _execute(executor: Any, scene: Scene, run: RunFolder, progress: Progress) ->
         poses = PosePath.load(run.demo_path(demo, "poses.csv"))
         result = executor.execute(scene, plan, poses, segmentations[demo], progress)
         result.save(run.replay_path(demo))
-        figures[demo] = {
-            error.goal: {
-                "position_error_m": error.position_error_m,
-                "orientation_error_deg": error.orientation_error_deg,
+        figures[demo] = replay_figures(result)
+    return figures
+
+
+def replay_program(
+    executor: Any, program: Path, out: Path, manager: PluginManager, progress: Progress
+) -> Figures:
+    """Replay a program.json, graded against the demonstration of the run folder holding it
+    (RUN/<demo>/program.json); write the result to `out`."""
+    scene_root, demo, plan = load_program(program)
+    scene = load_scene(scene_root, open_video=manager.open_video)
+    run = RunFolder(program.parent.parent)
+    poses = PosePath.load(run.demo_path(demo, "poses.csv"))
+    segmentation = load_segmentations(run.segments_path)[demo]
+    result = executor.execute(scene, plan, poses, segmentation, progress)
+    result.save(out)
+    return replay_figures(result)
+
+
+def replay_figures(result: ReplayResult) -> Figures:
+    """The headline figures of a replay: goal errors, path deviations, slip, events."""
+    return {
+        **{
+            f"{error.goal}_goal": {
+                "position_mm": round(error.position_error_m * 1000, 2),
+                "orientation_deg": round(error.orientation_error_deg, 2),
             }
             for error in result.goal_errors
-        }
-    return figures
+        },
+        "path_deviation_mm": {
+            f"{d.segment} {d.kind}": round(d.mean_m * 1000, 1) for d in result.segment_deviations
+        },
+        "max_slip_mm": round(result.max_slip_m * 1000, 2),
+        "events": [f"{event.kind} ({event.robot})" for event in result.events],
+    }
 
 
 STAGE_WORK: dict[str, Callable[[Any, Scene, RunFolder, Progress], Figures]] = {
@@ -177,14 +211,22 @@ class Pipeline:
             if choice.name is not None:
                 manager.check_name(stage, choice.name)
 
-    def run_stage(self, stage: str, scene: Scene, run: RunFolder) -> Figures:
-        """Run one stage on the run folder's saved inputs and record it in run.json."""
+    def _resolved(self, stage: str) -> tuple[Any, dict[str, Any]]:
         choice = self.choices.get(stage, StageChoice())
         implementation = self.manager.get(stage, choice.name)
         try:
-            parameters = implementation.resolve_parameters(choice.parameters)
+            return implementation, implementation.resolve_parameters(choice.parameters)
         except ValueError as error:
             raise PluginError(f"{stage} '{implementation.name}': {error}") from None
+
+    def implementation_object(self, stage: str) -> Any:
+        """The chosen implementation of a stage, built with its parameters."""
+        implementation, parameters = self._resolved(stage)
+        return implementation.factory(**parameters)
+
+    def run_stage(self, stage: str, scene: Scene, run: RunFolder) -> Figures:
+        """Run one stage on the run folder's saved inputs and record it in run.json."""
+        implementation, parameters = self._resolved(stage)
         worker = implementation.factory(**parameters)
         started = time.perf_counter()
         figures = STAGE_WORK[stage](worker, scene, run, self.progress)

@@ -4,6 +4,7 @@ from workbench.model.calibration import Calibration, CameraCalibration, RobotCal
 from workbench.model.codec import Record
 from workbench.model.paths import MarkerPath, PosePath
 from workbench.model.plan import Operation, Plan
+from workbench.model.program import load_program, save_program
 from workbench.model.replay import GoalError, ReplayEvent, ReplayResult, SegmentDeviation
 from workbench.model.segments import (
     SEGMENT_KINDS,
@@ -35,6 +36,8 @@ __all__ = [
     "SegmentDeviation",
     "Segmentation",
     "TrajectoryBundle",
+    "load_program",
     "load_segmentations",
+    "save_program",
     "save_segmentations",
 ]

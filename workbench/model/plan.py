@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -15,7 +15,10 @@ class Operation(Record):
 
     Gripper poses are in the operating robot's own base frame: `positions_m` [sample, xyz]
     and `quaternions_xyzw`; `joint_positions_rad` [sample, joint]; `gripper_opening_m` is the
-    distance between the fingers. `segment` indexes the demonstration's segments, or is None
+    distance between the fingers (0 closes them with the executor's force). `object_positions_m`
+    and `object_quaternions_xyzw` say where the object should be at each sample, in the same
+    robot frame. `phases` names what each sample belongs to (transit, approach, grasp, carry,
+    release, push, settle, retreat). `segment` indexes the demonstration's segments, or is None
     for motions between segments.
     """
 
@@ -29,12 +32,24 @@ class Operation(Record):
     quaternions_xyzw: np.ndarray = array_field(float, (-1, 4))
     joint_positions_rad: np.ndarray = array_field(float, (-1, -1))
     gripper_opening_m: np.ndarray = array_field(float, (-1,))
+    object_positions_m: np.ndarray = array_field(float, (-1, 3))
+    object_quaternions_xyzw: np.ndarray = array_field(float, (-1, 4))
+    phases: list[str] = field(default_factory=list)
 
     def check(self) -> None:
         samples = len(self.times_s)
         if samples == 0:
             raise ValueError("Operation.times_s: expected at least one sample")
-        for name in ("positions_m", "quaternions_xyzw", "joint_positions_rad", "gripper_opening_m"):
+        if len(self.phases) != samples:
+            raise ValueError(f"Operation.phases: expected {samples} samples like times_s")
+        for name in (
+            "positions_m",
+            "quaternions_xyzw",
+            "joint_positions_rad",
+            "gripper_opening_m",
+            "object_positions_m",
+            "object_quaternions_xyzw",
+        ):
             if len(getattr(self, name)) != samples:
                 raise ValueError(f"Operation.{name}: expected {samples} samples like times_s")
 

@@ -43,7 +43,14 @@ class ReplayEvent(Record):
 
 @dataclass(eq=False)
 class ReplayResult(Record):
-    """Replay of one demonstration's plan; `path` is the object's simulated pose path."""
+    """Replay of one demonstration's plan; `path` is the object's simulated pose path.
+
+    `max_slip_m` is the largest motion of the object relative to the hand while held;
+    `feedback_used` says whether pushes corrected themselves from the object's observed pose;
+    `uncalibrated_error_m` is how far the tool would have missed its planned positions (the
+    largest miss while touching the object) had the plan been made in true coordinates instead
+    of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
+    """
 
     demo: str
     goal_errors: list[GoalError]
@@ -51,6 +58,7 @@ class ReplayResult(Record):
     events: list[ReplayEvent]
     max_slip_m: float
     feedback_used: bool
+    uncalibrated_error_m: float
     path: PosePath
 
     def save(self, path: Path) -> None:

@@ -1,0 +1,413 @@
+"""Executor `pybullet`: replay a plan's joint trajectories in the simulated cell and compare
+the carton's motion with the demonstration.
+
+The cell is the simulator's own (workbench.sim.cell), built from scene.toml's [cell] with any
+robot error it models. The carton is moved by contact forces only: the fingers are coupled by
+a gear constraint (PyBullet ignores the URDF's <mimic>) and squeeze it with a bounded force.
+Poses are compared in the reference robot's frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from workbench.errors import WorkbenchError
+from workbench.geometry import kabsch, rotation_angle_deg, transform_from_rotation_translation
+from workbench.model import (
+    GoalError,
+    Operation,
+    Plan,
+    PosePath,
+    ReplayEvent,
+    ReplayResult,
+    Segmentation,
+    SegmentDeviation,
+)
+from workbench.scene import Scene
+from workbench.sim.cell import (
+    Cell,
+    CellConfig,
+    CellRobot,
+    UnreachableError,
+    build_cell,
+    matrix_from_pose,
+)
+from workbench.stages import Progress
+from workbench.truth import load_demo_truth
+from workbench_plugins.replay.settings import ReplaySettings
+
+PHYSICS_HZ = 240
+CARRY_KINDS = ("pick_place", "regrasp", "handover")
+FEEDBACK_PHASES = ("push", "settle")
+
+
+@dataclass
+class Timeline:
+    """One robot's commanded joints and gripper opening over time, from all its operations."""
+
+    times_s: np.ndarray
+    joints_rad: np.ndarray
+    openings_m: np.ndarray
+
+    @classmethod
+    def of(cls, operations: list[Operation]) -> Timeline:
+        return cls(
+            np.concatenate([op.times_s for op in operations]),
+            np.concatenate([op.joint_positions_rad for op in operations]),
+            np.concatenate([op.gripper_opening_m for op in operations]),
+        )
+
+    def at(self, time_s: float) -> tuple[np.ndarray, float]:
+        """Commanded joints and opening at a time, linearly interpolated, held at the ends."""
+        joints = np.array([np.interp(time_s, self.times_s, column) for column in self.joints_rad.T])
+        return joints, float(np.interp(time_s, self.times_s, self.openings_m))
+
+
+def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
+    """Gear the two fingers of every robot together and set the contact friction."""
+    for robot in cell.robots.values():
+        left, right = robot.kinematics.finger_joints
+        gear = p.createConstraint(
+            robot.body,
+            left,
+            robot.body,
+            right,
+            p.JOINT_GEAR,
+            [1, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+            physicsClientId=cell.client,
+        )
+        p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=cell.client)
+        for finger in (left, right):
+            p.changeDynamics(
+                robot.body,
+                finger,
+                lateralFriction=settings.finger_friction,
+                physicsClientId=cell.client,
+            )
+    p.changeDynamics(
+        cell.carton, -1, lateralFriction=settings.carton_friction, physicsClientId=cell.client
+    )
+    p.changeDynamics(
+        cell.table, -1, lateralFriction=settings.table_friction, physicsClientId=cell.client
+    )
+
+
+def _transforms(positions_m: np.ndarray, quaternions_xyzw: np.ndarray) -> np.ndarray:
+    transforms = np.tile(np.eye(4), (len(positions_m), 1, 1))
+    transforms[:, :3, :3] = Rotation.from_quat(quaternions_xyzw).as_matrix()
+    transforms[:, :3, 3] = positions_m
+    return transforms
+
+
+class PushFeedback:
+    """Closed-loop pushing. While a push moves the object, the cameras' view of it (in the
+    robot's reported frame, in which the cameras were calibrated) says how the fingers touch it
+    now; the fingers are moved as if rigidly stuck to it, so as to carry it
+    part of the way from where it is to where the plan wants it a moment later, drawn slowly
+    back towards the planned contact. Inverse kinematics gives the commanded joints."""
+
+    def __init__(
+        self, op: Operation, cell: Cell, settings: ReplaySettings, T_reported_from_true: np.ndarray
+    ) -> None:
+        self.op = op
+        self.cell = cell
+        self.robot = cell.robots[op.robot]
+        self.T_reported_from_world = T_reported_from_true @ np.linalg.inv(
+            self.robot.T_world_from_robot
+        )
+        self.settings = settings
+        self.objects = _transforms(op.object_positions_m, op.object_quaternions_xyzw)
+        tools = _transforms(op.positions_m, op.quaternions_xyzw)
+        self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
+        hand = self.robot.kinematics.T_robot_from_hand(op.joint_positions_rad[0])
+        self.T_tool_from_hand = np.linalg.inv(tools[0]) @ hand
+        pushing = np.flatnonzero(np.isin(op.phases, FEEDBACK_PHASES))
+        self.window = (
+            (op.times_s[pushing[0] - 1], op.times_s[pushing[-1]]) if len(pushing) else None
+        )
+
+    def active(self, time_s: float) -> bool:
+        return self.window is not None and self.window[0] <= time_s <= self.window[1]
+
+    def command(self, time_s: float, seed: np.ndarray) -> np.ndarray:
+        """Commanded joints for the fingers' next placement."""
+        observed = self.T_reported_from_world @ self.cell.T_world_from_carton()
+        tool = self.T_reported_from_world @ self.cell.T_world_from_hand(self.op.robot)
+        tool = tool @ np.linalg.inv(self.T_tool_from_hand)
+        ahead = min(
+            int(np.searchsorted(self.op.times_s, time_s + self.settings.feedback_lead_s)),
+            len(self.op.times_s) - 1,
+        )
+        contact = _blend(
+            np.linalg.inv(observed) @ tool,
+            self.T_object_from_tool[ahead],
+            self.settings.feedback_recentre,
+        )
+        target = _blend(observed, self.objects[ahead], self.settings.feedback_gain)
+        T_hand = target @ contact @ self.T_tool_from_hand
+        try:
+            return self.robot.kinematics.angles_for_hand(T_hand, seed)
+        except UnreachableError:
+            return seed  # out of reach: hold the last command
+
+
+def _blend(start: np.ndarray, end: np.ndarray, fraction: float) -> np.ndarray:
+    """The pose `fraction` of the way from `start` to `end`."""
+    rotations = Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]]))
+    step = Rotation.from_rotvec(fraction * (rotations[0].inv() * rotations[1]).as_rotvec())
+    blended = np.eye(4)
+    blended[:3, :3] = (rotations[0] * step).as_matrix()
+    blended[:3, 3] = start[:3, 3] + fraction * (end[:3, 3] - start[:3, 3])
+    return blended
+
+
+class PyBulletExecutor:
+    """The `pybullet` executor."""
+
+    def __init__(self, **settings: float) -> None:
+        self.settings = ReplaySettings(**settings)
+
+    def execute(
+        self,
+        scene: Scene,
+        plan: Plan,
+        poses: PosePath,
+        segmentation: Segmentation,
+        progress: Progress,
+    ) -> ReplayResult:
+        """Replay `plan` from the demonstration's first pose; grade against its goal."""
+        if scene.cell is None:
+            raise WorkbenchError(
+                f"{scene.root / 'scene.toml'}: the executor needs a [cell] section "
+                "(table and robot placements of the simulated cell)"
+            )
+        client = p.connect(p.DIRECT)
+        try:
+            cell = build_cell(CellConfig.from_scene(scene.settings, scene.root), client)
+            try:
+                replay = Replay(cell, plan, scene, poses, self.settings)
+                replay.run(progress)
+                return replay.result(poses, segmentation)
+            finally:
+                cell.close()
+        finally:
+            p.disconnect(client)
+
+
+class Replay:
+    """One replay in a built cell: stepping, observing, grading."""
+
+    def __init__(
+        self, cell: Cell, plan: Plan, scene: Scene, poses: PosePath, settings: ReplaySettings
+    ) -> None:
+        self.cell = cell
+        self.plan = plan
+        self.settings = settings
+        self.T_world_from_ref = cell.robots[plan.reference_robot].T_world_from_robot
+        self.truth = _true_poses(scene, plan)
+        self.timelines = {
+            name: Timeline.of([op for op in plan.operations if op.robot == name])
+            for name in plan.robots
+            if any(op.robot == name for op in plan.operations)
+        }
+        self.events: list[ReplayEvent] = []
+        self.times_s: list[float] = []
+        self.carton_ref: list[np.ndarray] = []
+        self.slip_m = 0.0
+        self.reported_from_true = {
+            name: reported_from_true(cell, name, timeline.joints_rad)
+            for name, timeline in self.timelines.items()
+        }
+        couple_fingers(cell, settings)
+        p.setTimeStep(1 / PHYSICS_HZ, physicsClientId=cell.client)
+        self._place_carton(poses if self.truth is None else self.truth)
+
+    def _place_carton(self, poses: PosePath) -> None:
+        first = int(np.flatnonzero(poses.valid)[0])
+        T_ref = matrix_from_pose(poses.positions_m[first], poses.quaternions_xyzw[first])
+        self.cell.set_carton_pose(self.T_world_from_ref @ T_ref)
+        for name, timeline in self.timelines.items():
+            joints, opening = timeline.at(0.0)
+            self.cell.reset_robot(name, joints, max(opening, 0.0))
+
+    def run(self, progress: Progress) -> None:
+        """Step the physics through the plan and the settling time after it."""
+        end_s = max(op.times_s[-1] for op in self.plan.operations) + self.settings.settle_s
+        steps = int(np.ceil(end_s * PHYSICS_HZ))
+        every = max(round(PHYSICS_HZ / self.settings.sample_hz), 1)
+        carries = [op for op in self.plan.operations if op.kind in CARRY_KINDS]
+        grip: dict[int, np.ndarray] = {}
+        pushes = [
+            PushFeedback(op, self.cell, self.settings, self.reported_from_true[op.robot])
+            for op in self.plan.operations
+            if op.kind == "push" and self.settings.feedback
+        ]
+        held: dict[str, np.ndarray] = {}
+        for step in range(steps + 1):
+            time_s = step / PHYSICS_HZ
+            for name, timeline in self.timelines.items():
+                joints, opening = timeline.at(time_s)
+                push = next((f for f in pushes if f.op.robot == name and f.active(time_s)), None)
+                if push is None:
+                    held.pop(name, None)
+                elif step % every == 0 or name not in held:
+                    held[name] = push.command(time_s, held.get(name, joints))
+                self.cell.drive_robot(
+                    name, held.get(name, joints), opening, self.settings.finger_force_n
+                )
+            p.stepSimulation(physicsClientId=self.cell.client)
+            for index, op in enumerate(carries):
+                self._watch_grip(index, op, time_s, grip)
+            if step % every == 0:
+                self.times_s.append(time_s)
+                self.carton_ref.append(
+                    np.linalg.inv(self.T_world_from_ref) @ self.cell.T_world_from_carton()
+                )
+                self._watch_robots(time_s)
+            if step % (PHYSICS_HZ * 2) == 0:
+                progress("replaying", step, steps)
+        progress("replaying", steps, steps)
+
+    def _watch_grip(self, index: int, op: Operation, time_s: float, grip: dict) -> None:
+        """While a carry holds the carton, track its motion relative to the hand (slip) and
+        whether the fingers still touch it."""
+        closed = op.times_s[op.gripper_opening_m <= 0.0]
+        if len(closed) < 2 or not (closed[0] <= time_s <= closed[-2]):
+            return
+        relative = (
+            np.linalg.inv(self.cell.T_world_from_hand(op.robot)) @ self.cell.T_world_from_carton()
+        )
+        if index not in grip:
+            grip[index] = relative
+            return
+        self.slip_m = max(self.slip_m, float(np.linalg.norm(relative[:3, 3] - grip[index][:3, 3])))
+        robot = self.cell.robots[op.robot]
+        touching = p.getContactPoints(
+            robot.body, self.cell.carton, physicsClientId=self.cell.client
+        )
+        if not touching and not any(
+            e.kind == "contact lost" and e.robot == op.robot for e in self.events
+        ):
+            self.events.append(ReplayEvent(time_s, "contact lost", op.robot, op.description))
+
+    def _watch_robots(self, time_s: float) -> None:
+        """Record the first table collision and joint-limit hit of each robot."""
+        for name, robot in self.cell.robots.items():
+            if p.getContactPoints(robot.body, self.cell.table, physicsClientId=self.cell.client):
+                self._event_once(time_s, "table collision", name, "a robot link touches the table")
+            for joint in robot.kinematics.arm_joints:
+                info = p.getJointInfo(robot.body, joint, physicsClientId=self.cell.client)
+                angle = p.getJointState(robot.body, joint, physicsClientId=self.cell.client)[0]
+                if min(angle - info[8], info[9] - angle) < 0.005:
+                    self._event_once(time_s, "joint limit", name, info[1].decode())
+
+    def _event_once(self, time_s: float, kind: str, robot: str, detail: str) -> None:
+        if not any(e.kind == kind and e.robot == robot and e.detail == detail for e in self.events):
+            self.events.append(ReplayEvent(time_s, kind, robot, detail))
+
+    def _uncalibrated_error_m(self) -> float:
+        """The largest distance between where a robot's hand truly is and where it reports
+        it, over the samples of every operation that touches the object."""
+        worst = 0.0
+        for op in self.plan.operations:
+            if op.kind in CARRY_KINDS or op.kind == "push":
+                true, reported = _hand_points(self.cell.robots[op.robot], op.joint_positions_rad)
+                worst = max(worst, float(np.max(np.linalg.norm(true - reported, axis=1))))
+        return worst
+
+    def result(self, poses: PosePath, segmentation: Segmentation) -> ReplayResult:
+        """Goal errors, path deviations per segment, events and the replayed path."""
+        final = self.carton_ref[-1]
+        goals = [("reconstructed", poses)] + (
+            [("truth", self.truth)] if self.truth is not None else []
+        )
+        errors = [_goal_error(name, final, path) for name, path in goals]
+        path = _pose_path(np.array(self.times_s), np.array(self.carton_ref))
+        deviations = [
+            _deviation(index, segment.kind, poses, segment.start, segment.end, path, self.plan)
+            for index, segment in enumerate(segmentation.segments)
+            if segment.kind != "rest"
+        ]
+        return ReplayResult(
+            demo=self.plan.operations[0].demo,
+            goal_errors=errors,
+            segment_deviations=deviations,
+            events=self.events,
+            max_slip_m=self.slip_m,
+            uncalibrated_error_m=self._uncalibrated_error_m(),
+            feedback_used=self.settings.feedback
+            and any(op.kind == "push" for op in self.plan.operations),
+            path=path,
+        )
+
+
+def reported_from_true(cell: Cell, name: str, commanded_rad: np.ndarray) -> np.ndarray:
+    """The rigid transform that best maps where a robot's hand truly is (its joints off by
+    the cell's offsets) onto where the robot reports it, over the commanded joint vectors: the
+    frame the cameras were calibrated in, as seen from the true robot base."""
+    robot = cell.robots[name]
+    true, reported = _hand_points(robot, commanded_rad)
+    rotation, translation = kabsch(true, reported)
+    return transform_from_rotation_translation(rotation, translation)
+
+
+def _hand_points(robot: CellRobot, commanded_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand-link positions [K, 3], true and reported, for commanded joint vectors."""
+    samples = commanded_rad[:: max(len(commanded_rad) // 60, 1)]
+    true = np.array(
+        [robot.kinematics.T_robot_from_hand(robot.true_angles(q))[:3, 3] for q in samples]
+    )
+    reported = np.array([robot.kinematics.T_robot_from_hand(q)[:3, 3] for q in samples])
+    return true, reported
+
+
+def _true_poses(scene: Scene, plan: Plan) -> PosePath | None:
+    """The demonstration's true poses when the scene is synthetic (truth/ present)."""
+    demo = plan.operations[0].demo
+    if not (Path(scene.root) / "truth" / demo / "poses.csv").exists():
+        return None
+    return load_demo_truth(scene.root, demo).poses
+
+
+def _goal_error(goal: str, final: np.ndarray, poses: PosePath) -> GoalError:
+    last = int(np.flatnonzero(poses.valid)[-1])
+    target = Rotation.from_quat(poses.quaternions_xyzw[last]).as_matrix()
+    return GoalError(
+        goal,
+        float(np.linalg.norm(final[:3, 3] - poses.positions_m[last])),
+        float(rotation_angle_deg(final[:3, :3], target)),
+    )
+
+
+def _pose_path(times_s: np.ndarray, transforms: np.ndarray) -> PosePath:
+    return PosePath(
+        np.arange(len(times_s)),
+        times_s,
+        transforms[:, :3, 3],
+        Rotation.from_matrix(transforms[:, :3, :3]).as_quat(),
+        np.ones(len(times_s), bool),
+    )
+
+
+def _deviation(
+    index: int, kind: str, poses: PosePath, start: int, end: int, path: PosePath, plan: Plan
+) -> SegmentDeviation:
+    """Distance from each demonstrated position of the segment to the nearest replayed one
+    while the segment's operations ran: mean and max."""
+    spans = [(op.times_s[0], op.times_s[-1]) for op in plan.operations if op.segment == index]
+    during = np.zeros(len(path.times_s), bool)
+    for first, last in spans:
+        during |= (path.times_s >= first) & (path.times_s <= last)
+    demonstrated = poses.positions_m[start : end + 1][poses.valid[start : end + 1]]
+    replayed = path.positions_m[during]
+    if len(demonstrated) == 0 or len(replayed) == 0:
+        return SegmentDeviation(index, kind, float("nan"), float("nan"))
+    distances = np.linalg.norm(demonstrated[:, None] - replayed[None], axis=2).min(axis=1)
+    return SegmentDeviation(index, kind, float(distances.mean()), float(distances.max()))

@@ -1,0 +1,227 @@
+"""Planner `pick-push` and executor `pybullet`: grasps, validated waypoints, failures that say
+why, and replays of the shipped scenes graded against truth/."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pytest
+from paths_synthetic import carry_demonstration
+from scipy.spatial.transform import Rotation
+
+from workbench.cli import main
+from workbench.errors import PlanningError, WorkbenchError
+from workbench.model import (
+    Calibration,
+    Plan,
+    PosePath,
+    ReplayResult,
+    RobotCalibration,
+    load_program,
+    load_segmentations,
+)
+from workbench.plugins import PluginManager
+from workbench.scene import load_scene
+from workbench_plugins.bundle.kinematics import load_robot, tool_pose
+from workbench_plugins.planning.arm import Arm, WaypointFailure
+from workbench_plugins.planning.gripper import PANDA_GRIPPER, box_grasps
+from workbench_plugins.planning.settings import Limits
+
+CARTON_M = np.array([0.05, 0.06, 0.08])
+TABLE = np.array([0.0, 0.0, 1.0, 0.0])  # the reference robot's base plane: z = 0
+SAMPLES = Path(__file__).parents[1] / "sample_data"
+REPLAYED = ["push_pick_push", "dual", "push_pick_push_robot_error"]
+
+
+def test_box_grasps_span_a_pair_of_opposite_faces() -> None:
+    grasps = box_grasps(CARTON_M, PANDA_GRIPPER, clearance_m=0.01, depth_m=0.025)
+    # closing along x (5 cm) or y (6 cm), approach along one of the two other axes, from either
+    # side, fingers either way round; z (8 cm) is too wide for the 8 cm gripper with clearance
+    assert len(grasps) == 16
+    for grasp in grasps:
+        rotation, point = grasp.T_object_from_tool[:3, :3], grasp.T_object_from_tool[:3, 3]
+        closing = int(np.argmax(np.abs(rotation[:, 1])))
+        approach = int(np.argmax(np.abs(rotation[:, 2])))
+        assert closing in (0, 1) and approach != closing
+        assert np.isclose(abs(rotation[closing, 1]), 1.0)
+        assert np.isclose(abs(rotation[approach, 2]), 1.0)
+        assert grasp.width_m == CARTON_M[closing]
+        assert np.all(np.abs(point) <= CARTON_M / 2)
+        # the tool point sits 2.5 cm inside the face the gripper comes through
+        face = -np.sign(rotation[approach, 2]) * CARTON_M[approach] / 2
+        assert np.isclose(abs(face - point[approach]), 0.025)
+
+
+@pytest.fixture(scope="module")
+def arm(request) -> Arm:
+    client = p.connect(p.DIRECT)
+    request.addfinalizer(lambda: p.disconnect(client))
+    urdf = load_scene(SAMPLES / "push_pick_push")
+    robot = load_robot(client, urdf.robots["left"].urdf)
+    return Arm("left", robot, np.eye(4), PANDA_GRIPPER, TABLE, Limits())
+
+
+def _down(position: list[float]) -> np.ndarray:
+    pose = np.diag([1.0, -1.0, -1.0, 1.0])
+    pose[:3, 3] = position
+    return pose
+
+
+def test_waypoints_are_checked_by_forward_kinematics(arm: Arm) -> None:
+    target = _down([0.5, 0.1, 0.05])
+    joints = arm.solve(target, 0.08, arm.start_rad)
+    reached = tool_pose(arm.robot, joints)
+    assert np.linalg.norm(reached[:3, 3] - target[:3, 3]) <= arm.limits.position_tolerance_m
+    with pytest.raises(WaypointFailure, match="IK residual") as missed:
+        arm.solve(_down([1.5, 0.0, 0.2]), 0.08, arm.start_rad)
+    assert missed.value.check == "IK residual"
+    with pytest.raises(WaypointFailure, match="table collision"):
+        arm.solve(_down([0.5, 0.1, 0.002]), 0.08, arm.start_rad)
+
+
+def test_a_path_out_of_reach_fails_naming_segment_robot_check_and_waypoint(replayed) -> None:
+    scene, run = replayed("push_pick_push")
+    poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+    far = PosePath(
+        poses.frames,
+        poses.times_s,
+        poses.positions_m + np.array([1.5, 0.0, 0.0]),
+        poses.quaternions_xyzw,
+        poses.valid,
+    )
+    planner = PluginManager.discover().get("planner", "pick-push").create()
+    calibration = Calibration.load_json(run.calibration_path)
+    segmentation = load_segmentations(run.segments_path)["demo"]
+    with pytest.raises(PlanningError) as failed:
+        planner.plan(scene, calibration, "demo", far, segmentation, lambda *_: None)
+    message = str(failed.value)
+    assert "segment 1 (constrained)" in message and "robot 'left'" in message
+    assert "IK residual at waypoint" in message
+
+
+@pytest.mark.parametrize("name", REPLAYED)
+def test_replay_reaches_the_demonstrated_goal(replayed, name: str) -> None:
+    _, run = replayed(name)
+    result = ReplayResult.load(run.replay_path("demo"))
+    truth = {error.goal: error for error in result.goal_errors}["truth"]
+    assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
+    for deviation in result.segment_deviations:
+        limit = 0.015 if deviation.kind == "constrained" else 0.010
+        assert deviation.mean_m <= limit, deviation
+    assert result.max_slip_m <= 0.002
+    assert result.feedback_used
+    assert not [event for event in result.events if event.kind == "contact lost"]
+
+
+def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
+    _, run = replayed("push_pick_push")
+    plan = Plan.load_json(run.plan_path("demo"))
+    segments = load_segmentations(run.segments_path)["demo"].segments
+    moving = [
+        (op.kind, segments[op.segment].kind) for op in plan.operations if op.kind != "transit"
+    ]
+    assert moving == [
+        ("push", "constrained"),
+        ("pick_place", "unconstrained"),
+        ("push", "constrained"),
+    ]
+
+
+def test_dual_uses_both_robots_in_their_calibrated_frames(replayed) -> None:
+    _, run = replayed("dual")
+    plan = Plan.load_json(run.plan_path("demo"))
+    working = {op.robot for op in plan.operations if op.kind != "transit"}
+    assert working == {"left", "right"}
+
+
+def test_robot_error_is_cancelled_by_calibrating_in_the_robots_frame(replayed) -> None:
+    _, run = replayed("push_pick_push_robot_error")
+    result = ReplayResult.load(run.replay_path("demo"))
+    # the joint offsets move the hand by millimetres: a plan made in true coordinates would miss
+    # by that much, while the replay above still meets the figures
+    assert result.uncalibrated_error_m > 0.004
+
+
+def test_program_file_replays_to_the_same_result(replayed, tmp_path: Path) -> None:
+    _, run = replayed("push_pick_push")
+    program = run.program_path("demo")
+    scene_root, demo, plan = load_program(program)
+    saved = Plan.load_json(run.plan_path("demo"))
+    assert demo == "demo" and scene_root.name == "push_pick_push"
+    for loaded, original in zip(plan.operations, saved.operations, strict=True):
+        assert loaded.phases == original.phases
+        assert np.array_equal(loaded.joint_positions_rad, original.joint_positions_rad)
+    assert program.with_suffix(".txt").read_text().count("\n") == len(saved.operations) + 1
+    out = tmp_path / "replay.json"
+    assert main(["replay", str(program), "--out-file", str(out)]) == 0
+    again, first = ReplayResult.load(out), ReplayResult.load(run.replay_path("demo"))
+    assert [e.position_error_m for e in again.goal_errors] == pytest.approx(
+        [e.position_error_m for e in first.goal_errors], abs=1e-9
+    )
+    assert np.allclose(again.path.positions_m, first.path.positions_m, atol=1e-9)
+
+
+def test_executor_needs_the_cell_section(replayed, tmp_path: Path) -> None:
+    scene, run = replayed("push_pick_push")
+    text = (scene.root / "scene.toml").read_text()
+    (tmp_path / "scene").mkdir()
+    cellless = text[: text.index("[cell]")]
+    (tmp_path / "scene" / "scene.toml").write_text(cellless)
+    for folder in ("calibration", "demonstrations"):
+        (tmp_path / "scene" / folder).symlink_to(scene.root / folder)
+    bare = load_scene(tmp_path / "scene")
+    executor = PluginManager.discover().get("executor", "pybullet").create()
+    plan = Plan.load_json(run.plan_path("demo"))
+    poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+    segmentation = load_segmentations(run.segments_path)["demo"]
+    with pytest.raises(WorkbenchError, match=r"\[cell\]"):
+        executor.execute(bare, plan, poses, segmentation, lambda *_: None)
+    assert json.loads(run.record_path.read_text())["stages"]["executor"]["name"] == "pybullet"
+
+
+def _calibration(scene, robots: dict[str, np.ndarray]) -> Calibration:
+    return Calibration(
+        scene.reference_robot, {}, {name: RobotCalibration(T) for name, T in robots.items()}, {}
+    )
+
+
+def _plan_and_replay(scene, calibration, poses, segmentation):
+    planner = PluginManager.discover().get("planner", "pick-push").create()
+    plan = planner.plan(scene, calibration, "synthetic", poses, segmentation, lambda *_: None)
+    executor = PluginManager.discover().get("executor", "pybullet").create()
+    return plan, executor.execute(scene, plan, poses, segmentation, lambda *_: None)
+
+
+def _assert_reached(result: ReplayResult) -> None:
+    goal = result.goal_errors[0]
+    assert goal.position_error_m <= 0.005 and goal.orientation_error_deg <= 3.0, goal
+    assert result.max_slip_m <= 0.002
+
+
+def test_a_turn_beyond_the_wrist_range_is_done_with_a_regrasp() -> None:
+    # 420 degrees about the vertical: more than the Panda's last joint turns (332 degrees)
+    scene = load_scene(SAMPLES / "push_pick_push")
+    poses, segmentation = carry_demonstration((0.45, -0.15), (0.5, 0.15), turn_deg=420.0)
+    plan, result = _plan_and_replay(
+        scene, _calibration(scene, {"left": np.eye(4)}), poses, segmentation
+    )
+    kinds = [op.kind for op in plan.operations if op.kind != "transit"]
+    assert kinds == ["pick_place", "regrasp"]
+    _assert_reached(result)
+
+
+def test_a_carry_out_of_one_robots_reach_is_handed_over_through_the_table() -> None:
+    # from 0.3 m in front of the left robot to 0.3 m in front of the right one, 1.2 m apart
+    scene = load_scene(SAMPLES / "dual")
+    right = np.eye(4)
+    right[:3, :3] = Rotation.from_euler("z", 180.0, degrees=True).as_matrix()
+    right[0, 3] = 1.2
+    calibration = _calibration(scene, {"left": np.eye(4), "right": right})
+    poses, segmentation = carry_demonstration((0.3, -0.1), (0.9, 0.1), turn_deg=0.0)
+    plan, result = _plan_and_replay(scene, calibration, poses, segmentation)
+    working = [(op.kind, op.robot) for op in plan.operations if op.kind != "transit"]
+    assert working == [("pick_place", "left"), ("handover", "right")]
+    _assert_reached(result)

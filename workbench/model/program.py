@@ -1,0 +1,103 @@
+"""The robot-agnostic program: a plan as plain JSON any controller adapter can read, and its
+human-readable listing. Schema in docs/run-format.md ("program.json")."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import DataFileError
+from workbench.io import read_json, write_json, write_text
+from workbench.model.plan import Operation, Plan
+
+SCHEMA = "workbench-program/1"
+UNITS = {"time": "s", "length": "m", "angle": "rad", "quaternion": "x, y, z, w"}
+
+
+def _waypoints(op: Operation) -> list[dict[str, Any]]:
+    return [
+        {
+            "t": float(op.times_s[k]),
+            "joints": op.joint_positions_rad[k].tolist(),
+            "gripper": float(op.gripper_opening_m[k]),
+            "phase": op.phases[k],
+            "tool": [*op.positions_m[k].tolist(), *op.quaternions_xyzw[k].tolist()],
+            "object": [*op.object_positions_m[k].tolist(), *op.object_quaternions_xyzw[k].tolist()],
+        }
+        for k in range(len(op.times_s))
+    ]
+
+
+def program_of(plan: Plan, scene_root: Path, demo: str) -> dict[str, Any]:
+    """The program of a plan: per operation, the robot, kind and timed waypoints."""
+    return {
+        "schema": SCHEMA,
+        "units": UNITS,
+        "scene": str(Path(scene_root).resolve()),
+        "demo": demo,
+        "reference_robot": plan.reference_robot,
+        "robots": plan.robots,
+        "operations": [
+            {
+                "robot": op.robot,
+                "kind": op.kind,
+                "segment": op.segment,
+                "description": op.description,
+                "waypoints": _waypoints(op),
+            }
+            for op in plan.operations
+        ],
+    }
+
+
+def listing(plan: Plan) -> str:
+    """One line per operation: start and end time, robot, kind, what it does."""
+    lines = [f"{'start s':>8} {'end s':>8}  {'robot':<8} {'operation':<11} description"]
+    for op in plan.operations:
+        lines.append(
+            f"{op.times_s[0]:8.2f} {op.times_s[-1]:8.2f}  {op.robot:<8} {op.kind:<11} "
+            f"{op.description} ({len(op.times_s)} waypoints)"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def save_program(path: Path, plan: Plan, scene_root: Path, demo: str) -> None:
+    """Write program.json and, beside it, the listing program.txt."""
+    write_json(path, program_of(plan, scene_root, demo))
+    write_text(path.with_suffix(".txt"), listing(plan))
+
+
+def load_program(path: Path) -> tuple[Path, str, Plan]:
+    """The scene folder, demonstration and plan of a program.json."""
+    data = read_json(path)
+    if data.get("schema") != SCHEMA:
+        raise DataFileError(f"{path}: expected schema '{SCHEMA}', found {data.get('schema')!r}")
+    try:
+        operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
+        plan = Plan(data["reference_robot"], list(data["robots"]), operations)
+        return Path(data["scene"]), data["demo"], plan
+    except (KeyError, TypeError, ValueError, IndexError) as error:
+        raise DataFileError(f"{path}: malformed program ({error!r})") from None
+
+
+def _operation(entry: dict[str, Any], demo: str) -> Operation:
+    points = entry["waypoints"]
+    tool = np.array([w["tool"] for w in points], float).reshape(-1, 7)
+    held = np.array([w["object"] for w in points], float).reshape(-1, 7)
+    return Operation(
+        kind=entry["kind"],
+        robot=entry["robot"],
+        demo=demo,
+        segment=entry["segment"],
+        description=entry["description"],
+        times_s=np.array([w["t"] for w in points], float),
+        positions_m=tool[:, :3],
+        quaternions_xyzw=tool[:, 3:],
+        joint_positions_rad=np.array([w["joints"] for w in points], float),
+        gripper_opening_m=np.array([w["gripper"] for w in points], float),
+        object_positions_m=held[:, :3],
+        object_quaternions_xyzw=held[:, 3:],
+        phases=[w["phase"] for w in points],
+    )
