@@ -43,14 +43,17 @@ import numpy as np
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from workbench.errors import WorkbenchError
+from workbench.errors import DataFileError, WorkbenchError
 from workbench.geometry import transform_points
-from workbench.io import write_json
+from workbench.io import read_npz, write_json
 from workbench.model import (
     Calibration,
     MarkerPath,
     PixelTracks,
+    Plan,
     PosePath,
+    ReplayResult,
+    Segment,
     Segmentation,
     TrajectoryBundle,
     load_segmentations,
@@ -64,7 +67,15 @@ from workbench.stages import STAGES, Progress, no_progress
 REPO = Path(__file__).resolve().parent.parent
 SAMPLE_DATA = REPO / "sample_data"
 KIND_COLOURS = {"rest": "#8c8c8c", "constrained": "#1f77b4", "unconstrained": "#ff7f0e"}
-PERCEPTION_STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector")
+OPERATION_COLOURS = {
+    "push": "#1f77b4",
+    "pick_place": "#ff7f0e",
+    "transit": "#8c8c8c",
+    "regrasp": "#2ca02c",
+    "handover": "#9467bd",
+}
+OTHER_OPERATION_COLOUR = "#17becf"
+REPLAY_FRAMES_FILE = "replay_frames.npz"
 FIGURE_DPI = 80
 
 # Pass/fail tolerances of the report's metrics table (the project's accuracy targets).
@@ -75,6 +86,11 @@ TOLERANCES = {
     "tracking_p95_px": 1.5,
     "position_rms_mm": 2.0,
     "orientation_rms_deg": 1.0,
+    "replay_position_mm": 5.0,
+    "replay_orientation_deg": 3.0,
+    "path_deviation_unconstrained_mm": 10.0,
+    "path_deviation_constrained_mm": 15.0,
+    "slip_mm": 2.0,
 }
 
 
@@ -179,9 +195,18 @@ def run_stage_cached(
     return folder
 
 
+@dataclass(frozen=True)
+class ReplayFrames:
+    """Rendered snapshots of a replay: `frames` [K, H, W, 3] RGB at `times_s` [K]."""
+
+    times_s: np.ndarray
+    frames: np.ndarray
+
+
 @dataclass
 class RunView:
-    """Whatever a run folder holds, loaded with the model classes (missing files: absent)."""
+    """Whatever a run folder holds, loaded with the model classes (missing files: absent;
+    unreadable replay files: a message in `problems`, by path)."""
 
     root: Path
     record: dict[str, Any]
@@ -193,10 +218,14 @@ class RunView:
     poses: dict[str, PosePath] = field(default_factory=dict)
     segmentations: dict[str, Segmentation] = field(default_factory=dict)
     bundle: TrajectoryBundle | None = None
+    plans: dict[str, Plan] = field(default_factory=dict)
+    replays: dict[str, ReplayResult] = field(default_factory=dict)
+    replay_frames: dict[str, ReplayFrames] = field(default_factory=dict)
+    problems: dict[str, str] = field(default_factory=dict)
 
     @property
     def demos(self) -> list[str]:
-        found = set(self.tracks) | set(self.poses) | set(self.segmentations)
+        found = set(self.tracks) | set(self.poses) | set(self.segmentations) | set(self.plans)
         if self.scene is not None:
             return [demo for demo in self.scene.demonstrations if demo in found] or sorted(found)
         return sorted(found)
@@ -224,11 +253,32 @@ def load_run(root: Path) -> RunView:
             view.markers[demo] = MarkerPath.load(folder / "markers.csv")
         if (folder / "poses.csv").exists():
             view.poses[demo] = PosePath.load(folder / "poses.csv")
+        if run.plan_path(demo).exists():
+            view.plans[demo] = Plan.load_json(run.plan_path(demo))
+        _load_replay(view, run, demo)
     if run.segments_path.exists():
         view.segmentations = load_segmentations(run.segments_path)
     if run.bundle_path.exists():
         view.bundle = TrajectoryBundle.load_json(run.bundle_path)
     return view
+
+
+def _replay_frames(path: Path) -> ReplayFrames:
+    arrays = read_npz(path)
+    return ReplayFrames(arrays["times_s"], arrays["frames"])
+
+
+def _load_replay(view: RunView, run: RunFolder, demo: str) -> None:
+    """A demonstration's replay.json and replay_frames.npz, each when present and readable."""
+    for path, load, loaded in (
+        (run.replay_path(demo), ReplayResult.load, view.replays),
+        (run.demo_path(demo, REPLAY_FRAMES_FILE), _replay_frames, view.replay_frames),
+    ):
+        if path.exists():
+            try:
+                loaded[demo] = load(path)
+            except (DataFileError, KeyError) as error:
+                view.problems[str(path)] = f"cannot be read: {error}"
 
 
 def video_frame(scene: Scene, recording: str, camera: str, frame: int) -> np.ndarray:
@@ -472,17 +522,25 @@ def _plane_patch(points: np.ndarray, plane: np.ndarray, margin_m: float = 0.02) 
     )
 
 
+def _valid_positions(poses: PosePath) -> np.ndarray:
+    """The path's positions [frame, xyz], NaN where the pose is invalid."""
+    return np.where(poses.valid[:, None], poses.positions_m, np.nan)
+
+
+def _segment_points(poses: PosePath, segment: Segment) -> np.ndarray:
+    """The valid positions of the path's frames in `segment` (start to end, inclusive)."""
+    inside = (poses.frames >= segment.start) & (poses.frames <= segment.end) & poses.valid
+    return poses.positions_m[inside]
+
+
 def segments_3d(poses: PosePath, segmentation: Segmentation, title: str) -> Figure:
     """The object path coloured by segment kind, with the constrained segments' planes."""
     figure, axes = _axes_3d(title)
-    positions = np.where(poses.valid[:, None], poses.positions_m, np.nan)
+    positions = _valid_positions(poses)
     axes.plot(*positions.T, color="#cccccc", linewidth=0.8)
-    index_of = {int(frame): i for i, frame in enumerate(poses.frames)}
     shown = set()
     for segment in segmentation.segments:
-        rows = [index_of[f] for f in range(segment.start, segment.end + 1) if f in index_of]
-        points = positions[rows]
-        points = points[np.all(np.isfinite(points), axis=-1)]
+        points = _segment_points(poses, segment)
         if len(points) == 0:
             continue
         label = None if segment.kind in shown else segment.kind
@@ -504,7 +562,7 @@ def segments_3d(poses: PosePath, segmentation: Segmentation, title: str) -> Figu
 def speed_profile(poses: PosePath, segmentation: Segmentation | None, title: str) -> Figure:
     """Object speed over time (finite differences of the path), segments shaded by kind."""
     figure, axes = plt.subplots(figsize=(6, 2.4))
-    positions = np.where(poses.valid[:, None], poses.positions_m, np.nan)
+    positions = _valid_positions(poses)
     speed = np.linalg.norm(np.gradient(positions, poses.times_s, axis=0), axis=-1)
     axes.plot(poses.times_s, speed, color="black", linewidth=1)
     if segmentation is not None:
@@ -552,6 +610,142 @@ def bundle_envelope(bundle: TrajectoryBundle) -> Figure:
     axes.set_xlabel("progress")
     axes.set_ylabel("envelope (mm)")
     axes.set_title("bundle envelope", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def operation_colour(kind: str) -> str:
+    """The colour of an operation kind (one colour for kinds a third-party planner adds)."""
+    return OPERATION_COLOURS.get(kind, OTHER_OPERATION_COLOUR)
+
+
+def _kind_label(kind: str, shown: set[str]) -> str | None:
+    """The legend label of `kind` the first time it is drawn, None after."""
+    if kind in shown:
+        return None
+    shown.add(kind)
+    return kind
+
+
+def plan_timeline(plan: Plan, title: str) -> Figure:
+    """Each robot's operations as bars from start to end time, coloured by kind."""
+    figure, axes = plt.subplots(figsize=(6, 0.5 * len(plan.robots) + 1.2))
+    duration_s = max(float(op.times_s[-1]) for op in plan.operations)
+    shown: set[str] = set()
+    for op in plan.operations:
+        lane = plan.robots.index(op.robot)
+        start, end = float(op.times_s[0]), float(op.times_s[-1])
+        axes.barh(
+            lane,
+            end - start,
+            left=start,
+            height=0.6,
+            color=operation_colour(op.kind),
+            edgecolor="black",
+            linewidth=0.5,
+            label=_kind_label(op.kind, shown),
+        )
+        if end - start > 0.1 * duration_s:
+            axes.text((start + end) / 2, lane, op.kind, ha="center", va="center", fontsize=7)
+    axes.set_yticks(range(len(plan.robots)), plan.robots)
+    axes.set_ylim(len(plan.robots) - 0.4, -0.6)
+    axes.set_xlabel("time (s)")
+    axes.set_title(title, fontsize=9)
+    axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure.tight_layout()
+    return figure
+
+
+def tool_paths_3d(
+    plan: Plan, calibration: Calibration, poses: PosePath | None, title: str
+) -> Figure:
+    """Every operation's tool path in the reference frame (each robot's positions mapped by
+    its T_ref_from_robot), coloured by kind, over the demonstrated object path (dashed)."""
+    figure, axes = _axes_3d(title)
+    everything = []
+    if poses is not None:
+        demonstrated = _valid_positions(poses)
+        axes.plot(*demonstrated.T, "k--", linewidth=1, label="object, demonstrated")
+        everything.append(demonstrated)
+    shown: set[str] = set()
+    for op in plan.operations:
+        points = transform_points(calibration.robots[op.robot].T_ref_from_robot, op.positions_m)
+        axes.plot(
+            *points.T,
+            color=operation_colour(op.kind),
+            linewidth=1.8,
+            label=_kind_label(op.kind, shown),
+        )
+        everything.append(points)
+    _equal_aspect(axes, np.concatenate(everything))
+    axes.legend(fontsize=7)
+    return figure
+
+
+def replay_top_view(
+    replay: ReplayResult, poses: PosePath, segmentation: Segmentation | None, title: str
+) -> Figure:
+    """Top view of the replayed object path (black) over the demonstrated one (grey), the
+    moving segments coloured by kind and labelled with their mean / largest deviation."""
+    figure, axes = plt.subplots(figsize=(5.5, 4.4))
+    demonstrated = _valid_positions(poses)
+    axes.plot(*demonstrated[:, :2].T, color="#cccccc", linewidth=4, label="demonstrated")
+    segments = segmentation.segments if segmentation is not None else []
+    shown: set[str] = set()
+    for deviation in replay.segment_deviations:
+        if deviation.segment >= len(segments):
+            continue
+        points = _segment_points(poses, segments[deviation.segment])
+        if len(points) == 0:
+            continue
+        axes.plot(
+            *points[:, :2].T,
+            color=KIND_COLOURS.get(deviation.kind, OTHER_OPERATION_COLOUR),
+            linewidth=4,
+            alpha=0.6,
+            label=_kind_label(deviation.kind, shown),
+        )
+        axes.annotate(
+            f"{deviation.segment}: {1000 * deviation.mean_m:.1f} / {1000 * deviation.max_m:.1f} mm",
+            points[len(points) // 2, :2],
+            xytext=(8, 8),
+            textcoords="offset points",
+            fontsize=7,
+            arrowprops={"arrowstyle": "-", "linewidth": 0.5},
+        )
+    replayed = _valid_positions(replay.path)
+    axes.plot(*replayed[:, :2].T, color="black", linewidth=1, label="replayed")
+    for path, marker, label in (
+        (demonstrated, "x", "demonstrated end"),
+        (replayed, "o", "replayed end"),
+    ):
+        last = path[np.all(np.isfinite(path), axis=-1)][-1:]
+        axes.plot(*last[:, :2].T, marker, color="black", markersize=6, label=label)
+    axes.set_aspect("equal", adjustable="datalim")
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_title(f"{title}\nsegment: mean / largest deviation", fontsize=9)
+    axes.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def replay_snapshots(frames: ReplayFrames, title: str, columns: int = 4) -> Figure:
+    """The replay's rendered snapshots in a grid, each titled with its time."""
+    count = len(frames.frames)
+    columns = min(columns, count)
+    rows = math.ceil(count / columns)
+    height, width = frames.frames.shape[1:3]
+    size = 2.4
+    figure, axes = plt.subplots(
+        rows, columns, figsize=(size * columns, size * rows * height / width + 0.5), squeeze=False
+    )
+    for ax in axes.flat:
+        ax.set_axis_off()
+    for ax, image, time_s in zip(axes.flat, frames.frames, frames.times_s, strict=False):
+        ax.imshow(image)
+        ax.set_title(f"{time_s:.1f} s", fontsize=8)
+    figure.suptitle(title, fontsize=9)
     figure.tight_layout()
     return figure
 
@@ -630,6 +824,56 @@ def bundle_rows(bundle: TrajectoryBundle) -> list[dict[str, Any]]:
     ]
 
 
+def plan_rows(plan: Plan) -> list[dict[str, Any]]:
+    """One row per operation: kind, robot, start and end time, waypoints, description."""
+    return [
+        {
+            "operation": op.kind,
+            "robot": op.robot,
+            "start_s": round(float(op.times_s[0]), 2),
+            "end_s": round(float(op.times_s[-1]), 2),
+            "waypoints": len(op.times_s),
+            "description": op.description,
+        }
+        for op in plan.operations
+    ]
+
+
+def _events_text(replay: ReplayResult) -> str:
+    return "; ".join(
+        f"{event.time_s:.2f} s {event.kind} ({event.robot or 'cell'}): {event.detail}"
+        for event in replay.events
+    )
+
+
+def replay_rows(replay: ReplayResult) -> list[dict[str, str]]:
+    """The replay's figures: goal errors, deviation per segment, slip, events, feedback,
+    uncalibrated error (values as text: one column of mixed kinds)."""
+    rows = []
+    for error in replay.goal_errors:
+        rows += [
+            (f"final position error vs {error.goal} goal (mm)", 1000 * error.position_error_m),
+            (f"final orientation error vs {error.goal} goal (deg)", error.orientation_error_deg),
+        ]
+    rows += [
+        (
+            f"segment {d.segment} ({d.kind}) path deviation mean / largest (mm)",
+            f"{1000 * d.mean_m:.2f} / {1000 * d.max_m:.2f}",
+        )
+        for d in replay.segment_deviations
+    ]
+    rows += [
+        ("largest slip while held (mm)", 1000 * replay.max_slip_m),
+        ("events", _events_text(replay) or "none"),
+        ("feedback used", str(replay.feedback_used)),
+        ("uncalibrated error (mm)", 1000 * replay.uncalibrated_error_m),
+    ]
+    return [
+        {"figure": name, "value": f"{value:.2f}" if isinstance(value, float) else value}
+        for name, value in rows
+    ]
+
+
 def missing_stages(record: Mapping[str, Any]) -> list[str]:
     """The pipeline's stages that run.json does not record (not run, or not installed)."""
     return [stage for stage in STAGES if stage not in record.get("stages", {})]
@@ -660,6 +904,49 @@ def _check(metric: str, value: float, tolerance: float, source: str) -> dict[str
 
 def _note(metric: str, text: str) -> dict[str, Any]:
     return {"metric": metric, "value": text, "tolerance": "", "result": "", "source": ""}
+
+
+def replay_metric_rows(demo: str, replay: ReplayResult) -> list[dict[str, Any]]:
+    """A replay graded against the tolerances: the final pose against the demonstrated goal
+    (truth when present), the mean path deviation per segment, the slip; events noted."""
+    goals = {error.goal: error for error in replay.goal_errors}
+    goal = goals.get("truth", goals.get("reconstructed"))
+    source = f"{demo}/replay.json"
+    rows = []
+    if goal is not None:
+        rows += [
+            _check(
+                f"replay {demo} final position error vs {goal.goal} goal (mm)",
+                1000 * goal.position_error_m,
+                TOLERANCES["replay_position_mm"],
+                source,
+            ),
+            _check(
+                f"replay {demo} final orientation error vs {goal.goal} goal (deg)",
+                goal.orientation_error_deg,
+                TOLERANCES["replay_orientation_deg"],
+                source,
+            ),
+        ]
+    rows += [
+        _check(
+            f"replay {demo} segment {d.segment} ({d.kind}) mean path deviation (mm)",
+            1000 * d.mean_m,
+            TOLERANCES[f"path_deviation_{d.kind}_mm"],
+            source,
+        )
+        for d in replay.segment_deviations
+    ]
+    rows.append(
+        _check(
+            f"replay {demo} largest slip (mm)",
+            1000 * replay.max_slip_m,
+            TOLERANCES["slip_mm"],
+            source,
+        )
+    )
+    rows.append(_note(f"replay {demo} events", _events_text(replay) or "none"))
+    return rows
 
 
 def metric_rows(view: RunView) -> list[dict[str, Any]]:
@@ -700,6 +987,8 @@ def metric_rows(view: RunView) -> list[dict[str, Any]]:
                                 "source": "run.json",
                             }
                         )
+    for demo, replay in view.replays.items():
+        rows += replay_metric_rows(demo, replay)
     truth_root = view.scene.root / "truth" if view.scene is not None else None
     if truth_root is None or not truth_root.is_dir():
         return rows
@@ -857,6 +1146,33 @@ def segment_pictures(view: RunView, demo: str) -> list[Picture]:
             f"figure: speed profile ({demo})",
         )
     )
+    return pictures
+
+
+def plan_pictures(view: RunView, demo: str) -> list[Picture]:
+    """The plan's timeline per robot and, with the robot frames, its tool paths in 3D."""
+    plan = view.plans[demo]
+    pictures = [(png(plan_timeline(plan, f"{demo}: plan")), f"figure: plan timeline ({demo})")]
+    if view.calibration is not None:
+        figure = tool_paths_3d(
+            plan, view.calibration, view.poses.get(demo), f"{demo}: tool path (reference frame)"
+        )
+        pictures.append((png(figure), f"figure: tool path 3D ({demo})"))
+    return pictures
+
+
+def replay_pictures(view: RunView, demo: str) -> list[Picture]:
+    """The replayed object path against the demonstrated one, and the replay's snapshots."""
+    replay, pictures = view.replays[demo], []
+    if demo in view.poses:
+        figure = replay_top_view(
+            replay, view.poses[demo], view.segmentations.get(demo), f"{demo}: replayed object path"
+        )
+        pictures.append((png(figure), f"figure: replay path ({demo})"))
+    frames = view.replay_frames.get(demo)
+    if frames is not None and len(frames.frames):
+        figure = replay_snapshots(frames, f"{demo}: replay snapshots")
+        pictures.append((png(figure), f"figure: replay snapshots ({demo})"))
     return pictures
 
 

@@ -25,7 +25,7 @@ with app.setup:
 @app.cell
 def _():
     _given = str(figures.cli_path(mo.cli_args().get("run")) or "")
-    view = figures.open_run(mo, _given, "push_pick_push", figures.PERCEPTION_STAGES, "report")
+    view = figures.open_run(mo, _given, "push_pick_push", figures.STAGES, "report")
     _scene = (
         f"`{view.scene.name}` (`{view.scene.root}`): cameras {', '.join(view.scene.camera_names)}"
         f" at {view.scene.fps:g} fps; robots {', '.join(view.scene.robots)} (reference "
@@ -119,6 +119,35 @@ def _(view):
             mo.md(figures.markdown_table(figures.bundle_rows(view.bundle))),
         ]
     )
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(not view.plans)
+    _parts = [mo.md("## Plan")]
+    for _demo, _plan in view.plans.items():
+        _parts += [
+            mo.md(f"### {_demo}: robots {', '.join(_plan.robots)}"),
+            figures.show(mo, figures.plan_pictures(view, _demo)),
+            mo.md(figures.markdown_table(figures.plan_rows(_plan))),
+        ]
+    mo.vstack(_parts)
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(not view.replays and not view.problems)
+    _parts = [mo.md("## Replay")]
+    _parts += [mo.md(f"- `{path}`: {text}") for path, text in view.problems.items()]
+    for _demo, _replay in view.replays.items():
+        _parts += [
+            mo.md(f"### {_demo}"),
+            figures.show(mo, figures.replay_pictures(view, _demo)),
+            mo.md(figures.markdown_table(figures.replay_rows(_replay))),
+        ]
+    mo.vstack(_parts)
     return
 
 

@@ -26,10 +26,11 @@ with app.setup:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
     import figures  # first: it imports the workbench package, not this file (same name)
 
+    from workbench.errors import PlanningError
     from workbench.pipeline import StageChoice
     from workbench.plugins import PluginManager
     from workbench.scene import load_scene
-    from workbench.stages import DEFAULT_NAMES
+    from workbench.stages import DEFAULT_NAMES, STAGES
 
     def stage_picker(manager, stage):
         """A dropdown of every installed implementation of `stage` (entry points)."""
@@ -89,6 +90,15 @@ with app.setup:
             ]
         )
 
+    def demo_results(view, pictures, tables):
+        """Per demonstration in `tables`: a heading, `pictures(view, demo)`, and a table of
+        each list of rows in `tables[demo]`."""
+        parts = []
+        for demo, found in tables.items():
+            parts += [mo.md(f"### {demo}"), figures.show(mo, pictures(view, demo))]
+            parts += [mo.ui.table(rows, selection=None) for rows in found]
+        return mo.vstack(parts)
+
 
 @app.cell
 def _():
@@ -114,7 +124,7 @@ def _():
     scene_text = mo.ui.text(
         value=str(_given or ""), placeholder="or another scene folder", full_width=True
     )
-    _stages = str(_args.get("stages") or ",".join(figures.PERCEPTION_STAGES))
+    _stages = str(_args.get("stages") or ",".join(STAGES))
     wanted_stages = [stage.strip() for stage in _stages.split(",") if stage.strip()]
     out_arg = figures.cli_path(_args.get("out"))
     mo.output.replace(mo.hstack([scene_pick, scene_text], widths=[1, 2]))
@@ -152,7 +162,17 @@ def _(manager):
     reconstructor_pick = stage_picker(manager, "reconstructor")
     segmenter_pick = stage_picker(manager, "segmenter")
     bundle_pick = stage_picker(manager, "bundle_selector")
-    return bundle_pick, calibrator_pick, reconstructor_pick, segmenter_pick, tracker_pick
+    planner_pick = stage_picker(manager, "planner")
+    executor_pick = stage_picker(manager, "executor")
+    return (
+        bundle_pick,
+        calibrator_pick,
+        executor_pick,
+        planner_pick,
+        reconstructor_pick,
+        segmenter_pick,
+        tracker_pick,
+    )
 
 
 @app.cell
@@ -185,6 +205,18 @@ def _(manager, segmenter_pick):
 def _(bundle_pick, manager):
     bundle_controls = parameter_controls(manager.get("bundle_selector", bundle_pick.value))
     return (bundle_controls,)
+
+
+@app.cell
+def _(manager, planner_pick):
+    planner_controls = parameter_controls(manager.get("planner", planner_pick.value))
+    return (planner_controls,)
+
+
+@app.cell
+def _(executor_pick, manager):
+    executor_controls = parameter_controls(manager.get("executor", executor_pick.value))
+    return (executor_controls,)
 
 
 @app.cell
@@ -426,10 +458,92 @@ def _(
 
 
 @app.cell
-def _(base_dir, bundle_dir, segmenter_dir):
+def _(manager, planner_controls, planner_pick):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 6. Planning"),
+                stage_panel("planner", planner_pick, planner_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(cache_dir, manager, planner_controls, planner_pick, scene, segmenter_dir, wanted_stages):
+    planner_dir, _shown = None, mo.md("_planner not run (--stages)_")
+    if "planner" in wanted_stages:
+        try:
+            planner_dir = run_stage(
+                manager,
+                scene,
+                "planner",
+                stage_choice(planner_pick, planner_controls, manager, "planner"),
+                [segmenter_dir],
+                cache_dir,
+            )
+        except PlanningError as error:
+            _shown = mo.md(f"**No plan:**\n\n```\n{error}\n```")
+    if planner_dir is not None:
+        _planned = figures.load_run(planner_dir)
+        _tables = {demo: [figures.plan_rows(plan)] for demo, plan in _planned.plans.items()}
+        _shown = demo_results(_planned, figures.plan_pictures, _tables)
+    mo.output.replace(_shown)
+    return (planner_dir,)
+
+
+@app.cell
+def _(executor_controls, executor_pick, manager):
+    mo.output.replace(
+        mo.vstack(
+            [
+                mo.md("## 7. Replay"),
+                stage_panel("executor", executor_pick, executor_controls, manager),
+            ]
+        )
+    )
+    return
+
+
+@app.cell
+def _(
+    cache_dir,
+    executor_controls,
+    executor_pick,
+    manager,
+    planner_dir,
+    scene,
+    wanted_stages,
+):
+    executor_dir, _shown = None, mo.md("_executor not run: no plan_")
+    if "executor" not in wanted_stages:
+        _shown = mo.md("_executor not run (--stages)_")
+    elif planner_dir is not None:
+        executor_dir = run_stage(
+            manager,
+            scene,
+            "executor",
+            stage_choice(executor_pick, executor_controls, manager, "executor"),
+            [planner_dir],
+            cache_dir,
+        )
+        _replayed = figures.load_run(executor_dir)
+        _tables = {
+            demo: [figures.replay_metric_rows(demo, replay), figures.replay_rows(replay)]
+            for demo, replay in _replayed.replays.items()
+        }
+        _shown = demo_results(_replayed, figures.replay_pictures, _tables)
+    mo.output.replace(_shown)
+    return (executor_dir,)
+
+
+@app.cell
+def _(base_dir, bundle_dir, executor_dir, planner_dir, segmenter_dir):
     latest = base_dir / "latest"
     shutil.rmtree(latest, ignore_errors=True)
-    figures.merge_runs([segmenter_dir, bundle_dir], latest)
+    _planned = [folder for folder in (planner_dir, executor_dir) if folder is not None]
+    figures.merge_runs([segmenter_dir, bundle_dir, *_planned], latest)
     mo.output.replace(
         mo.md(
             f"""

@@ -169,6 +169,7 @@ def carry_demonstration(
     start_xy_m: tuple[float, float],
     end_xy_m: tuple[float, float],
     turn_deg: float,
+    turn_axis: str = "z",
     lift_m: float = 0.1,
     centre_height_m: float = 0.04,
     rest_frames: int = 10,
@@ -176,15 +177,19 @@ def carry_demonstration(
     fps: float = 15.0,
 ) -> tuple[PosePath, Segmentation]:
     """An upright carton carried from one spot on the table (z = 0) to another, lifted and
-    turned about the vertical on the way, with rests before and after: its poses and its true
-    segmentation."""
+    turned on the way about `turn_axis` of the table frame ("z": the vertical), with rests
+    before and after: its poses and its true segmentation. A turn about a horizontal axis
+    should end with the carton resting on a face (a multiple of 90 degrees, with a centre
+    height to match)."""
     count = 2 * rest_frames + moving_frames
     progress = np.clip((np.arange(count) - rest_frames) / (moving_frames - 1), 0.0, 1.0)
     smooth = 3 * progress**2 - 2 * progress**3
     start, end = np.array(start_xy_m), np.array(end_xy_m)
     xy = start + smooth[:, None] * (end - start)
     z = centre_height_m + lift_m * np.sin(np.pi * smooth)
-    quaternions = Rotation.from_euler("z", (smooth * turn_deg)[:, None], degrees=True).as_quat()
+    quaternions = Rotation.from_euler(
+        turn_axis, (smooth * turn_deg)[:, None], degrees=True
+    ).as_quat()
     poses = PosePath(
         np.arange(count),
         np.arange(count) / fps,

@@ -185,6 +185,8 @@ def replay_results(draw) -> ReplayResult:
         feedback_used=draw(st.booleans()),
         uncalibrated_error_m=draw(FLOATS),
         path=draw(pose_paths()),
+        snapshot_times_s=draw(float_arrays(2)),
+        snapshots=np.arange(2 * 3 * 4 * 3, dtype=np.uint8).reshape(2, 3, 4, 3),
     )
 
 

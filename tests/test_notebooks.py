@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -14,12 +16,13 @@ from workbench.cli import main
 from workbench.errors import StageNotInstalledError
 from workbench.io import read_json
 from workbench.pipeline import Pipeline
+from workbench.runfolder import RunFolder
 from workbench.scene import Scene
+from workbench.stages import STAGES
 
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS = REPO / "notebooks"
 SCENE = REPO / "sample_data" / "push_pick_push"
-STAGES = ("tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector")
 TIMEOUT_S = 120
 
 
@@ -50,6 +53,14 @@ def test_stage_notebook_runs_as_script_on_a_run(notebook: str, run_dir: Path, tm
     _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run_dir)], tmp_path)
 
 
+@pytest.mark.parametrize("notebook", ["plan", "replay"])
+def test_plan_and_replay_notebooks_run_as_scripts_on_a_replayed_run(
+    notebook: str, replayed: Callable[[str], tuple[Scene, RunFolder]], tmp_path: Path
+):
+    _, run = replayed("push_pick_push")
+    _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run.root)], tmp_path)
+
+
 def test_cli_arguments_after_a_double_dash_work_too(run_dir: Path, tmp_path: Path):
     _run([sys.executable, str(NOTEBOOKS / "track.py"), "--", "--run", str(run_dir)], tmp_path)
 
@@ -67,7 +78,7 @@ def test_workbench_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path)
     _run([*arguments, "--out", str(out)], tmp_path)
     record = read_json(out / "latest" / "run.json")
     assert set(record["stages"]) == set(STAGES)
-    for name in ("calibration.json", "segments.json", "bundle.json", "demo/tracks.npz"):
+    for name in ("calibration.json", "segments.json", "bundle.json", "demo/replay.json"):
         assert (out / "latest" / name).exists(), name
     before = sorted(path.name for path in (out / ".stages").iterdir())
     _run([*arguments, "--out", str(out), "--stages", "tracker,calibrator"], tmp_path)
@@ -86,14 +97,27 @@ def no_session_snapshot():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-@pytest.mark.usefixtures("no_session_snapshot")
-def test_report_exports_to_html_with_every_figure_and_the_metrics(run_dir: Path, tmp_path: Path):
+def _export_report(run_dir: Path, tmp_path: Path) -> str:
+    """The HTML `marimo export html` makes of report.py on `run_dir`."""
     marimo = Path(sys.executable).parent / "marimo"
     html = tmp_path / "report.html"
     notebook = str(NOTEBOOKS / "report.py")
     _run([str(marimo), "export", "html", notebook, "-o", str(html), "--", "--run", str(run_dir)],
          tmp_path)  # fmt: skip
-    text = html.read_text(encoding="utf-8")
+    return html.read_text(encoding="utf-8")
+
+
+def _table_row(text: str, first_cell: str) -> str:
+    """The cells after `first_cell` in its row of an exported Markdown table (the page holds
+    the rendered HTML JSON-escaped: < is \\u003C)."""
+    found = re.search(re.escape(first_cell) + r"\\u003C/td\\u003E(.*?)\\u003C/tr\\u003E", text)
+    assert found, first_cell
+    return found.group(1)
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_report_exports_to_html_with_every_figure_and_the_metrics(run_dir: Path, tmp_path: Path):
+    text = _export_report(run_dir, tmp_path)
     for alt in (
         "figure: calibration grid left cam0",
         "figure: calibration grid left cam1",
@@ -139,3 +163,31 @@ def test_report_of_a_folder_that_is_no_run(tmp_path: Path, capsys: pytest.Captur
     assert main(["report", str(tmp_path)]) == 2
     assert "not a run folder (no run.json)" in capsys.readouterr().err
     assert not (tmp_path / "report").exists()
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_report_of_a_replayed_run_shows_the_plan_the_replay_and_their_metrics(
+    replayed: Callable[[str], tuple[Scene, RunFolder]], tmp_path: Path
+):
+    _, run = replayed("push_pick_push")
+    text = _export_report(run.root, tmp_path)
+    alts = [
+        "figure: plan timeline (demo)",
+        "figure: tool path 3D (demo)",
+        "figure: replay path (demo)",
+    ]
+    if run.demo_path("demo", "replay_frames.npz").exists():
+        alts.append("figure: replay snapshots (demo)")
+    for alt in alts:
+        assert alt in text, alt
+    assert "left" in _table_row(text, "pick_place")  # the plan's table: operation, robot, ...
+    for metric, tolerance in (
+        ("replay demo final position error vs truth goal (mm)", "5.0"),
+        ("replay demo final orientation error vs truth goal (deg)", "3.0"),
+        ("replay demo segment 1 (constrained) mean path deviation (mm)", "15.0"),
+        ("replay demo segment 3 (unconstrained) mean path deviation (mm)", "10.0"),
+        ("replay demo largest slip (mm)", "2.0"),
+    ):
+        row = _table_row(text, metric)
+        assert f"= {tolerance}" in row and "pass" in row, (metric, row)
+    assert "final position error vs reconstructed goal (mm)" in text  # the replay's table

@@ -27,41 +27,56 @@ from workbench.plugins import PluginManager
 from workbench.scene import load_scene
 from workbench_plugins.bundle.kinematics import load_robot, tool_pose
 from workbench_plugins.planning.arm import Arm, WaypointFailure
-from workbench_plugins.planning.gripper import PANDA_GRIPPER, box_grasps
+from workbench_plugins.planning.gripper import box_grasps, gripper_from_urdf
 from workbench_plugins.planning.settings import Limits
 
 CARTON_M = np.array([0.05, 0.06, 0.08])
 TABLE = np.array([0.0, 0.0, 1.0, 0.0])  # the reference robot's base plane: z = 0
 SAMPLES = Path(__file__).parents[1] / "sample_data"
-REPLAYED = ["push_pick_push", "dual", "push_pick_push_robot_error"]
+REPLAYED = [
+    ("push_pick_push", "demo"),
+    ("regrasp", "demo"),
+    ("dual", "demo"),
+    ("push_pick_push_robot_error", "demo"),
+    ("bundle", "demo1"),
+    ("bundle", "demo2"),
+    ("bundle", "demo3"),
+]
 
 
 def test_box_grasps_span_a_pair_of_opposite_faces() -> None:
-    grasps = box_grasps(CARTON_M, PANDA_GRIPPER, clearance_m=0.01, depth_m=0.025)
-    # closing along x (5 cm) or y (6 cm), approach along one of the two other axes, from either
-    # side, fingers either way round; z (8 cm) is too wide for the 8 cm gripper with clearance
-    assert len(grasps) == 16
+    gripper = gripper_from_urdf(load_scene(SAMPLES / "push_pick_push").robots["left"].urdf)
+    grasps = box_grasps(CARTON_M, gripper, clearance_m=0.01, depth_m=0.025)
+    # closing along x (5 cm) or y (6 cm); z (8 cm) is too wide for the 8 cm gripper with
+    # clearance. The approach comes through one of 4 faces or 4 edges across the closing axis,
+    # the fingers either way round.
+    assert len(grasps) == 2 * 8 * 2
+    square = 0
     for grasp in grasps:
         rotation, point = grasp.T_object_from_tool[:3, :3], grasp.T_object_from_tool[:3, 3]
         closing = int(np.argmax(np.abs(rotation[:, 1])))
-        approach = int(np.argmax(np.abs(rotation[:, 2])))
-        assert closing in (0, 1) and approach != closing
-        assert np.isclose(abs(rotation[closing, 1]), 1.0)
-        assert np.isclose(abs(rotation[approach, 2]), 1.0)
+        assert closing in (0, 1) and np.isclose(abs(rotation[closing, 1]), 1.0)
         assert grasp.width_m == CARTON_M[closing]
+        assert np.isclose(rotation[closing, 2], 0.0)  # the approach is across the closing axis
         assert np.all(np.abs(point) <= CARTON_M / 2)
-        # the tool point sits 2.5 cm inside the face the gripper comes through
-        face = -np.sign(rotation[approach, 2]) * CARTON_M[approach] / 2
-        assert np.isclose(abs(face - point[approach]), 0.025)
+        components = np.sort(np.abs(rotation[:, 2]))[::-1]
+        if np.isclose(components[0], 1.0):  # square to a face: 2.5 cm inside it
+            square += 1
+            approach = int(np.argmax(np.abs(rotation[:, 2])))
+            face = -np.sign(rotation[approach, 2]) * CARTON_M[approach] / 2
+            assert np.isclose(abs(face - point[approach]), 0.025)
+        else:  # through an edge, at 45 degrees to both faces
+            assert np.allclose(components[:2], np.sqrt(0.5))
+    assert square == 16
 
 
 @pytest.fixture(scope="module")
 def arm(request) -> Arm:
     client = p.connect(p.DIRECT)
     request.addfinalizer(lambda: p.disconnect(client))
-    urdf = load_scene(SAMPLES / "push_pick_push")
-    robot = load_robot(client, urdf.robots["left"].urdf)
-    return Arm("left", robot, np.eye(4), PANDA_GRIPPER, TABLE, Limits())
+    urdf = load_scene(SAMPLES / "push_pick_push").robots["left"].urdf
+    robot = load_robot(client, urdf)
+    return Arm("left", robot, np.eye(4), gripper_from_urdf(urdf), TABLE, Limits())
 
 
 def _down(position: list[float]) -> np.ndarray:
@@ -75,8 +90,11 @@ def test_waypoints_are_checked_by_forward_kinematics(arm: Arm) -> None:
     joints = arm.solve(target, 0.08, arm.start_rad)
     reached = tool_pose(arm.robot, joints)
     assert np.linalg.norm(reached[:3, 3] - target[:3, 3]) <= arm.limits.position_tolerance_m
-    with pytest.raises(WaypointFailure, match="IK residual") as missed:
+    with pytest.raises(WaypointFailure, match="out of reach"):
         arm.solve(_down([1.5, 0.0, 0.2]), 0.08, arm.start_rad)
+    # within reach of the shoulder, but no posture points the tool down from right above it
+    with pytest.raises(WaypointFailure, match="IK residual") as missed:
+        arm.solve(_down([0.0, 0.0, 0.9]), 0.08, arm.start_rad)
     assert missed.value.check == "IK residual"
     with pytest.raises(WaypointFailure, match="table collision"):
         arm.solve(_down([0.5, 0.1, 0.002]), 0.08, arm.start_rad)
@@ -99,21 +117,21 @@ def test_a_path_out_of_reach_fails_naming_segment_robot_check_and_waypoint(repla
         planner.plan(scene, calibration, "demo", far, segmentation, lambda *_: None)
     message = str(failed.value)
     assert "segment 1 (constrained)" in message and "robot 'left'" in message
-    assert "IK residual at waypoint" in message
+    assert "out of reach at waypoint 0 (first contact)" in message
 
 
-@pytest.mark.parametrize("name", REPLAYED)
-def test_replay_reaches_the_demonstrated_goal(replayed, name: str) -> None:
+@pytest.mark.parametrize(("name", "demo"), REPLAYED)
+def test_replay_reaches_the_demonstrated_goal(replayed, name: str, demo: str) -> None:
     _, run = replayed(name)
-    result = ReplayResult.load(run.replay_path("demo"))
+    result = ReplayResult.load(run.replay_path(demo))
     truth = {error.goal: error for error in result.goal_errors}["truth"]
     assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
     for deviation in result.segment_deviations:
         limit = 0.015 if deviation.kind == "constrained" else 0.010
         assert deviation.mean_m <= limit, deviation
     assert result.max_slip_m <= 0.002
-    assert result.feedback_used
-    assert not [event for event in result.events if event.kind == "contact lost"]
+    assert not result.events, result.events
+    assert len(result.snapshots) == len(result.snapshot_times_s) >= 2
 
 
 def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
@@ -128,6 +146,7 @@ def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
         ("pick_place", "unconstrained"),
         ("push", "constrained"),
     ]
+    assert ReplayResult.load(run.replay_path("demo")).feedback_used
 
 
 def test_dual_uses_both_robots_in_their_calibrated_frames(replayed) -> None:
@@ -205,6 +224,20 @@ def test_a_turn_beyond_the_wrist_range_is_done_with_a_regrasp() -> None:
     # 420 degrees about the vertical: more than the Panda's last joint turns (332 degrees)
     scene = load_scene(SAMPLES / "push_pick_push")
     poses, segmentation = carry_demonstration((0.45, -0.15), (0.5, 0.15), turn_deg=420.0)
+    plan, result = _plan_and_replay(
+        scene, _calibration(scene, {"left": np.eye(4)}), poses, segmentation
+    )
+    kinds = [op.kind for op in plan.operations if op.kind != "transit"]
+    assert kinds == ["pick_place", "regrasp"]
+    _assert_reached(result)
+
+
+def test_turning_the_carton_upside_down_takes_a_set_down_on_its_side() -> None:
+    # no grasp keeps the gripper above the table from upright to upside down
+    scene = load_scene(SAMPLES / "push_pick_push")
+    poses, segmentation = carry_demonstration(
+        (0.42, -0.15), (0.52, 0.14), turn_deg=-180.0, turn_axis="x", lift_m=0.14
+    )
     plan, result = _plan_and_replay(
         scene, _calibration(scene, {"left": np.eye(4)}), poses, segmentation
     )

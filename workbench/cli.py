@@ -16,6 +16,7 @@ from workbench.progress import TerminalProgress
 from workbench.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
 from workbench.stages import STAGES
+from workbench.summary import summary_table
 
 DEFAULT_SCENE = Path("sample_data") / "push_pick_push"
 STAGE_COMMANDS = {
@@ -191,8 +192,7 @@ def _command_run(arguments: argparse.Namespace) -> int:
         raise
     _write_report(out)
     print(f"run of scene '{scene.name}' written to {out}")
-    for stage in STAGES:
-        print(f"  {stage:<14} {summary[stage]}")
+    print(summary_table(summary, RunFolder(out).read_record()))
     return 0
 
 

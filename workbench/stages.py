@@ -83,6 +83,17 @@ class Parameter:
             ) from None
 
 
+def parameters_of(
+    defaults: Mapping[str, ParameterValue], described: Mapping[str, tuple[str, str]]
+) -> tuple[Parameter, ...]:
+    """Parameters from their defaults (e.g. a settings dataclass's fields) and, per name, a
+    (unit, description) pair; every described name must have a default."""
+    return tuple(
+        Parameter(name, defaults[name], unit, description)
+        for name, (unit, description) in described.items()
+    )
+
+
 @dataclass(frozen=True)
 class StageImplementation:
     """A named implementation of one stage, as a plugin registers it."""

@@ -7,7 +7,7 @@ from dataclasses import asdict
 from typing import Any
 
 from workbench.hookspecs import hookimpl
-from workbench.stages import Parameter, StageImplementation
+from workbench.stages import StageImplementation, parameters_of
 from workbench_plugins.planning.settings import Limits, Settings
 
 WORKBENCH_HOOK_API = 1
@@ -34,6 +34,7 @@ _DESCRIPTIONS = {
         "push on a face, not a corner, when moving this close to its normal",
     ),
     "push_approach_m": ("m", "a push starts and ends this far behind the object"),
+    "min_stroke_m": ("m", "a push changes contact (a new stroke) no more often than this"),
     "push_settle_s": ("s", "time at a push's end for the executor to correct the last error"),
     "push_opening_m": ("m", "gap between the fingers while pushing (two contacts on the face)"),
     "position_tolerance_m": ("m", "largest IK position error (checked by FK)"),
@@ -44,11 +45,7 @@ _DESCRIPTIONS = {
     "max_iterations": ("", "IK iterations per pass"),
     "residual_m": ("m", "IK stops below this residual"),
 }
-_DEFAULTS = {**asdict(Settings()), **asdict(Limits())}
-PARAMETERS = tuple(
-    Parameter(name, _DEFAULTS[name], unit, description)
-    for name, (unit, description) in _DESCRIPTIONS.items()
-)
+PARAMETERS = parameters_of({**asdict(Settings()), **asdict(Limits())}, _DESCRIPTIONS)
 
 
 def _planner(**parameters: Any) -> Any:

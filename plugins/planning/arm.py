@@ -9,17 +9,26 @@ space (a jump means the arm would swing through another posture between them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field
 
 import numpy as np
+import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from workbench.geometry import transform_points
-from workbench_plugins.bundle.kinematics import Robot, limit_violation, solve_ik, tool_pose
+from workbench_plugins.bundle.kinematics import (
+    Robot,
+    limit_violation,
+    set_joints,
+    solve_ik,
+    tool_pose,
+)
 from workbench_plugins.planning.gripper import Gripper
 from workbench_plugins.planning.settings import Limits
 
 IK_PASSES = 4
+HOPELESS_MISS_M = 0.02
 
 
 class WaypointFailure(Exception):
@@ -50,6 +59,13 @@ class Arm:
     gripper: Gripper
     table_plane: np.ndarray
     limits: Limits
+    table_body: int = field(init=False)
+    shoulder_m: np.ndarray = field(init=False)
+    reach_m: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.table_body = _table_body(self.robot.client, self.T_robot_from_ref, self.table_plane)
+        self.shoulder_m, self.reach_m = _shoulder_and_reach(self.robot)
 
     @property
     def T_robot_from_ref(self) -> np.ndarray:
@@ -74,6 +90,14 @@ class Arm:
     ) -> np.ndarray:
         """All movable joints for a tool pose, from `seed_rad` or else from the start posture;
         raises WaypointFailure naming the check that failed."""
+        target = self.T_robot_from_ref @ T_ref_from_tool
+        distance = np.linalg.norm(target[:3, 3] - self.shoulder_m)
+        if distance > self.reach_m:
+            raise WaypointFailure(
+                "out of reach",
+                f"the tool point is {distance:.3f} m from the shoulder, the arm reaches "
+                f"{self.reach_m:.3f} m",
+            )
         clearance = self.table_clearance_m(T_ref_from_tool, opening_m)
         if clearance < self.limits.table_margin_m:
             raise WaypointFailure(
@@ -81,16 +105,40 @@ class Arm:
                 f"gripper {clearance * 1000:.1f} mm above the table "
                 f"(margin {self.limits.table_margin_m * 1000:.1f} mm)",
             )
-        target = self.T_robot_from_ref @ T_ref_from_tool
         if self._reaches(seed_rad, target) and self._limit_failure(seed_rad) is None:
-            return seed_rad
+            return self._clear_of_table(seed_rad, opening_m)
         failure = None
         for seed in (seed_rad, self.start_rad, self._facing(target)):
             try:
-                return self._solve_from(target, seed)
+                return self._clear_of_table(self._solve_from(target, seed), opening_m)
             except WaypointFailure as error:
                 failure = failure or error
         raise failure
+
+    def _clear_of_table(self, joints_rad: np.ndarray, opening_m: float) -> np.ndarray:
+        """`joints_rad` if every link but the base keeps the margin from the table, else
+        raise WaypointFailure naming the link."""
+        posture = joints_rad.copy()
+        posture[~self.robot.chain] = opening_m / 2
+        set_joints(self.robot, posture)
+        near = [
+            point
+            for point in p.getClosestPoints(
+                self.robot.body,
+                self.table_body,
+                self.limits.table_margin_m,
+                physicsClientId=self.robot.client,
+            )
+            if point[3] >= 0
+        ]
+        if near:
+            link = p.getJointInfo(self.robot.body, near[0][3], physicsClientId=self.robot.client)
+            raise WaypointFailure(
+                "table collision",
+                f"{link[12].decode()} {near[0][8] * 1000:.1f} mm from the table "
+                f"(margin {self.limits.table_margin_m * 1000:.1f} mm)",
+            )
+        return joints_rad
 
     def nearest_solution(
         self, T_ref_from_tool: np.ndarray, opening_m: float, seeds_rad: list[np.ndarray]
@@ -122,18 +170,20 @@ class Arm:
         )
 
     def _solve_from(self, target: np.ndarray, seed_rad: np.ndarray) -> np.ndarray:
-        """IK repeated from its own answer (a few passes) until FK agrees within tolerance."""
+        """IK repeated from its own answer (a few passes) until FK agrees within tolerance;
+        a pass that still misses by centimetres ends the repeats (more will not help)."""
         limits = self.limits
         solution = None
         for _ in range(IK_PASSES):
             start = seed_rad if solution is None else solution.joints_rad
             solution = solve_ik(self.robot, target, start, limits.max_iterations, limits.residual_m)
-            if (
+            converged = (
                 solution.position_error_m <= limits.position_tolerance_m
                 and solution.angle_error_deg <= limits.angle_tolerance_deg
-            ):
+            )
+            if converged or solution.position_error_m > HOPELESS_MISS_M:
                 break
-        else:
+        if not converged:
             raise WaypointFailure(
                 "IK residual",
                 f"FK misses by {solution.position_error_m * 1000:.2f} mm and "
@@ -187,3 +237,40 @@ class Arm:
             joints.append(solution)
             previous = solution
         return np.array(joints)
+
+
+def _table_body(client: int, T_robot_from_ref: np.ndarray, plane: np.ndarray) -> int:
+    """A static slab in `client` whose top face is the table plane, in the robot's frame."""
+    normal = T_robot_from_ref[:3, :3] @ plane[:3]
+    on_plane = T_robot_from_ref[:3, :3] @ (-plane[3] * plane[:3]) + T_robot_from_ref[:3, 3]
+    turn, _ = Rotation.align_vectors([normal], [[0.0, 0.0, 1.0]])
+    half_thickness_m = 0.01
+    shape = p.createCollisionShape(
+        p.GEOM_BOX, halfExtents=[3.0, 3.0, half_thickness_m], physicsClientId=client
+    )
+    return p.createMultiBody(
+        0,
+        shape,
+        basePosition=(on_plane - normal * half_thickness_m).tolist(),
+        baseOrientation=turn.as_quat().tolist(),
+        physicsClientId=client,
+    )
+
+
+def _shoulder_and_reach(robot: Robot) -> tuple[np.ndarray, float]:
+    """Where the second joint of the chain sits (the shoulder), and an upper bound of how far
+    the tool point can be from it: the sum of the distances from joint to joint to the tool
+    (each is the same in every posture), plus 1 cm."""
+    tool = tool_pose(robot, robot.rest_rad)[:3, 3]
+    chain = [robot.joints[i] for i in np.flatnonzero(robot.chain)][1:]
+    points = [
+        np.array(
+            p.getLinkState(
+                robot.body, joint, computeForwardKinematics=True, physicsClientId=robot.client
+            )[4]
+        )
+        for joint in chain
+    ]
+    points.append(tool)
+    reach = sum(float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(points))
+    return points[0], reach + 0.01

@@ -2,16 +2,18 @@
 
 Everything is in the tool frame (the grasp point between the fingertips): z is the approach
 direction (from the hand towards the fingertips), y the closing axis, x = y cross z. The
-default shape is the Franka Panda hand, its collision meshes (pybullet_data, panda.urdf)
-enclosed in boxes.
+shape comes from the robot's URDF: its palm and finger collision meshes enclosed in boxes.
 """
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
+import trimesh
 
 from workbench.geometry import transform_from_rotation_translation
 
@@ -54,16 +56,59 @@ class Gripper:
         return self.finger.upper_m[2]
 
 
-PANDA_TOOL_OFFSET_M = 0.105
-PANDA_GRIPPER = Gripper(
-    palm=Box(
-        (-0.032, -0.104, -0.026 - PANDA_TOOL_OFFSET_M), (0.032, 0.104, 0.066 - PANDA_TOOL_OFFSET_M)
-    ),
-    finger=Box(
-        (-0.0105, 0.0, 0.0584 - PANDA_TOOL_OFFSET_M), (0.0105, 0.0265, 0.1123 - PANDA_TOOL_OFFSET_M)
-    ),
-    max_opening_m=0.08,
-)
+@dataclass(frozen=True)
+class GripperLinks:
+    """Which URDF links make the gripper: the palm, the finger that opens towards +y, and the
+    tool (grasp) frame, all children of the palm link."""
+
+    palm: str = "panda_hand"
+    finger: str = "panda_leftfinger"
+    tool: str = "panda_grasptarget"
+
+
+def gripper_from_urdf(urdf: Path, links: GripperLinks = GripperLinks()) -> Gripper:
+    """The gripper of a robot URDF: its palm's and finger's collision meshes (read with trimesh)
+    enclosed in boxes, placed in the tool frame; the span from the finger joint's limit."""
+    root = ElementTree.parse(urdf).getroot()
+    tool_joint = _joint_to(root, links.tool)
+    finger_joint = _joint_to(root, links.finger)
+    tool_offset = _origin(tool_joint)
+    palm_lower, palm_upper = _mesh_bounds(root, links.palm, urdf.parent)
+    finger_lower, finger_upper = _mesh_bounds(root, links.finger, urdf.parent)
+    finger_offset = _origin(finger_joint)
+    return Gripper(
+        palm=Box(tuple(palm_lower - tool_offset), tuple(palm_upper - tool_offset)),
+        finger=Box(
+            tuple(finger_lower + finger_offset - tool_offset),
+            tuple(finger_upper + finger_offset - tool_offset),
+        ),
+        max_opening_m=2 * float(finger_joint.find("limit").get("upper")),
+    )
+
+
+def _joint_to(root: ElementTree.Element, child: str) -> ElementTree.Element:
+    for joint in root.iter("joint"):
+        if joint.find("child").get("link") == child:
+            return joint
+    raise ValueError(f"the URDF has no joint to the link {child!r}")
+
+
+def _origin(element: ElementTree.Element) -> np.ndarray:
+    origin = element.find("origin")
+    return np.zeros(3) if origin is None else np.array(origin.get("xyz", "0 0 0").split(), float)
+
+
+def _mesh_bounds(
+    root: ElementTree.Element, link: str, folder: Path
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners of a link's collision mesh, in the link frame."""
+    for element in root.iter("link"):
+        if element.get("name") == link:
+            mesh = element.find("collision/geometry/mesh")
+            path = folder / mesh.get("filename").removeprefix("package://")
+            bounds = trimesh.load(path, force="mesh").bounds + _origin(element.find("collision"))
+            return bounds[0], bounds[1]
+    raise ValueError(f"the URDF has no link {link!r}")
 
 
 @dataclass(frozen=True)
@@ -73,6 +118,7 @@ class Grasp:
     name: str
     T_object_from_tool: np.ndarray
     width_m: float
+    through_edge: bool = False
 
 
 def box_grasps(
@@ -80,29 +126,44 @@ def box_grasps(
 ) -> list[Grasp]:
     """Every grasp of a box by a pair of opposite faces the gripper can span.
 
-    The closing axis is normal to the pair; the approach runs along another box axis, from
-    either side, and the tool point sits `depth_m` inside the face the gripper comes through
-    (at most half the box). Each comes twice, the fingers swapped.
+    The closing axis is normal to the pair. The gripper comes from one of eight directions
+    across it: through one of the four other faces, or through one of the four edges between
+    them, at 45 degrees to both. The tool point sits `depth_m` inside the box from where the
+    approach line through the centre leaves it (never past the centre). Each grasp comes
+    twice, the fingers swapped.
     """
-    grasps = []
     half = np.asarray(size_m) / 2
-    for closing, approach in itertools.permutations(range(3), 2):
+    grasps = []
+    for closing in range(3):
         if size_m[closing] + 2 * clearance_m > gripper.max_opening_m:
             continue
-        for approach_sign, closing_sign in itertools.product((1.0, -1.0), repeat=2):
-            z = -approach_sign * np.eye(3)[approach]
-            y = closing_sign * np.eye(3)[closing]
-            rotation = np.column_stack([np.cross(y, z), y, z])
-            inside = min(depth_m, half[approach])
-            position = approach_sign * np.eye(3)[approach] * (half[approach] - inside)
-            axes = "xyz"
-            name = f"close {axes[closing]}, from {'+-'[approach_sign < 0]}{axes[approach]}"
-            name += "" if closing_sign > 0 else ", turned"
-            grasps.append(
-                Grasp(
-                    name,
-                    transform_from_rotation_translation(rotation, position),
-                    float(size_m[closing]),
+        first, second = (axis for axis in range(3) if axis != closing)
+        for step in range(8):
+            angle = step * np.pi / 4
+            outward = np.cos(angle) * np.eye(3)[first] + np.sin(angle) * np.eye(3)[second]
+            outward = np.round(outward, 12)
+            exit_m = min(half[a] / abs(outward[a]) for a in (first, second) if outward[a] != 0)
+            position = outward * max(exit_m - depth_m, 0.0)
+            for swapped in (False, True):
+                y = np.eye(3)[closing] * (-1.0 if swapped else 1.0)
+                z = -outward / np.linalg.norm(outward)
+                rotation = np.column_stack([np.cross(y, z), y, z])
+                name = f"close {'xyz'[closing]}, from {_direction_name(outward)}"
+                grasps.append(
+                    Grasp(
+                        name + (", turned" if swapped else ""),
+                        transform_from_rotation_translation(rotation, position),
+                        float(size_m[closing]),
+                        through_edge=step % 2 == 1,
+                    )
                 )
-            )
     return grasps
+
+
+def _direction_name(direction: np.ndarray) -> str:
+    """E.g. '+z' for a face normal, '+z-y' for the edge between two faces."""
+    return "".join(
+        f"{'+' if direction[axis] > 0 else '-'}{'xyz'[axis]}"
+        for axis in np.argsort(-np.abs(direction), kind="stable")
+        if abs(direction[axis]) > 1e-9
+    )

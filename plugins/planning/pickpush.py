@@ -20,7 +20,7 @@ from workbench.scene import Scene
 from workbench.stages import Progress
 from workbench_plugins.bundle.kinematics import load_robot, tool_pose
 from workbench_plugins.planning.arm import Arm, WaypointFailure
-from workbench_plugins.planning.gripper import PANDA_GRIPPER, Grasp, Gripper, box_grasps
+from workbench_plugins.planning.gripper import Grasp, box_grasps, gripper_from_urdf
 from workbench_plugins.planning.poses import (
     filled_transforms,
     interpolate,
@@ -105,15 +105,24 @@ def durations(
     return np.maximum(np.maximum(moved / speed_m_s, turned / turn_deg_s), floor_s)
 
 
-def _motion_directions(path: np.ndarray, up: np.ndarray, step_m: float) -> np.ndarray:
-    """Unit directions [K, 3] of the object's motion along the table, in the object frame,
-    from poses about `step_m` apart (closer poses give directions of noise)."""
-    kept = path[thinned(path, step_m, 360.0)]
-    steps = np.diff(kept[:, :3, 3], axis=0)
-    motion = np.einsum("kji,kj->ki", kept[:-1, :3, :3], steps)
+def _motion_directions(path: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Unit directions [K - 1, 3] of the object's steps along the table, each in the object
+    frame at its start."""
+    steps = np.diff(path[:, :3, 3], axis=0)
+    motion = np.einsum("kji,kj->ki", path[:-1, :3, :3], steps)
     motion -= np.outer(motion @ up, up)
-    motion = motion[np.linalg.norm(motion, axis=1) > 1e-6]
-    return motion / np.linalg.norm(motion, axis=1)[:, None]
+    return motion / np.maximum(np.linalg.norm(motion, axis=1), 1e-12)[:, None]
+
+
+def _length(path: np.ndarray, stroke: tuple[int, int, list]) -> float:
+    """How far the object moves over a stroke (straight line)."""
+    return float(np.linalg.norm(path[stroke[1], :3, 3] - path[stroke[0], :3, 3]))
+
+
+def _same_faces(first: list[np.ndarray], second: list[np.ndarray]) -> bool:
+    return len(first) == len(second) and all(
+        any(np.array_equal(a, b) for b in second) for a in first
+    )
 
 
 def _face_name(normal: np.ndarray) -> str:
@@ -140,7 +149,6 @@ class PickPushPlanner:
 
     def __init__(self, **parameters: float) -> None:
         self.settings = Settings.from_parameters(parameters)
-        self.gripper: Gripper = PANDA_GRIPPER
 
     def plan(
         self,
@@ -154,7 +162,7 @@ class PickPushPlanner:
         """Plan every moving segment of one demonstration in order."""
         objects = filled_transforms(poses)
         plane = table_plane(segmentation, objects)
-        with planning_arms(scene, calibration, self.gripper, plane, self.settings.limits) as arms:
+        with planning_arms(scene, calibration, plane, self.settings.limits) as arms:
             builder = PlanBuilder(arms, self.settings, np.array(scene.object.size_m), plane, demo)
             moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
             for done, index in enumerate(moving):
@@ -191,9 +199,10 @@ def segment_path(objects: np.ndarray, segments: Sequence[Segment], index: int) -
 
 @contextmanager
 def planning_arms(
-    scene: Scene, calibration: Calibration, gripper: Gripper, plane: np.ndarray, limits: Limits
+    scene: Scene, calibration: Calibration, plane: np.ndarray, limits: Limits
 ) -> Iterator[list[Arm]]:
-    """The calibrated robots loaded into a private PyBullet client, the reference one first."""
+    """The calibrated robots, each with the gripper its URDF describes, loaded into a private
+    PyBullet client; the reference one first."""
     missing = [name for name in scene.robots if name not in calibration.robots]
     if missing:
         raise PlanningError(f"robots {missing} have no calibrated frame in calibration.json")
@@ -205,7 +214,7 @@ def planning_arms(
                 name,
                 load_robot(client, scene.robots[name].urdf),
                 calibration.robots[name].T_ref_from_robot,
-                gripper,
+                gripper_from_urdf(scene.robots[name].urdf),
                 plane,
                 limits,
             )
@@ -269,6 +278,7 @@ class PlanBuilder:
         for arm in self._arm_order():
             for grasp in self._grasp_order(path[0]):
                 try:
+                    self._check_ends(arm, path @ grasp.T_object_from_tool, grasp.width_m)
                     leg = self._carry_leg(arm, grasp, path)
                 except WaypointFailure as error:
                     failures.append(f"robot '{arm.name}', grasp '{grasp.name}': {error}")
@@ -279,36 +289,68 @@ class PlanBuilder:
 
     def _split_carry(self, index: int, path: np.ndarray, failures: list[str]) -> None:
         """Two legs with a put-down on the table between: a regrasp (same robot) or a
-        hand-over (another robot)."""
+        hand-over (another robot). The put-down is the stable pose nearest the carried one at
+        a waypoint both legs reach, set down where the carton then is, or where it started or
+        ends."""
         reach = self._reach(path)
         for (arm_a, grasp_a, last_a), (arm_b, grasp_b, first_b) in _pairs(reach):
             if first_b > last_a:
                 continue
-            split = (first_b + last_a) // 2
-            middle = resting_on(path[split], self.size_m, self.plane, self.settings.place_lift_m)
-            first_path = np.concatenate([path[: split + 1], [middle]])
-            second_path = np.concatenate([[middle], path[split:]])
-            try:
-                state = self.states[arm_a.name]
-                first = self._carry_leg(arm_a, grasp_a, first_path)
-                self.states[arm_a.name] = RobotState(
-                    first.joints_rad[-1], first.samples.commands_m[-1]
+            for split, spot in self._put_downs(path, first_b, last_a):
+                legs = self._split_legs(path, split, spot, (arm_a, grasp_a), (arm_b, grasp_b))
+                if isinstance(legs, str):
+                    failures.append(legs)
+                    continue
+                first, second = legs
+                self._emit_leg(
+                    first, "pick_place", index, f"carry to a put-down, grasp {grasp_a.name}"
                 )
-                second = self._carry_leg(arm_b, grasp_b, second_path)
-            except WaypointFailure as error:
-                self.states[arm_a.name] = state
-                failures.append(f"split at waypoint {split}: {error}")
-                continue
-            self.states[arm_a.name] = state
-            self._emit_leg(first, "pick_place", index, f"carry to a put-down, grasp {grasp_a.name}")
-            kind = "regrasp" if arm_a is arm_b else "handover"
-            self._emit_leg(second, kind, index, f"{kind} from the table, grasp {grasp_b.name}")
-            return
+                kind = "regrasp" if arm_a is arm_b else "handover"
+                self._emit_leg(second, kind, index, f"{kind} from the table, grasp {grasp_b.name}")
+                return
         raise PlanningError(
             f"segment {index} (unconstrained): no robot and grasp can carry the object, and no "
             "put-down on the table splits it into two feasible legs; tried:\n  "
-            + "\n  ".join(failures[:12])
+            + "\n  ".join(failures[-12:])
         )
+
+    def _put_downs(
+        self, path: np.ndarray, first: int, last: int
+    ) -> Iterator[tuple[int, np.ndarray]]:
+        """Candidate (waypoint, put-down pose) pairs between the waypoints both legs reach."""
+        middle, quarter = (first + last) // 2, (last - first) // 4
+        for split in dict.fromkeys((middle, first + quarter, last - quarter)):
+            flat = resting_on(path[split], self.size_m, self.plane, self.settings.place_lift_m)
+            for spot in (path[split], path[0], path[-1]):
+                shift = spot[:3, 3] - path[split][:3, 3]
+                moved = flat.copy()
+                moved[:3, 3] += shift - self.plane[:3] * (self.plane[:3] @ shift)
+                yield split, moved
+
+    def _split_legs(
+        self,
+        path: np.ndarray,
+        split: int,
+        put_down: np.ndarray,
+        first_leg: tuple[Arm, Grasp],
+        second_leg: tuple[Arm, Grasp],
+    ) -> tuple[Leg, Leg] | str:
+        """Both legs through a put-down, solved, or the reason they fail."""
+        s = self.settings
+        down = interpolate(path[split], put_down, s.step_m, s.step_deg)
+        (arm_a, grasp_a), (arm_b, grasp_b) = first_leg, second_leg
+        state = self.states[arm_a.name]
+        try:
+            first = self._carry_leg(arm_a, grasp_a, np.concatenate([path[:split], down]))
+            self.states[arm_a.name] = RobotState(first.joints_rad[-1], first.samples.commands_m[-1])
+            second = self._carry_leg(
+                arm_b, grasp_b, np.concatenate([down[::-1], path[split + 1 :]])
+            )
+        except WaypointFailure as error:
+            return f"split at waypoint {split}: {error}"
+        finally:
+            self.states[arm_a.name] = state
+        return first, second
 
     def _reach(self, path: np.ndarray) -> list[tuple[Arm, Grasp, int, int]]:
         """For each arm and grasp: the last waypoint reached from the start and the first from
@@ -332,54 +374,84 @@ class PlanBuilder:
         return reach
 
     def _push(self, index: int, path: np.ndarray) -> None:
+        """Push along the path in one stroke per contact the motion calls for."""
+        up = path[0, :3, :3].T @ self.plane[:3]
+        strokes = self._strokes(path, up)
+        for number, (first, last, normals) in enumerate(strokes, start=1):
+            label = f"push stroke {number} of {len(strokes)}" if len(strokes) > 1 else "push"
+            self._push_stroke(index, path[first : last + 1], normals, up, label)
+
+    def _push_stroke(
+        self, index: int, path: np.ndarray, normals: list[np.ndarray], up: np.ndarray, label: str
+    ) -> None:
         failures = []
         for arm in self._arm_order():
             for lean_deg in (self.settings.push_tilt_deg, self.settings.push_tilt_deg + 15.0):
-                contact, pusher, away = self._pusher(path, lean_deg)
+                contact, pusher, away = self._pusher(normals, up, lean_deg)
                 turned = pusher @ np.diag([-1.0, -1.0, 1.0, 1.0])  # the fingers swapped
                 for side, fingers in (("", pusher), (", fingers swapped", turned)):
                     try:
+                        self._check_ends(arm, path @ fingers, self.settings.push_opening_m)
                         leg = self._push_leg(arm, fingers, away, path)
                     except WaypointFailure as error:
                         failures.append(f"robot '{arm.name}', lean {lean_deg:g} deg{side}: {error}")
                         continue
-                    description = f"push {contact}, leaning {lean_deg:g} deg{side}"
+                    description = f"{label} {contact}, leaning {lean_deg:g} deg{side}"
                     self._emit_leg(leg, "push", index, description)
                     return
         raise PlanningError(
-            f"segment {index} (constrained): no robot can push the object along it; tried:\n  "
-            + "\n  ".join(failures)
+            f"segment {index} (constrained), {label}: no robot can push the object along it; "
+            "tried:\n  " + "\n  ".join(failures)
         )
 
-    def _pusher(self, path: np.ndarray, lean_deg: float) -> tuple[str, np.ndarray, np.ndarray]:
-        """How to push along `path`: a description, T_object_from_tool, and the direction
-        (object frame) in which the fingers back away from the object.
-
-        When the motion keeps within `face_push_max_deg` of a side face's inward normal all
-        along the path, the fingertips push flat on that face. Otherwise they cradle the
-        corner behind the motion between them: a V contact pushes along any direction between
-        its two faces' normals. The gripper leans into the push by `lean_deg`, so that
-        the fingertips touch low down, before the wider palm could touch the top edge.
-        """
-        up = path[0, :3, :3].T @ self.plane[:3]
-        motion = _motion_directions(path, up, self.settings.step_m)
-        heading = np.mean(motion, axis=0)
+    def _strokes(self, path: np.ndarray, up: np.ndarray) -> list[tuple[int, int, list]]:
+        """The path cut where the contact it needs changes: (first, last, face normals) per
+        stroke. A step is pushed on a side face when it runs within `face_push_max_deg` of
+        the face's inward normal, else on the corner of the two faces most behind it; strokes
+        shorter than `min_stroke_m` join the one before."""
+        kept = thinned(path, self.settings.step_m, 360.0)
+        motion = _motion_directions(path[kept], up)
         sides = [
             sign * np.eye(3)[axis]
             for axis in range(3)
             if abs(up[axis]) < 0.5
             for sign in (1.0, -1.0)
         ]
-        normals = sorted(sides, key=lambda normal: normal @ heading)[:2]
-        into = heading - up * (heading @ up)
-        into /= np.linalg.norm(into)
-        off_normal = np.degrees(np.arccos(np.clip(np.min(motion @ -normals[0]), -1.0, 1.0)))
-        if off_normal <= self.settings.face_push_max_deg:
-            normals, into = normals[:1], -normals[0]
-            contact = f"on the {_face_name(normals[0])} face"
-        else:
-            contact = "on the corner of the " + " and ".join(_face_name(n) for n in normals)
-            contact += " faces"
+        strokes: list[tuple[int, int, list]] = []
+        for step, direction in enumerate(motion):
+            normals = sorted(sides, key=lambda normal: normal @ direction)[:2]
+            off_normal = np.degrees(np.arccos(np.clip(-(normals[0] @ direction), -1.0, 1.0)))
+            normals = normals[:1] if off_normal <= self.settings.face_push_max_deg else normals
+            first, last = int(kept[step]), int(kept[step + 1])
+            length = (
+                np.linalg.norm(path[last, :3, 3] - path[strokes[-1][0], :3, 3]) if strokes else 0
+            )
+            if strokes and (
+                _same_faces(strokes[-1][2], normals) or length < self.settings.min_stroke_m
+            ):
+                strokes[-1] = (strokes[-1][0], last, strokes[-1][2])
+            else:
+                strokes.append((first, last, normals))
+        if len(strokes) > 1 and _length(path, strokes[-1]) < self.settings.min_stroke_m:
+            strokes[-2:] = [(strokes[-2][0], strokes[-1][1], strokes[-2][2])]
+        return strokes
+
+    def _pusher(
+        self, normals: list[np.ndarray], up: np.ndarray, lean_deg: float
+    ) -> tuple[str, np.ndarray, np.ndarray]:
+        """How to push on a face (one normal) or a corner (two): a description,
+        T_object_from_tool, and the direction (object frame) in which the fingers back away.
+
+        On a face the fingertips push flat, square to it. On a corner they cradle it between
+        them, square to the corner's bisector: a V contact pushes along any direction between
+        its two faces' normals. The gripper leans into the push by `lean_deg`, so that the
+        fingertips touch low down, before the wider palm could touch the top edge.
+        """
+        into = -sum(normals) / np.linalg.norm(sum(normals))
+        names = " and ".join(_face_name(n) for n in normals)
+        contact = (
+            f"on the {names} face" if len(normals) == 1 else f"on the corner of the {names} faces"
+        )
         lateral = np.cross(-up, into)
         rotation = (
             np.column_stack([into, lateral, -up])
@@ -399,6 +471,16 @@ class PlanBuilder:
         height = lowest - np.min(corners @ up) - half @ np.abs(up)
         position = corner - into * back + up * height
         return contact, transform_from_rotation_translation(rotation, position), -into
+
+    def _check_ends(self, arm: Arm, tools: np.ndarray, opening_m: float) -> None:
+        """Raise WaypointFailure unless the arm reaches the first and last tool poses of a
+        contact: a quick test before a whole leg is solved."""
+        for phase, index in (("first contact", 0), ("last contact", len(tools) - 1)):
+            try:
+                arm.solve(tools[index], opening_m, arm.start_rad)
+            except WaypointFailure as error:
+                error.waypoint, error.phase = index, phase
+                raise
 
     # -- legs -------------------------------------------------------------------------------
 
@@ -426,18 +508,30 @@ class PlanBuilder:
         s = self.settings
         o = s.push_opening_m
         kept = thinned(path, s.step_m / 2, s.step_deg / 2)
-        tools = path[kept] @ pusher
+        tools = self._at_push_height(arm, path[kept] @ pusher)
         back = np.eye(4)  # the pusher moved away from the object, in the object frame
         back[:3, 3] = away * s.push_approach_m
-        samples = self._transit_to(arm, path[0] @ back @ pusher, o, path[0])
+        before, after = self._at_push_height(arm, np.stack([path[0], path[-1]]) @ back @ pusher)
+        samples = self._transit_to(arm, before, o, path[0])
         self._straight(samples, "approach", tools[0], o, o, s.push_speed_m_s)
         samples.phase = "push"
         timing = durations(tools, s.push_speed_m_s, s.turn_speed_deg_s)
         samples.add(tools[1:], o, o, timing[1:], path[kept][1:])
         samples.phase = "settle"
         samples.hold(o, o, s.push_settle_s)
-        self._straight(samples, "retreat", path[-1] @ back @ pusher, o, o, s.push_speed_m_s)
+        self._straight(samples, "retreat", after, o, o, s.push_speed_m_s)
         return self._solve(arm, samples)
+
+    def _at_push_height(self, arm: Arm, tools: np.ndarray) -> np.ndarray:
+        """Pusher poses moved along the table normal so that the gripper's lowest point is
+        2 mm above the table margin, whatever tilt the estimated object poses have."""
+        lowest = np.array(
+            [arm.table_clearance_m(tool, self.settings.push_opening_m) for tool in tools]
+        )
+        moved = tools.copy()
+        wanted = self.settings.limits.table_margin_m + 0.002
+        moved[:, :3, 3] += np.outer(wanted - lowest, self.plane[:3])
+        return moved
 
     def _straight(
         self,
@@ -647,9 +741,16 @@ def _reached(arm: Arm, tools: np.ndarray, openings: np.ndarray, forward: bool) -
 
 
 def _pairs(reach: list[tuple[Arm, Grasp, int, int]]) -> Iterator[tuple[tuple, tuple]]:
-    """Candidate (first leg, second leg) pairs, those covering the most of the path first."""
-    firsts = sorted(((a, g, last) for a, g, last, _ in reach if last >= 0), key=lambda c: -c[2])
-    seconds = sorted(((a, g, first) for a, g, _, first in reach), key=lambda c: c[2])
+    """Candidate (first leg, second leg) pairs: grasps square to a face before grasps through
+    an edge (they hold the carton's weight under the fingers), then those covering the most
+    of the path first."""
+    firsts = sorted(
+        ((a, g, last) for a, g, last, _ in reach if last >= 0),
+        key=lambda c: (c[1].through_edge, -c[2]),
+    )
+    seconds = sorted(
+        ((a, g, first) for a, g, _, first in reach), key=lambda c: (c[1].through_edge, c[2])
+    )
     for first in firsts:
         for second in seconds:
             if first[0] is not second[0] or first[1] is not second[1]:

@@ -40,6 +40,7 @@ class Settings:
     push_gap_m: float = 0.0
     push_tilt_deg: float = 30.0
     face_push_max_deg: float = 15.0
+    min_stroke_m: float = 0.04
     push_opening_m: float = 0.03
     push_settle_s: float = 1.5
     push_approach_m: float = 0.03

@@ -7,7 +7,7 @@ from dataclasses import asdict
 from typing import Any
 
 from workbench.hookspecs import hookimpl
-from workbench.stages import Parameter, StageImplementation
+from workbench.stages import StageImplementation, parameters_of
 from workbench_plugins.replay.settings import ReplaySettings
 
 WORKBENCH_HOOK_API = 1
@@ -27,11 +27,7 @@ _DESCRIPTIONS = {
     ),
     "sample_hz": ("Hz", "rate at which the carton's replayed path is recorded"),
 }
-_DEFAULTS = asdict(ReplaySettings())
-PARAMETERS = tuple(
-    Parameter(name, _DEFAULTS[name], unit, description)
-    for name, (unit, description) in _DESCRIPTIONS.items()
-)
+PARAMETERS = parameters_of(asdict(ReplaySettings()), _DESCRIPTIONS)
 
 
 def _executor(**parameters: Any) -> Any:

@@ -29,6 +29,7 @@ from workbench.model import (
     SegmentDeviation,
 )
 from workbench.scene import Scene
+from workbench.sim.camera import Camera, render
 from workbench.sim.cell import (
     Cell,
     CellConfig,
@@ -37,11 +38,16 @@ from workbench.sim.cell import (
     build_cell,
     matrix_from_pose,
 )
+from workbench.sim.recipe import LightingSpec
 from workbench.stages import Progress
 from workbench.truth import load_demo_truth
 from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240
+SNAPSHOT_CAMERA = Camera(
+    "snapshot", (1.45, -0.85, 1.45), (0.5, 0.0, 0.7), (0.0, 0.0, 1.0), 42.0, 320, 240
+)
+SNAPSHOT_LIGHT = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, False)
 CARRY_KINDS = ("pick_place", "regrasp", "handover")
 FEEDBACK_PHASES = ("push", "settle")
 
@@ -221,6 +227,8 @@ class Replay:
         self.times_s: list[float] = []
         self.carton_ref: list[np.ndarray] = []
         self.slip_m = 0.0
+        self.snapshots: list[np.ndarray] = []
+        self.snapshot_times_s: list[float] = []
         self.reported_from_true = {
             name: reported_from_true(cell, name, timeline.joints_rad)
             for name, timeline in self.timelines.items()
@@ -243,6 +251,9 @@ class Replay:
         steps = int(np.ceil(end_s * PHYSICS_HZ))
         every = max(round(PHYSICS_HZ / self.settings.sample_hz), 1)
         carries = [op for op in self.plan.operations if op.kind in CARRY_KINDS]
+        snapshot_steps = {0, steps} | {
+            round(op.times_s[-1] * PHYSICS_HZ) for op in self.plan.operations
+        }
         grip: dict[int, np.ndarray] = {}
         pushes = [
             PushFeedback(op, self.cell, self.settings, self.reported_from_true[op.robot])
@@ -271,9 +282,18 @@ class Replay:
                     np.linalg.inv(self.T_world_from_ref) @ self.cell.T_world_from_carton()
                 )
                 self._watch_robots(time_s)
+            if step in snapshot_steps:
+                self._snapshot(time_s)
             if step % (PHYSICS_HZ * 2) == 0:
                 progress("replaying", step, steps)
         progress("replaying", steps, steps)
+
+    def _snapshot(self, time_s: float) -> None:
+        """Render the cell as it stands, markers in place."""
+        self.cell.sync_markers()
+        rgb, _ = render(SNAPSHOT_CAMERA, SNAPSHOT_LIGHT, self.cell.client)
+        self.snapshots.append(rgb)
+        self.snapshot_times_s.append(time_s)
 
     def _watch_grip(self, index: int, op: Operation, time_s: float, grip: dict) -> None:
         """While a carry holds the carton, track its motion relative to the hand (slip) and
@@ -345,6 +365,8 @@ class Replay:
             feedback_used=self.settings.feedback
             and any(op.kind == "push" for op in self.plan.operations),
             path=path,
+            snapshot_times_s=np.array(self.snapshot_times_s),
+            snapshots=np.array(self.snapshots),
         )
 
 

@@ -15,7 +15,7 @@ class ReplaySettings:
     table_friction: float = 0.3
     settle_s: float = 1.0
     feedback: bool = True
-    feedback_gain: float = 0.3
+    feedback_gain: float = 0.4
     feedback_lead_s: float = 0.3
     feedback_recentre: float = 0.1
     sample_hz: float = 30.0

@@ -6,10 +6,16 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from workbench.errors import DataFileError
-from workbench.io import read_json, write_json
-from workbench.model.codec import Record, decode_record, encode
+from workbench.io import read_json, read_npz, write_json, write_npz
+from workbench.model.codec import Record, array_field, decode_record, encode
 from workbench.model.paths import PosePath
+
+FRAMES_FILE = "replay_frames.npz"
+SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots")
+NO_FRAMES = {"times_s": np.zeros(0), "frames": np.zeros((0, 0, 0, 3), np.uint8)}
 
 
 @dataclass(eq=False)
@@ -50,6 +56,7 @@ class ReplayResult(Record):
     `uncalibrated_error_m` is how far the tool would have missed its planned positions (the
     largest miss while touching the object) had the plan been made in true coordinates instead
     of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
+    `snapshots` [K, H, W, 3] are rendered RGB frames of the replay at `snapshot_times_s` [K].
     """
 
     demo: str
@@ -60,19 +67,38 @@ class ReplayResult(Record):
     feedback_used: bool
     uncalibrated_error_m: float
     path: PosePath
+    snapshot_times_s: np.ndarray = array_field(float, (-1,))
+    snapshots: np.ndarray = array_field(np.uint8, (-1, -1, -1, 3))
 
     def save(self, path: Path) -> None:
-        """Write replay.json and, beside it, the object path as replay_poses.csv."""
+        """Write replay.json and, beside it, the object path as replay_poses.csv and the
+        snapshots as replay_frames.npz."""
         self.path.save(path.with_name("replay_poses.csv"))
-        fields = {f.name: encode(getattr(self, f.name)) for f in dataclasses.fields(self)}
-        del fields["path"]
+        write_npz(
+            path.with_name(FRAMES_FILE),
+            {"times_s": self.snapshot_times_s, "frames": self.snapshots},
+        )
+        fields = {
+            f.name: encode(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if f.name not in SEPARATE_FIELDS
+        }
         write_json(path, fields)
 
     @classmethod
     def load(cls, path: Path) -> ReplayResult:
-        """Read replay.json and its replay_poses.csv."""
+        """Read replay.json, its replay_poses.csv and replay_frames.npz (no snapshots when
+        that file is absent)."""
         object_path = PosePath.load(path.with_name("replay_poses.csv"))
+        frames_path = path.with_name(FRAMES_FILE)
+        frames = read_npz(frames_path) if frames_path.exists() else NO_FRAMES
         try:
-            return decode_record(cls, read_json(path), path=object_path)
-        except (ValueError, TypeError) as error:
+            return decode_record(
+                cls,
+                read_json(path),
+                path=object_path,
+                snapshot_times_s=frames["times_s"],
+                snapshots=frames["frames"],
+            )
+        except (ValueError, TypeError, KeyError) as error:
             raise DataFileError(f"{path}: {error}") from None
