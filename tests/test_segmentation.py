@@ -319,3 +319,18 @@ def test_jumps_that_come_straight_back_are_outliers(manager: PluginManager, name
     ).as_quat()
     result = grade(segment(manager, name, poses), demo.labels, demo.table_plane)
     assert result.meets_floors(), result
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_scattered_valid_frames_give_no_noise_estimate_but_a_segmentation(name: str) -> None:
+    """Runs of 3 valid frames every 8: enough frame triples for a noise estimate, but no
+    window mostly valid (a case found by the random test above)."""
+    n = 8 * 40
+    valid = np.arange(n) % 8 < 3
+    positions = np.where(valid[:, None], np.linspace(0.0, 0.2, n)[:, None] * [1, 0, 0], np.nan)
+    quaternions = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    frames = np.arange(n)
+    poses = PosePath(frames, frames / FPS, positions, quaternions, valid)
+    manager = PluginManager()
+    manager.register(segmentation_plugin, "segmentation", "teach-workbench", "0")
+    segment(manager, name, poses)

@@ -159,6 +159,8 @@ def _quiet_rms(values: np.ndarray, usable: np.ndarray) -> float:
         np.where(usable, np.mean(values**2, axis=1), 0.0), NOISE_WINDOW_FRAMES
     )
     full = weights > 0.5
+    if not np.any(full):  # usable frames too scattered for any window: no quiet stretch
+        return 0.0
     return float(np.sqrt(max(np.quantile(energy[full] / weights[full], NOISE_QUANTILE), 0.0)))
 
 
