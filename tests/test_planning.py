@@ -3,6 +3,7 @@ why, and replays of the shipped scenes graded against truth/."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -258,3 +259,17 @@ def test_a_carry_out_of_one_robots_reach_is_handed_over_through_the_table() -> N
     working = [(op.kind, op.robot) for op in plan.operations if op.kind != "transit"]
     assert working == [("pick_place", "left"), ("handover", "right")]
     _assert_reached(result)
+
+
+def test_a_box_too_wide_for_the_gripper_is_refused_naming_the_span() -> None:
+    scene = load_scene(SAMPLES / "push_pick_push")
+    wide = dataclasses.replace(
+        scene, object=dataclasses.replace(scene.object, size_m=(0.1, 0.12, 0.08))
+    )
+    poses, segmentation = carry_demonstration((0.45, -0.1), (0.5, 0.1), turn_deg=0.0)
+    planner = PluginManager.discover().get("planner", "pick-push").create()
+    calibration = _calibration(wide, {"left": np.eye(4)})
+    with pytest.raises(
+        PlanningError, match=r"gripper span: the object's closest faces are 0\.080 m"
+    ):
+        planner.plan(wide, calibration, "synthetic", poses, segmentation, lambda *_: None)

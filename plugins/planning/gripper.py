@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -66,6 +67,7 @@ class GripperLinks:
     tool: str = "panda_grasptarget"
 
 
+@cache
 def gripper_from_urdf(urdf: Path, links: GripperLinks = GripperLinks()) -> Gripper:
     """The gripper of a robot URDF: its palm's and finger's collision meshes (read with trimesh)
     enclosed in boxes, placed in the tool frame; the span from the finger joint's limit."""

@@ -274,6 +274,14 @@ class PlanBuilder:
         return Plan(reference_robot, robots, self.operations)
 
     def _pick_place(self, index: int, path: np.ndarray) -> None:
+        if not self.grasps:
+            span = self.arms[0].gripper.max_opening_m - 2 * self.settings.grasp_clearance_m
+            raise PlanningError(
+                f"segment {index} (unconstrained): gripper span: the object's closest faces "
+                f"are {min(self.size_m):.3f} m apart, the gripper holds at most {span:.3f} m "
+                f"({self.arms[0].gripper.max_opening_m:.3f} m open, "
+                f"{self.settings.grasp_clearance_m:.3f} m clearance each side)"
+            )
         failures: list[str] = []
         for arm in self._arm_order():
             for grasp in self._grasp_order(path[0]):
