@@ -45,7 +45,7 @@ from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240
 SNAPSHOT_CAMERA = Camera(
-    "snapshot", (1.45, -0.85, 1.45), (0.5, 0.0, 0.7), (0.0, 0.0, 1.0), 42.0, 320, 240
+    "snapshot", (1.5, -0.95, 1.5), (0.42, 0.0, 0.82), (0.0, 0.0, 1.0), 45.0, 320, 240
 )
 SNAPSHOT_LIGHT = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, False)
 CARRY_KINDS = ("pick_place", "regrasp", "handover")
