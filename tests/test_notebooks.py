@@ -83,6 +83,12 @@ def test_workbench_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path)
     before = sorted(path.name for path in (out / ".stages").iterdir())
     _run([*arguments, "--out", str(out), "--stages", "tracker,calibrator"], tmp_path)
     assert sorted(path.name for path in (out / ".stages").iterdir()) == before  # cached
+    marimo = Path(sys.executable).parent / "marimo"
+    html = tmp_path / "workbench.html"
+    exported = [str(marimo), "export", "html", str(NOTEBOOKS / "workbench.py"), "-o", str(html)]
+    _run([*exported, "--", "--scene", str(SCENE), "--out", str(out)], tmp_path)  # cached stages
+    (NOTEBOOKS / "__marimo__" / "session" / "workbench.py.json").unlink(missing_ok=True)
+    assert "data:image/png" in html.read_text(encoding="utf-8")
 
 
 @pytest.fixture
@@ -97,14 +103,41 @@ def no_session_snapshot():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def _export_report(run_dir: Path, tmp_path: Path) -> str:
-    """The HTML `marimo export html` makes of report.py on `run_dir`."""
+def _export(name: str, run_dir: Path, tmp_path: Path) -> str:
+    """The HTML `marimo export html` makes of notebooks/<name>.py on `run_dir`."""
     marimo = Path(sys.executable).parent / "marimo"
-    html = tmp_path / "report.html"
-    notebook = str(NOTEBOOKS / "report.py")
+    html = tmp_path / f"{name}.html"
+    notebook = str(NOTEBOOKS / f"{name}.py")
     _run([str(marimo), "export", "html", notebook, "-o", str(html), "--", "--run", str(run_dir)],
          tmp_path)  # fmt: skip
+    (NOTEBOOKS / "__marimo__" / "session" / f"{name}.py.json").unlink(missing_ok=True)
     return html.read_text(encoding="utf-8")
+
+
+def _export_report(run_dir: Path, tmp_path: Path) -> str:
+    """The HTML `marimo export html` makes of report.py on `run_dir`."""
+    return _export("report", run_dir, tmp_path)
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+@pytest.mark.parametrize(
+    ("notebook", "heading"),
+    [
+        ("track", "Tracking"),
+        ("calibrate", "Calibration"),
+        ("segment", "Segmentation"),
+        ("bundle", "Trajectory bundle"),
+        ("plan", "Plan"),
+        ("replay", "Replay"),
+    ],
+)
+def test_stage_notebooks_export_to_html(
+    replayed, run_dir: Path, notebook: str, heading: str, tmp_path: Path
+):
+    # the bundle stage runs in `run_dir`; the planner and executor in the replayed run
+    root = run_dir if notebook == "bundle" else replayed("push_pick_push")[1].root
+    text = _export(notebook, root, tmp_path)
+    assert heading in text and "figure: " in text and "data:image/png" in text
 
 
 def _table_row(text: str, first_cell: str) -> str:
