@@ -26,7 +26,10 @@ _DESCRIPTIONS = {
     "grasp_depth_m": ("m", "how deep the fingertips reach past the object's face"),
     "grasp_clearance_m": ("m", "opening beyond the object on each side"),
     "gripper_s": ("s", "time to open or close the gripper"),
-    "place_lift_m": ("m", "the object is let go this high above the table"),
+    "place_lift_m": (
+        "m",
+        "a put-down (regrasp, hand-over) lets the object go this high above the table",
+    ),
     "push_gap_m": ("m", "planned gap between fingers and face while pushing"),
     "push_tilt_deg": ("deg", "the gripper leans into a push by this angle"),
     "face_push_max_deg": (

@@ -90,11 +90,9 @@ class RobotState:
     opening_m: float
 
 
-def durations(
-    poses: np.ndarray, speed_m_s: float, turn_deg_s: float, floor_s: np.ndarray | float = 0.0
-) -> np.ndarray:
-    """Time [K] to reach each pose from the previous one (0 for the first) at the given speeds,
-    never less than `floor_s` (e.g. the demonstration's own timing)."""
+def durations(poses: np.ndarray, speed_m_s: float, turn_deg_s: float) -> np.ndarray:
+    """Time [K] to reach each pose from the previous one (0 for the first) at the given
+    speeds."""
     moved = np.r_[0.0, np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)]
     relative = np.einsum("kji,kjl->kil", poses[:-1, :3, :3], poses[1:, :3, :3])
     turned = (
@@ -102,7 +100,7 @@ def durations(
         if len(poses) > 1
         else np.zeros(1)
     )
-    return np.maximum(np.maximum(moved / speed_m_s, turned / turn_deg_s), floor_s)
+    return np.maximum(moved / speed_m_s, turned / turn_deg_s)
 
 
 def _motion_directions(path: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -364,13 +362,13 @@ class PlanBuilder:
         """For each arm and grasp: the last waypoint reached from the start and the first from
         which the end is reached (-1 and len(path) when none)."""
         reach = []
-        openings = np.zeros(len(path))
+        kept = thinned(path, self.settings.step_m, self.settings.step_deg)
         for arm in self.arms:
             for grasp in self.grasps:
-                tools = path @ grasp.T_object_from_tool
-                kept = thinned(path, self.settings.step_m, self.settings.step_deg)
-                last = _reached(arm, tools[kept], openings[kept] + grasp.width_m, forward=True)
-                first = _reached(arm, tools[kept], openings[kept] + grasp.width_m, forward=False)
+                tools = path[kept] @ grasp.T_object_from_tool
+                openings = np.full(len(kept), grasp.width_m)
+                last = _reached(arm, tools, openings, forward=True)
+                first = _reached(arm, tools, openings, forward=False)
                 reach.append(
                     (
                         arm,
