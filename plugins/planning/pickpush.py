@@ -429,11 +429,9 @@ class PlanBuilder:
             off_normal = np.degrees(np.arccos(np.clip(-(normals[0] @ direction), -1.0, 1.0)))
             normals = normals[:1] if off_normal <= self.settings.face_push_max_deg else normals
             first, last = int(kept[step]), int(kept[step + 1])
-            length = (
-                np.linalg.norm(path[last, :3, 3] - path[strokes[-1][0], :3, 3]) if strokes else 0
-            )
             if strokes and (
-                _same_faces(strokes[-1][2], normals) or length < self.settings.min_stroke_m
+                _same_faces(strokes[-1][2], normals)
+                or _length(path, strokes[-1]) < self.settings.min_stroke_m
             ):
                 strokes[-1] = (strokes[-1][0], last, strokes[-1][2])
             else:
