@@ -40,6 +40,7 @@ HIDDEN_POSITION_M = (0.0, 0.0, -20.0)
 FINGER_RADIUS_M = 0.009
 PUSH_GAP_M = 0.03
 PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])
+PALM_HALF_M = np.array([0.045, 0.035, 0.012])
 
 
 class UnreachableError(ValueError):
@@ -439,7 +440,7 @@ def _build_carton(spec: ObjectSpec, client: int) -> tuple[int, dict[str, int]]:
 
 def _build_hand(spec: HandSpec, client: int) -> HandBodies:
     skin = _rgba(spec.skin_color)
-    palm_half = np.array([0.045, 0.035, 0.012])
+    palm_half = PALM_HALF_M
     return HandBodies(
         palm=_visual_body(client, p.GEOM_BOX, halfExtents=palm_half.tolist(), rgbaColor=skin),
         thumb=_visual_body(

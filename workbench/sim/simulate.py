@@ -14,7 +14,16 @@ from scipy.spatial.transform import Rotation
 
 from workbench.sim import truth
 from workbench.sim.camera import Camera
-from workbench.sim.cell import HIDDEN_POSITION_M, Cell, CellConfig, UnreachableError, build_cell
+from workbench.sim.cell import (
+    FINGER_RADIUS_M,
+    HIDDEN_POSITION_M,
+    PALM_HALF_M,
+    Cell,
+    CellConfig,
+    UnreachableError,
+    build_cell,
+    hand_part_poses,
+)
 from workbench.sim.paths import (
     ObjectPath,
     PathError,
@@ -246,3 +255,36 @@ def _film_demo(
     truth.write_markers_csv(out / "markers.csv", names, centres, shown, T_ref_from_world)
     present = [r for r in rows if shown[r.frame, names.index(r.marker)]]
     truth.write_visibility_csv(out / "visibility.csv", present)
+    if recipe.hand and path.motions:
+        _write_gripper_truth(recipe, path, out / "gripper.csv", T_ref_from_world)
+
+
+def _write_gripper_truth(
+    recipe: Recipe, path: ObjectPath, out: Path, T_ref_from_world: np.ndarray
+) -> None:
+    """truth/<demo>/gripper.csv: the gripper-equivalent of the demonstrator's hand."""
+    hand_poses, gaps_m = hand_path(path, recipe.video.fps)
+    wrists = [
+        hand_part_poses(T, gap, PALM_HALF_M, recipe.hand.marker_radius_m)["marker_wrist"][:3, 3]
+        for T, gap in zip(hand_poses, gaps_m, strict=True)
+    ]
+    truth.write_gripper_csv(out, hand_poses, wrists, gaps_m - 2 * FINGER_RADIUS_M, T_ref_from_world)
+
+
+def write_gripper_truth(recipe_path: Path, scene_dir: Path) -> None:
+    """(Re)write truth/<demo>/gripper.csv of a scene rendered from `recipe_path`, without
+    rendering anything."""
+    recipe = load_recipe(recipe_path)
+    client = p.connect(p.DIRECT)
+    try:
+        cell = build_cell(CellConfig.from_recipe(recipe), client)
+        reference = cell.robots[recipe.calibration.reference_robot]
+        T_ref_from_world = np.linalg.inv(reference.T_world_from_robot)
+        cell.close()
+    finally:
+        p.disconnect(client)
+    for index, demo in enumerate(recipe.demonstrations):
+        path = _demo_plan(recipe, index)
+        if recipe.hand and path.motions:
+            out = Path(scene_dir) / "truth" / demo.name / "gripper.csv"
+            _write_gripper_truth(recipe, path, out, T_ref_from_world)

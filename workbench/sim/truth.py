@@ -205,6 +205,33 @@ def write_markers_csv(
     write_csv(path, ["frame", "marker", "x", "y", "z"], rows)
 
 
+GRIPPER_HEADER = ["frame", "x", "y", "z", "ax", "ay", "az", "cx", "cy", "cz", "opening"]
+
+
+def write_gripper_csv(
+    path: Path,
+    T_world_from_hand: list[np.ndarray | None],
+    wrist_world_m: list[np.ndarray | None],
+    openings_m: np.ndarray,
+    T_ref_from_world: np.ndarray,
+) -> None:
+    """gripper.csv: frame, tool point x,y,z, approach axis ax,ay,az (from the wrist marker to
+    the tool point), closing axis cx,cy,cz (thumb to index), opening (m between the
+    fingertips' surfaces), reference frame, for every frame the hand is in the scene."""
+    rows = []
+    for frame, (T, wrist) in enumerate(zip(T_world_from_hand, wrist_world_m, strict=True)):
+        if T is None:
+            continue
+        hand = T_ref_from_world @ T
+        tool = hand[:3, 3]
+        wrist_ref = (T_ref_from_world @ np.r_[wrist, 1.0])[:3]
+        approach = (tool - wrist_ref) / np.linalg.norm(tool - wrist_ref)
+        rows.append(
+            [frame, *_round(tool), *_round(approach), *_round(hand[:3, 1]), openings_m[frame]]
+        )
+    write_csv(path, GRIPPER_HEADER, rows)
+
+
 def write_visibility_csv(path: Path, rows: list[Visibility]) -> None:
     """visibility.csv: frame,camera,marker,u,v,visible,fraction (true pixel of the centre,
     0/1, and the fraction of the unoccluded disc that shows)."""

@@ -1,0 +1,82 @@
+"""The gripper the demonstrator's hand stands for: exact on the simulated hand's true marker
+positions, and within the issue's figures on the reconstructed ones."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
+from workbench.model import MarkerPath
+from workbench.truth import load_demo_truth
+
+SAMPLES = Path(__file__).parents[1] / "sample_data"
+DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bundle", "demo1")]
+
+
+def _true_gripper(scene: str, demo: str) -> tuple[np.ndarray, np.ndarray]:
+    """Frames and rows (x, y, z, ax, ay, az, cx, cy, cz, opening) of truth/<demo>/gripper.csv."""
+    with (SAMPLES / scene / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
+        rows = list(csv.DictReader(stream))
+    frames = np.array([int(row["frame"]) for row in rows])
+    keys = ("x", "y", "z", "ax", "ay", "az", "cx", "cy", "cz", "opening")
+    return frames, np.array([[float(row[key]) for key in keys] for row in rows])
+
+
+@pytest.mark.parametrize(("scene", "demo"), DEMOS)
+def test_true_marker_positions_give_the_true_gripper(scene: str, demo: str) -> None:
+    truth = load_demo_truth(SAMPLES / scene, demo)
+    wrist, thumb, index = (
+        truth.markers_m[:, truth.marker_names.index(name)] for name in ("wrist", "thumb", "index")
+    )
+    tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, HandGeometry())
+    frames, true = _true_gripper(scene, demo)
+    assert np.allclose(tool[frames], true[:, :3], atol=1e-6)
+    assert np.allclose(approach[frames], true[:, 3:6], atol=1e-5)
+    assert np.allclose(closing[frames], true[:, 6:9], atol=1e-5)
+    assert np.allclose(opening[frames], true[:, 9], atol=1e-6)
+
+
+@pytest.mark.parametrize(("scene", "demo"), [("push_pick_push", "demo"), ("bundle", "demo2")])
+def test_reconstructed_hand_gives_the_gripper_within_the_figures(
+    reconstructed, scene: str, demo: str
+) -> None:
+    _, run = reconstructed(scene)
+    found = gripper_path(MarkerPath.load(run.demo_path(demo, "markers.csv")), HandGeometry())
+    frames, true = _true_gripper(scene, demo)
+    seen = found.valid[frames]
+    assert seen.sum() >= 20  # frames where all three hand markers are reconstructed
+    frames, true = frames[seen], true[seen]
+    tool_mm = 1000 * np.linalg.norm(found.tool_m[frames] - true[:, :3], axis=1)
+    cosine = np.clip(np.sum(found.approach[frames] * true[:, 3:6], axis=1), -1.0, 1.0)
+    opening_mm = 1000 * (found.opening_m[frames] - true[:, 9])
+    assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
+    assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
+    assert np.sqrt(np.mean(opening_mm**2)) <= 3.0
+
+
+def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:
+    positions = np.column_stack([np.arange(20.0), np.zeros(20), np.zeros(20)])
+    known = np.ones(20, bool)
+    known[3:6] = False  # 3 frames
+    known[10:17] = False  # 7 frames
+    filled = bridged(positions, known, max_gap_frames=5)
+    assert np.allclose(filled[3:6], positions[3:6])
+    assert np.all(np.isnan(filled[10:17]))
+
+
+def test_hand_geometry_from_scene_settings() -> None:
+    geometry = HandGeometry.from_settings({"geometry": {"tip_marker_up": 0.01}})
+    assert geometry.tip_marker_up_m == 0.01 and geometry.wrist_marker_m == (-0.105, 0.079)
+    with pytest.raises(ValueError, match=r"unknown fields \['palm'\]"):
+        HandGeometry.from_settings({"geometry": {"palm": 1.0}})
+
+
+def test_a_recording_without_hand_markers_is_refused() -> None:
+    markers = MarkerPath(["red"], [0], np.zeros((1, 1, 3)), np.zeros((1, 1)), np.ones((1, 1), bool),
+                         np.zeros((1, 1)), np.zeros((1, 1), bool))  # fmt: skip
+    with pytest.raises(ValueError, match=r"no hand markers \['wrist', 'thumb', 'index'\]"):
+        gripper_path(markers, HandGeometry())
