@@ -6,8 +6,10 @@ uncertainty propagated from pixel noise. The object's pose per frame is the Kabs
 markers' known object-frame positions to the triangulated ones; with 4 markers, one hidden
 marker leaves 3 for the fit and its position is estimated from the pose. Each pose is then
 refined by the reprojection error of all its markers' pixels, those seen by one camera only
-too, with a robust (soft L1) loss. Frames without a pose (fewer than 3 markers seen, or a
-poor fit) are left out (pose NaN, valid 0), not interpolated.
+too, with a robust (soft L1) loss; a frame without a Kabsch pose gets one from the same fit,
+started from the nearest posed frame, when its pixels determine all six degrees of freedom
+well (enough markers and cameras, and a small covariance). Frames without a pose are left
+out (pose NaN, valid 0), not interpolated.
 """
 
 from __future__ import annotations
@@ -27,8 +29,9 @@ from workbench.scene import Scene
 from workbench.stages import Parameter, Progress, StageImplementation
 
 WORKBENCH_HOOK_API = 1
-MIN_STEREO_MARKERS = 2  # a pose from pixels needs two markers seen by two cameras (one camera
-# alone leaves a small marker layout's orientation ambiguous)
+MIN_POSE_MARKERS = 3  # a pose from pixels needs three markers seen
+MIN_POSE_PIXELS = 5  # ... and five pixels of them over all cameras
+MAX_CONDITION = 1e15  # an information matrix worse conditioned is singular
 
 
 def smooth_valid_runs(values: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
@@ -57,6 +60,8 @@ class TriangulateKabsch:
         smoothing_frames: int,
         refine_pose: bool,
         robust_scale_px: float,
+        max_pose_sigma_deg: float,
+        max_pose_sigma_mm: float,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
@@ -64,6 +69,8 @@ class TriangulateKabsch:
         self.smoothing_frames = smoothing_frames
         self.refine_pose = refine_pose
         self.robust_scale_px = robust_scale_px
+        self.max_pose_sigma_deg = max_pose_sigma_deg
+        self.max_pose_sigma_mm = max_pose_sigma_mm
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -155,20 +162,21 @@ class TriangulateKabsch:
         found: np.ndarray,
     ) -> np.ndarray:
         """Refine every pose (in place) by the reprojection error of all its markers' pixels,
-        those seen by one camera too; a frame without a Kabsch pose starts from the last pose
-        found. Returns which frames have a pose whose reprojection RMS is acceptable."""
+        those seen by one camera too; a frame without a Kabsch pose starts from the nearest
+        frame with a pose (a Kabsch pose, or one found so before it). Returns which frames have
+        a pose that the pixels determine well and whose reprojection RMS is acceptable."""
         seen = tracks.visible[:, rows]  # [C, K, F]
         pixels = tracks.pixels_px[:, rows]  # [C, K, F, 2]
         accepted = np.zeros_like(found)
+        following = next_posed_frames(found)
         last = None
         for frame in range(tracks.frame_count):
-            if found[frame]:
-                last = frame
             cameras, markers = np.nonzero(seen[:, :, frame])
-            stereo = np.sum(seen[:, :, frame].sum(axis=0) >= 2)
-            if last is None or len(np.unique(markers)) < 3 or stereo < MIN_STEREO_MARKERS:
+            seeds = [seed for seed in (last, following[frame]) if seed is not None]
+            if not seeds or not enough_pixels(cameras, markers):
                 continue
-            start = np.r_[Rotation.from_matrix(rotation[last]).as_rotvec(), translation[last]]
+            seed = min(seeds, key=lambda candidate: abs(candidate - frame))
+            start = np.r_[Rotation.from_matrix(rotation[seed]).as_rotvec(), translation[seed]]
             fitted, rms = pose_from_pixels(
                 dlts[cameras],
                 model[markers],
@@ -176,11 +184,60 @@ class TriangulateKabsch:
                 start,
                 self.robust_scale_px,
             )
-            if rms <= self.max_residual_px:
+            if rms <= self.max_residual_px and self._determined(
+                dlts[cameras], model[markers], fitted
+            ):
                 rotation[frame] = Rotation.from_rotvec(fitted[:3]).as_matrix()
                 translation[frame] = fitted[3:]
                 accepted[frame] = True
+                last = frame
         return accepted
+
+    def _determined(self, dlts: np.ndarray, model: np.ndarray, pose: np.ndarray) -> bool:
+        """Whether pixels of `pixel_sigma_px` noise leave the pose's orientation and position
+        within `max_pose_sigma_deg` and `max_pose_sigma_mm` (one standard deviation)."""
+        covariance = pose_covariance(dlts, model, pose, self.pixel_sigma_px)
+        sigma_deg = np.degrees(np.sqrt(np.trace(covariance[:3, :3])))
+        sigma_mm = 1000 * np.sqrt(np.trace(covariance[3:, 3:]))
+        return bool(sigma_deg <= self.max_pose_sigma_deg and sigma_mm <= self.max_pose_sigma_mm)
+
+
+def next_posed_frames(found: np.ndarray) -> list[int | None]:
+    """For each frame, the first frame at or after it where `found` holds (None if none)."""
+    following: list[int | None] = []
+    upcoming = None
+    for frame in range(len(found) - 1, -1, -1):
+        upcoming = frame if found[frame] else upcoming
+        following.append(upcoming)
+    return following[::-1]
+
+
+def enough_pixels(cameras: np.ndarray, markers: np.ndarray) -> bool:
+    """Whether a frame's pixels ([N] camera and marker of each) can fix a pose: MIN_POSE_MARKERS
+    markers and MIN_POSE_PIXELS pixels in all, and two cameras that each see two markers or
+    more (so that no camera's orientation rests on its perspective of a small layout)."""
+    per_camera = np.bincount(cameras)
+    return (
+        len(markers) >= MIN_POSE_PIXELS
+        and len(np.unique(markers)) >= MIN_POSE_MARKERS
+        and np.sum(per_camera >= 2) >= 2
+    )
+
+
+def pose_covariance(
+    dlts: np.ndarray, model: np.ndarray, pose: np.ndarray, pixel_sigma_px: float
+) -> np.ndarray:
+    """Covariance [6, 6] of a pose fitted to pixels [N] of isotropic noise (px) in cameras
+    `dlts` [N, 11]: a small rotation (rad, reference axes, about the object's origin), then
+    the translation (m). Infinite where the pixels leave some motion (nearly) free."""
+    offsets = Rotation.from_rotvec(pose[:3]).apply(model)  # [N, 3]
+    jacobian = dlt.pixel_jacobians(dlts, offsets + pose[3:])  # [N, 2, 3]
+    turned = np.cross(offsets[:, None, :], jacobian)  # d pixel / d rotation: -J [o]x
+    information = np.concatenate([turned, jacobian], axis=2).reshape(-1, 6)
+    information = information.T @ information
+    if np.linalg.cond(information) > MAX_CONDITION:
+        return np.full((6, 6), np.inf)
+    return pixel_sigma_px**2 * np.linalg.inv(information)
 
 
 def pose_from_pixels(
@@ -220,6 +277,8 @@ PARAMETERS = (
     Parameter("smoothing_frames", 0, "frames", "Savitzky-Golay window on marker pixels (0: off)"),
     Parameter("refine_pose", True, "", "refine each pose by the reprojection error of all pixels"),
     Parameter("robust_scale_px", 0.5, "px", "soft-L1 scale of the pose refinement (0: squares)"),
+    Parameter("max_pose_sigma_deg", 2.0, "deg", "a pose less determined by its pixels is left out"),
+    Parameter("max_pose_sigma_mm", 2.0, "mm", "a pose less determined by its pixels is left out"),
 )
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import tomli_w
 from scipy.spatial.transform import Rotation
-from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, write_synthetic_scene
+from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, true_dlts, write_synthetic_scene
 
 from workbench import dlt
 from workbench.dlt import CalibrationInputError
@@ -21,13 +21,25 @@ from workbench.pipeline import Pipeline
 from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
-from workbench_plugins.reconstruction import smooth_valid_runs
+from workbench_plugins.reconstruction import (
+    enough_pixels,
+    pose_covariance,
+    pose_from_pixels,
+    smooth_valid_runs,
+)
 
 HIDDEN = {("cam0", frame): {"red"} for frame in range(10, 15)} | {
+    ("cam0", 4): {"blue", "yellow"},  # frame 4: one marker triangulated, five pixels in all
+    ("cam1", 4): {"red"},
+    ("cam1", 7): {"red", "green", "blue"},  # frame 7: one camera's view and one more pixel
     ("cam0", 20): {"green", "blue"},  # frame 20: two markers hidden from both cameras
     ("cam1", 20): {"green", "blue"},
     ("cam1", 25): {"green", "blue"},  # frame 25: two triangulated, but the pixels suffice
 }
+FROM_PIXELS = [4, 25]  # frames posed from the pixels, without a Kabsch pose
+LAYOUT = np.array([marker["position"] for marker in OBJECT["markers"]])
+POSE = np.r_[Rotation.from_euler("zx", [30, 10], degrees=True).as_rotvec(), 0.45, 0.0, 0.1]
+OBSERVED = np.array([[0, 0], [0, 1], [1, 1], [1, 2], [1, 3]])  # (camera, marker): green shared
 
 
 @pytest.fixture(scope="module")
@@ -75,11 +87,16 @@ def test_second_robot_frame_comes_out_of_its_grid(dual, tmp_path: Path) -> None:
     assert calibration.quality["right.grid_points"] >= 20
 
 
-def test_object_poses_and_a_hidden_marker(single, tmp_path: Path) -> None:
-    run = run_stages(single.root, tmp_path / "run", "calibrator", "tracker", "reconstructor")
-    poses = PosePath.load(run.demo_path("demo1", "poses.csv"))
-    markers = MarkerPath.load(run.demo_path("demo1", "markers.csv"))
-    good = np.arange(30) != 20
+@pytest.fixture(scope="module")
+def single_run(single, tmp_path_factory) -> RunFolder:
+    out = tmp_path_factory.mktemp("single-run") / "run"
+    return run_stages(single.root, out, "calibrator", "tracker", "reconstructor")
+
+
+def test_object_poses_and_a_hidden_marker(single, single_run: RunFolder) -> None:
+    poses = PosePath.load(single_run.demo_path("demo1", "poses.csv"))
+    markers = MarkerPath.load(single_run.demo_path("demo1", "markers.csv"))
+    good = ~np.isin(np.arange(30), [7, 20])
     np.testing.assert_array_equal(poses.valid, good)
     red, green = markers.marker_names.index("red"), markers.marker_names.index("green")
     assert not markers.valid[25, green] and markers.estimated[25, green]
@@ -87,9 +104,9 @@ def test_object_poses_and_a_hidden_marker(single, tmp_path: Path) -> None:
     assert np.sqrt(np.mean(errors**2)) < 1.0e-3
     found = Rotation.from_quat(poses.quaternions_xyzw[good]).as_matrix()
     angles = rotation_angle_deg(single.rotations[good].as_matrix(), found)
-    triangulated = np.arange(30)[good] != 25  # frame 25 rests on one camera's pixels mostly
+    triangulated = ~np.isin(np.arange(30)[good], FROM_PIXELS)
     assert np.sqrt(np.mean(angles[triangulated] ** 2)) < 0.5
-    assert angles[~triangulated].max() < 3.0
+    assert angles[~triangulated].max() < 3.0  # frame 25 rests on one camera's pixels mostly
     hidden_frames = list(range(10, 15))
     assert not markers.valid[hidden_frames, red].any()
     assert markers.estimated[hidden_frames, red].all()
@@ -99,6 +116,24 @@ def test_object_poses_and_a_hidden_marker(single, tmp_path: Path) -> None:
     seen = markers.valid
     assert np.nanmax(markers.residual_px[seen]) < 1.0
     assert np.all((markers.sigma_m[seen] > 1e-5) & (markers.sigma_m[seen] < 3e-3))
+
+
+def test_a_pose_from_markers_mostly_seen_by_one_camera(single, single_run: RunFolder) -> None:
+    # Frame 4: cam0 sees red and green, cam1 green, blue and yellow; frame 7: cam0 sees all
+    # four, cam1 only yellow (a pose resting on one camera's view is not given).
+    poses = PosePath.load(single_run.demo_path("demo1", "poses.csv"))
+    markers = MarkerPath.load(single_run.demo_path("demo1", "markers.csv"))
+    assert poses.valid[4] and not poses.valid[7]
+    assert np.linalg.norm(poses.positions_m[4] - single.positions_m[4]) < 0.5e-3
+    found = Rotation.from_quat(poses.quaternions_xyzw[4]).as_matrix()
+    assert rotation_angle_deg(single.rotations[4].as_matrix(), found) < 0.5
+    np.testing.assert_array_equal(
+        markers.valid[4], [name == "green" for name in markers.marker_names]
+    )
+    assert markers.estimated[4].sum() == 3 and not markers.estimated[7].any()
+    placed = single.rotations[4].apply(LAYOUT) + single.positions_m[4]
+    rows = [markers.marker_names.index(marker["name"]) for marker in OBJECT["markers"]]
+    assert np.abs(markers.positions_m[4, rows] - placed).max() < 1e-3
 
 
 def _blank_marker(frame_file: Path) -> None:
@@ -166,3 +201,53 @@ def test_smoothing_keeps_rests_and_ramps_and_stops_at_gaps() -> None:
     assert np.abs(exact - clean)[(frames < 17) | ((frames > 23) & (frames < 35))].max() < 1e-9
     assert np.sqrt(np.mean((smoothed - clean)[:35] ** 2)) < 0.7 * np.sqrt(np.mean(noise**2))
     np.testing.assert_array_equal(smoothed[36:], (clean + noise)[36:])  # a run shorter than 7
+
+
+def test_pixel_jacobians_match_finite_differences() -> None:
+    dlts = true_dlts()[[0, 1, 1]]
+    points = np.array([[0.4, 0.05, 0.1], [0.5, -0.1, 0.3], [0.35, 0.1, 0.05]])
+    step = 1e-7
+    numeric = np.stack(
+        [
+            (dlt.pixels_from_all(dlts, points + step * axis) - dlt.pixels_from_all(dlts, points))
+            / step
+            for axis in np.eye(3)
+        ],
+        axis=-1,
+    )[np.arange(3), np.arange(3)]
+    np.testing.assert_allclose(dlt.pixel_jacobians(dlts, points), numeric, rtol=1e-5, atol=1e-3)
+
+
+def test_a_pose_from_one_shared_marker_and_its_predicted_scatter() -> None:
+    dlts = true_dlts()[OBSERVED[:, 0]]
+    model = LAYOUT[OBSERVED[:, 1]]
+    points = Rotation.from_rotvec(POSE[:3]).apply(LAYOUT) + POSE[3:]
+    exact = np.stack([dlt.pixels_from_points(true_dlts()[c], points[m]) for c, m in OBSERVED])
+    start = POSE + np.r_[np.radians([4.0, -3.0, 5.0]), 0.01, -0.01, 0.005]
+    found, rms = pose_from_pixels(dlts, model, exact, start)
+    np.testing.assert_allclose(found, POSE, atol=1e-8)
+    assert rms < 1e-6
+    generator = np.random.default_rng(3)
+    fits = np.array(
+        [
+            pose_from_pixels(dlts, model, exact + generator.normal(0, 0.3, exact.shape), POSE)[0]
+            for _ in range(200)
+        ]
+    )
+    turned = (Rotation.from_rotvec(fits[:, :3]) * Rotation.from_rotvec(POSE[:3]).inv()).as_rotvec()
+    scatter = np.cov(np.c_[turned, fits[:, 3:]].T)
+    predicted = pose_covariance(dlts, model, POSE, 0.3)
+    for block in (slice(0, 3), slice(3, 6)):
+        ratio = np.trace(scatter[block, block]) / np.trace(predicted[block, block])
+        assert 0.75 < ratio < 1.3, ratio
+
+
+def test_pixels_that_leave_the_pose_free_are_refused() -> None:
+    cameras, markers = OBSERVED.T
+    assert enough_pixels(cameras, markers)
+    assert not enough_pixels(cameras[:4], markers[:4])  # four pixels
+    assert not enough_pixels(np.array([0, 0, 0, 0, 1]), np.array([0, 1, 2, 3, 3]))  # one view
+    assert not enough_pixels(np.array([0, 0, 1, 1, 2]), np.array([0, 1, 0, 1, 0]))  # two markers
+    pair = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])  # turning about their line moves nothing
+    covariance = pose_covariance(true_dlts()[pair[:, 0]], LAYOUT[pair[:, 1]], POSE, 0.3)
+    assert np.isinf(covariance).all()

@@ -17,6 +17,7 @@ DEMOS = [
     ("push_pick_push", "demo"),
     ("push_pick_push_robot_error", "demo"),
     ("dual", "demo"),
+    ("regrasp", "demo"),
     ("bundle", "demo1"),
     ("bundle", "demo2"),
     ("bundle", "demo3"),
@@ -39,11 +40,3 @@ def test_reconstructed_poses_meet_the_floors(
 ) -> None:
     result = _graded(reconstructed, name, scene_name, demo)
     assert result.meets_floors() and result.boundary_error_frames <= 3, result
-
-
-@pytest.mark.parametrize("name", NAMES)
-def test_regrasp_labels_despite_its_hidden_roll(reconstructed, name: str) -> None:
-    # frames 68-112 (the roll and the set-down) have no pose: the 97% floor is not reached
-    # here (see docs/segmentation.md); what is reached is asserted
-    result = _graded(reconstructed, name, "regrasp", "demo")
-    assert result.accuracy >= 0.93, result

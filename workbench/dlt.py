@@ -213,6 +213,15 @@ def triangulation_covariance(
     return covariance.reshape(*shape, 3, 3)
 
 
+def pixel_jacobians(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """d(u, v) / d(x, y, z) [N, 2, 3] of points [N, 3], each in its own camera of `dlts` [N, 11]."""
+    matrices = np.stack([matrix_from_dlt(coefficients) for coefficients in dlts])
+    homogeneous = np.einsum("nij,nj->ni", matrices[:, :, :3], points) + matrices[:, :, 3]
+    pixels = homogeneous[:, :2] / homogeneous[:, 2:]
+    rows = matrices[:, :2, :3] - pixels[:, :, None] * matrices[:, 2:3, :3]
+    return rows / homogeneous[:, 2, None, None]
+
+
 def pixels_from_all(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Project points [..., 3] through every camera: pixels [C, ..., 2]."""
     return np.stack([pixels_from_points(dlt, np.nan_to_num(points)) for dlt in dlts])
