@@ -1,19 +1,21 @@
 """Tracker `kalman-blob`: colour blobs followed by a Kalman filter per marker and camera.
 
-Each marker's constant-velocity filter (filterpy) predicts its next pixel; only a window
-around the prediction, sized from the filter's innovation covariance, is searched, and
-blobs outside the gate are rejected. A marker not found (occluded, or shrunk below a fraction
-of its usual area by partial occlusion) keeps its prediction and is flagged `predicted`;
-after a few missed frames it is searched frame-wide and re-acquired. The filters of a
-camera's markers run as one block-diagonal filterpy filter, and video is decoded in a
-background thread while frames are tracked.
+Each marker's constant-velocity filter predicts its next pixel (filterpy; a camera's markers
+run as one block-diagonal filter); only a window around the prediction, sized from the
+filter's innovation covariance, is searched, and blobs outside the gate are rejected. A
+marker not found (occluded, or shrunk below a fraction of its usual area by partial
+occlusion) keeps its prediction and is flagged `predicted`; after a few missed frames it is
+searched frame-wide and re-acquired. The windows of all markers in a frame are searched in
+one pass, and video is decoded in a background thread while frames are tracked.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -22,7 +24,9 @@ from filterpy.kalman import KalmanFilter
 from workbench.blobs import (
     COLOUR_PARAMETERS,
     Blob,
+    Bounds,
     ColourMatch,
+    WindowSearch,
     find_blobs,
     hsv_from_rgb,
     window_bounds,
@@ -91,9 +95,24 @@ PARAMETERS = COLOUR_PARAMETERS + tuple(
 )
 
 
+Outcome = tuple[tuple[float, float], bool, bool]  # a marker's pixel, visible, predicted
+
+
+class Prediction(NamedTuple):
+    """A marker's predicted pixel (px) and the covariance (px^2) of its next measurement about
+    it: (suu, suv, svv)."""
+
+    u: float
+    v: float
+    suu: float
+    suv: float
+    svv: float
+
+
 def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFilter:
-    """One filter for `count` markers: each marker's state (u, v, du, dv) per frame, measured
-    (u, v), is a block of its own (block-diagonal F, Q, H, R), so the markers never couple."""
+    """One filterpy filter for `count` markers: each marker's state (u, v, du, dv) per frame,
+    measured (u, v), is a block of its own (block-diagonal F, Q, H, R), so the markers never
+    couple."""
     single = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
     white_acceleration = np.array([[0.25, 0.5], [0.5, 1.0]]) * settings.acceleration_sigma_px**2
     kalman = KalmanFilter(dim_x=4 * count, dim_z=2 * count)
@@ -112,6 +131,7 @@ class CameraFilters:
     def __init__(self, settings: TrackerSettings, count: int) -> None:
         self.noise_px2 = settings.measurement_sigma_px**2
         self.kalman = constant_velocity_filter(settings, count)
+        self.count = count
 
     def start(self, marker: int, pixel: tuple[float, float]) -> None:
         """Start a marker's filter at `pixel`, at rest."""
@@ -119,9 +139,20 @@ class CameraFilters:
         self.kalman.x[block] = [pixel[0], pixel[1], 0.0, 0.0]
         self.kalman.P[block, block] = np.diag([self.noise_px2] * 2 + [100.0, 100.0])
 
-    def predict(self) -> None:
-        """Advance every marker one frame."""
+    def predict(self) -> list[Prediction]:
+        """Advance every marker one frame; their predictions."""
         self.kalman.predict()
+        x, covariance, noise = self.kalman.x, self.kalman.P, self.noise_px2
+        return [
+            Prediction(
+                float(x[at]),
+                float(x[at + 1]),
+                float(covariance[at, at] + noise),
+                float(covariance[at, at + 1]),
+                float(covariance[at + 1, at + 1] + noise),
+            )
+            for at in range(0, 4 * self.count, 4)
+        ]
 
     def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
         """Correct the markers measured this frame (marker index -> pixel)."""
@@ -133,19 +164,9 @@ class CameraFilters:
                 H=self.kalman.H[rows],
             )
 
-    def pixel(self, marker: int) -> tuple[float, float]:
-        """A marker's predicted (or corrected) pixel."""
-        return float(self.kalman.x[4 * marker]), float(self.kalman.x[4 * marker + 1])
-
-    def innovation_covariance(self, marker: int) -> tuple[float, float, float]:
-        """Covariance (px^2) of a marker's next measurement about its prediction: (suu, suv,
-        svv)."""
-        covariance, at = self.kalman.P, 4 * marker
-        return (
-            covariance[at, at] + self.noise_px2,
-            covariance[at, at + 1],
-            covariance[at + 1, at + 1] + self.noise_px2,
-        )
+    def rate(self, marker: int) -> tuple[float, float]:
+        """A marker's estimated pixel rate (px per frame)."""
+        return float(self.kalman.x[4 * marker + 2]), float(self.kalman.x[4 * marker + 3])
 
 
 class MarkerTrack:
@@ -176,23 +197,22 @@ class MarkerTrack:
         due = self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
         return self.is_lost and due
 
-    def window(self) -> tuple[tuple[float, float], float]:
+    def window(self, prediction: Prediction) -> tuple[tuple[float, float], float]:
         """Centre and half-width (px) of the search window around the prediction."""
-        suu, suv, svv = self.filters.innovation_covariance(self.index)
+        suu, suv, svv = prediction.suu, prediction.suv, prediction.svv
         largest = 0.5 * (suu + svv) + math.hypot(0.5 * (suu - svv), suv)
         radius = self.settings.gate_sigma * math.sqrt(largest) + math.sqrt(self.area_px / math.pi)
         radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
-        return self.filters.pixel(self.index), radius
+        return (prediction.u, prediction.v), radius
 
-    def choose(self, blobs: Sequence[Blob]) -> Blob | None:
+    def choose(self, blobs: Sequence[Blob], prediction: Prediction) -> Blob | None:
         """The blob that is this marker: inside the gate (or nearest when re-acquiring)."""
         if not blobs:
             return None
         if not self.started:
             return blobs[0]
-        suu, suv, svv = self.filters.innovation_covariance(self.index)
+        u, v, suu, suv, svv = prediction
         determinant = suu * svv - suv * suv
-        u, v = self.filters.pixel(self.index)
 
         def mahalanobis_squared(blob: Blob) -> float:
             du, dv = blob.u - u, blob.v - v
@@ -204,10 +224,10 @@ class MarkerTrack:
         return None
 
     def settle(
-        self, blob: Blob | None, peer_area_px: float
+        self, blob: Blob | None, peer_area_px: float, prediction: Prediction
     ) -> tuple[tuple[float, float], bool, bool]:
         """End a frame with the proposed blob. Returns (pixel, visible, predicted); a visible
-        pixel is the measurement the camera's filters are then updated with.
+        pixel is the measurement the marker's filter is then updated with.
 
         A blob smaller than `min_area_fraction` of the marker's usual area (its own, or a
         fraction of the other markers' when that is larger: a marker first seen partly
@@ -226,7 +246,7 @@ class MarkerTrack:
         self.missed += 1
         if not self.started:
             return (np.nan, np.nan), False, False
-        return self.filters.pixel(self.index), False, True
+        return (prediction.u, prediction.v), False, True
 
     def _accept(self, blob: Blob, usual_area_px: float) -> None:
         if not self.started:
@@ -246,58 +266,69 @@ def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) ->
         for track, blob in zip(tracks, proposed, strict=True)
         if blob is not None
     ]
-    return float(np.median(areas)) if areas else 0.0
+    return float(statistics.median(areas)) if areas else 0.0
 
 
 class FrameSearch:
-    """Blob search in one frame.
+    """Blob search in one frame, for every marker at once.
 
-    A window is converted to HSV and searched at full resolution. A frame-wide search looks
-    for candidates in the frame reduced `COARSE` times (converted once per frame) and measures
-    each in a full-resolution window around it.
+    Each marker's windows (around its prediction, or around the candidates of a frame-wide
+    search) are searched at full resolution, all in one pass (`WindowSearch`). A frame-wide
+    search looks for candidates in the frame reduced `COARSE` times (reduced and converted
+    once per frame) and measures each in a full-resolution window around it.
     """
 
-    def __init__(self, frame: np.ndarray, min_area_px: int) -> None:
+    def __init__(self, frame: np.ndarray, min_area_px: int, search: WindowSearch) -> None:
         self.frame = frame
         self.min_area_px = min_area_px
         self.size_px = (frame.shape[1], frame.shape[0])
+        self.search = search
         self._coarse_hsv: np.ndarray | None = None
 
-    def __call__(self, track: MarkerTrack) -> list[Blob]:
-        if track.searches_whole_frame:
-            return self.frame_wide(track.colour)
-        if not track.started:
-            return []
-        return self.window(*track.window(), track.colour)
+    def __call__(
+        self, tracks: Sequence[MarkerTrack], predictions: Sequence[Prediction]
+    ) -> list[list[Blob]]:
+        """Each marker's blobs: around its prediction, or frame-wide when it is due (largest
+        first); none for a marker never found that is not due."""
+        windows: list[tuple[Bounds, ColourMatch]] = []
+        spans = []
+        for track, prediction in zip(tracks, predictions, strict=True):
+            start = len(windows)
+            if track.searches_whole_frame:
+                windows += [(bounds, track.colour) for bounds in self.candidates(track.colour)]
+            elif track.started:
+                windows.append(
+                    (window_bounds(*track.window(prediction), self.size_px), track.colour)
+                )
+            spans.append((start, len(windows)))
+        found = self.search(self.frame, windows, self.min_area_px)
+        return [merged(found[start:stop]) for start, stop in spans]
 
-    def window(
-        self, centre: tuple[float, float], radius_px: float, colour: ColourMatch
-    ) -> list[Blob]:
-        """Blobs of `colour` in the square window of half-width `radius_px` around `centre`."""
-        left, top, right, bottom = window_bounds(centre, radius_px, self.size_px)
-        if right <= left or bottom <= top:
-            return []
-        hsv = hsv_from_rgb(np.ascontiguousarray(self.frame[top:bottom, left:right]))
-        return find_blobs(hsv, colour, self.min_area_px, origin=(left, top))
-
-    def frame_wide(self, colour: ColourMatch) -> list[Blob]:
-        """Blobs of `colour` anywhere in the frame, largest first."""
+    def candidates(self, colour: ColourMatch) -> list[Bounds]:
+        """Full-resolution windows around the blobs of `colour` in the reduced frame."""
         if self._coarse_hsv is None:
-            width, height = self.size_px
-            reduced = cv2.resize(
-                self.frame, (width // COARSE, height // COARSE), interpolation=cv2.INTER_AREA
-            )
+            size = (self.size_px[0] // COARSE, self.size_px[1] // COARSE)
+            reduced = cv2.resize(self.frame, size, interpolation=cv2.INTER_AREA)
             self._coarse_hsv = hsv_from_rgb(reduced)
-        found: list[Blob] = []
+        windows = []
         for candidate in find_blobs(self._coarse_hsv, colour, min_area_px=1):
             centre = (COARSE * (candidate.u + 0.5) - 0.5, COARSE * (candidate.v + 0.5) - 0.5)
             radius = COARSE * (math.sqrt(candidate.area_px) + 2)
-            found += [
-                blob
-                for blob in self.window(centre, radius, colour)
-                if all(math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in found)
-            ]
-        return sorted(found, key=lambda blob: -blob.area_px)
+            windows.append(window_bounds(centre, radius, self.size_px))
+        return windows
+
+
+def merged(windows: Sequence[list[Blob]]) -> list[Blob]:
+    """The blobs of overlapping windows, each once (a blob within 1 px of one of an earlier
+    window is the same), largest first."""
+    found: list[Blob] = []
+    for blobs in windows:
+        found += [
+            blob
+            for blob in blobs
+            if all(math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in found)
+        ]
+    return sorted(found, key=lambda blob: -blob.area_px)
 
 
 class KalmanBlobTracker:
@@ -344,31 +375,40 @@ class KalmanBlobTracker:
         """Track markers through frames: pixels [M, F, 2], visible [M, F], predicted [M, F]."""
         filters = CameraFilters(self.settings, len(markers))
         tracks = [
-            MarkerTrack(self.settings.colour_match(marker.color_rgb), self.settings, filters, index)
-            for index, marker in enumerate(markers)
+            MarkerTrack(self.settings.colour_match(marker.color_rgb), self.settings, filters, i)
+            for i, marker in enumerate(markers)
         ]
-        pixels = np.full((len(markers), frame_count, 2), np.nan)
-        visible = np.zeros((len(markers), frame_count), bool)
-        predicted = np.zeros((len(markers), frame_count), bool)
+        outcomes: list[list[Outcome]] = []
         source = frames if isinstance(frames, Sequence) else prefetched(frames)
+        search = WindowSearch()
         for frame_index, frame in enumerate(source):
-            filters.predict()
-            search = FrameSearch(frame, self.settings.min_area_px)
-            proposed = [track.choose(search(track)) for track in tracks]
-            peers = peer_area(tracks, proposed)
-            measured = {}
-            for marker_index, (track, blob) in enumerate(zip(tracks, proposed, strict=True)):
-                correcting = track.started  # a marker found the first time starts its filter
-                pixel, seen, guessed = track.settle(blob, peers)
-                pixels[marker_index, frame_index] = pixel
-                visible[marker_index, frame_index] = seen
-                predicted[marker_index, frame_index] = guessed
-                if seen and correcting:
-                    measured[marker_index] = pixel
-            filters.update(measured)
+            frame_search = FrameSearch(frame, self.settings.min_area_px, search)
+            outcomes.append(self._track_frame(frame_search, tracks, filters))
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):
                 progress(label, frame_index + 1, frame_count)
-        return pixels, visible, predicted
+        return track_arrays(outcomes, len(markers), frame_count)
+
+    @staticmethod
+    def _track_frame(
+        search: FrameSearch, tracks: Sequence[MarkerTrack], filters: CameraFilters
+    ) -> list[Outcome]:
+        """One frame: each marker's (pixel, visible, predicted)."""
+        predictions = filters.predict()
+        found = search(tracks, predictions)
+        proposed = [
+            track.choose(blobs, prediction)
+            for track, blobs, prediction in zip(tracks, found, predictions, strict=True)
+        ]
+        peers = peer_area(tracks, proposed)
+        outcomes, measured = [], {}
+        for track, blob, prediction in zip(tracks, proposed, predictions, strict=True):
+            correcting = track.started  # a marker found the first time starts its filter
+            outcome = track.settle(blob, peers, prediction)
+            if outcome[1] and correcting:
+                measured[track.index] = outcome[0]
+            outcomes.append(outcome)
+        filters.update(measured)
+        return outcomes
 
     @staticmethod
     def _check_seen(
@@ -386,6 +426,24 @@ class KalmanBlobTracker:
                 f"marker {listing} never found in any of the {frames} frames of {paths}; "
                 "check its colour in scene.toml and that it is in view"
             )
+
+
+def track_arrays(
+    outcomes: Sequence[Sequence[Outcome]], markers: int, frame_count: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixels [M, F, 2], visible [M, F] and predicted [M, F] from each frame's outcomes;
+    frames past the outcomes are NaN and not visible."""
+    pixels = np.full((markers, frame_count, 2), np.nan)
+    visible = np.zeros((markers, frame_count), bool)
+    predicted = np.zeros((markers, frame_count), bool)
+    if outcomes:
+        done = len(outcomes)
+        pixels[:, :done] = np.array([[o[0] for o in frame] for frame in outcomes]).transpose(
+            1, 0, 2
+        )
+        visible[:, :done] = np.array([[o[1] for o in frame] for frame in outcomes]).T
+        predicted[:, :done] = np.array([[o[2] for o in frame] for frame in outcomes]).T
+    return pixels, visible, predicted
 
 
 @hookimpl

@@ -126,6 +126,7 @@ def test_layout_follows_the_scene_contract(tiny_scene: Path) -> None:
         "truth/demo/labels.csv",
         "truth/demo/markers.csv",
         "truth/demo/visibility.csv",
+        "truth/demo/gripper.csv",
     }
     assert set(_digest(tiny_scene)) == expected
     scene = tomllib.loads((tiny_scene / "scene.toml").read_text())

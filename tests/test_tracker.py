@@ -6,10 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
-from workbench.blobs import ColourMatch, find_blobs, hsv_from_rgb
+from workbench.blobs import ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
 from workbench.scene import MarkerSpec
 from workbench.video import prefetched
-from workbench_plugins.kalman_blob import KalmanBlobTracker, TrackingError
+from workbench_plugins.kalman_blob import (
+    CameraFilters,
+    KalmanBlobTracker,
+    TrackerSettings,
+    TrackingError,
+)
 
 SIZE_PX = (320, 240)
 MARKERS = [
@@ -145,3 +150,43 @@ def test_prefetched_frames_keep_their_order_and_raise_where_reading_fails() -> N
             seen.append(int(frame[0, 0, 0]))
     assert seen == list(range(20))
     assert [int(f[0, 0, 0]) for f in prefetched(iter([np.zeros((1, 1, 3), np.uint8)]))] == [0]
+
+
+def test_windows_searched_together_find_what_each_window_finds_alone() -> None:
+    """The batched search is `find_blobs` on each window: blobs cut by a window's edge, blobs
+    with holes (thin and thick), specks, several blobs per window, hues that wrap around."""
+    image = render(marker_paths())[30]
+    cv2.circle(image, (150, 60), 9, MARKERS[0].color_rgb, -1)
+    cv2.circle(image, (150, 60), 4, (200, 170, 130), -1)  # a thick hole
+    cv2.circle(image, (200, 60), 6, MARKERS[2].color_rgb, -1)
+    image[60, 200] = (200, 170, 130)  # a thin hole
+    image[40:42, 185] = MARKERS[2].color_rgb  # a speck
+    cv2.circle(image, (220, 65), 3, MARKERS[2].color_rgb, -1)
+    colours = [ColourMatch.from_rgb(marker.color_rgb) for marker in MARKERS]
+    windows = [
+        ((130, 40, 171, 81), colours[0]),
+        ((140, 50, 160, 70), colours[0]),
+        ((180, 35, 240, 90), colours[2]),
+        ((0, 0, 320, 240), colours[1]),
+        ((203, 50, 230, 75), colours[2]),
+        ((10, 10, 10, 30), colours[1]),
+    ]
+    together = WindowSearch()(image, windows, 4)
+    for ((left, top, right, bottom), colour), blobs in zip(windows, together, strict=True):
+        window = np.ascontiguousarray(image[top:bottom, left:right])
+        alone = find_blobs(hsv_from_rgb(window), colour, 4, (left, top)) if right > left else []
+        assert blobs == alone
+
+
+def test_marker_filter_predicts_constant_velocity_and_converges() -> None:
+    filters = CameraFilters(TrackerSettings(), 2)
+    filters.start(0, (10.0, 20.0))
+    filters.start(1, (5.0, 5.0))
+    for frame in range(1, 30):
+        prediction, still = filters.predict()
+        filters.update({0: (10.0 + 2.0 * frame, 20.0 - frame), 1: (5.0, 5.0)})
+    assert prediction.u == pytest.approx(68.0, abs=0.05)
+    assert prediction.v == pytest.approx(-9.0, abs=0.05)
+    assert filters.rate(0) == pytest.approx((2.0, -1.0), abs=0.01)
+    assert prediction.suv == 0.0 and prediction.suu == prediction.svv > 0.25
+    assert (still.u, still.v) == pytest.approx((5.0, 5.0), abs=1e-6)  # blocks never couple

@@ -7,14 +7,20 @@ hue, saturation and value above floors, so shading changes brightness but not id
 
 from __future__ import annotations
 
+import bisect
 import math
-from dataclasses import dataclass, fields
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
 from functools import cached_property
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from workbench.stages import Parameter
+
+HUE_LEVELS = 256  # hue steps of an HSV_FULL image
+CENTRE_HUE = 128  # windows searched together have their hues turned to put the marker's here
 
 
 @dataclass(frozen=True)
@@ -30,41 +36,57 @@ class ColourMatch:
     def from_rgb(cls, rgb: tuple[int, int, int], **tolerances: float) -> ColourMatch:
         """The match for a nominal RGB colour (0-255)."""
         pixel = np.array([[rgb]], dtype=np.uint8)
-        hue = float(cv2.cvtColor(pixel, cv2.COLOR_RGB2HSV_FULL)[0, 0, 0]) * 360.0 / 256.0
+        hue = float(cv2.cvtColor(pixel, cv2.COLOR_RGB2HSV_FULL)[0, 0, 0]) * 360.0 / HUE_LEVELS
         return cls(hue, **tolerances)
+
+    @property
+    def hue_level(self) -> int:
+        """The marker's hue in HSV_FULL steps (0-255)."""
+        return round(self.hue_deg * HUE_LEVELS / 360.0) % HUE_LEVELS
+
+    @cached_property
+    def centred(self) -> ColourMatch:
+        """The same test for an image whose hues are turned by `hue_shift`."""
+        return replace(self, hue_deg=CENTRE_HUE * 360.0 / HUE_LEVELS)
+
+    @property
+    def hue_shift(self) -> int:
+        """Hue steps (mod 256) that turn this marker's hue to `CENTRE_HUE`."""
+        return (CENTRE_HUE - self.hue_level) % HUE_LEVELS
 
     def mask(self, hsv: np.ndarray) -> np.ndarray:
         """Mask (uint8, 255 where matching) of an HSV_FULL image (uint8, hue 0-255)."""
-        centre = round(self.hue_deg * 256.0 / 360.0)
-        tolerance = int(self.hue_tolerance_deg * 256.0 / 360.0)
+        reach = int(self.hue_tolerance_deg * HUE_LEVELS / 360.0)
         floors = (round(self.min_saturation * 255), round(self.min_value * 255))
-        low, high = centre - tolerance, centre + tolerance
+        return self._hue_within(hsv, reach, floors)
+
+    @cached_property
+    def saturation_ramp(self) -> np.ndarray:
+        """Lookup table (256, uint8) of saturation ramped from half to 1.5 times the floor."""
+        ramp = (np.arange(256) / 255.0 - 0.5 * self.min_saturation) / self.min_saturation
+        return np.round(255 * np.clip(ramp, 0.0, 1.0)).astype(np.uint8)
+
+    def weights(self, hsv: np.ndarray) -> np.ndarray:
+        """Soft membership (uint8, 0-255) of an HSV_FULL image: saturation ramped from half to
+        1.5 times the floor, hue within twice the tolerance, value above its floor."""
+        reach = int(2 * self.hue_tolerance_deg * HUE_LEVELS / 360.0)
+        gate = self._hue_within(hsv, reach, (0, round(self.min_value * 255)))
+        return cv2.bitwise_and(cv2.LUT(cv2.extractChannel(hsv, 1), self.saturation_ramp), gate)
+
+    def _hue_within(self, hsv: np.ndarray, reach: int, floors: tuple[int, int]) -> np.ndarray:
+        """Mask of pixels within `reach` hue steps of the marker's, saturation and value at
+        least `floors`."""
+        low, high = self.hue_level - reach, self.hue_level + reach
         ranges = [(max(low, 0), min(high, 255))]
         if low < 0:
-            ranges.append((low + 256, 255))
+            ranges.append((low + HUE_LEVELS, 255))
         if high > 255:
-            ranges.append((0, high - 256))
+            ranges.append((0, high - HUE_LEVELS))
         mask = None
         for start, stop in ranges:
             part = cv2.inRange(hsv, (start, *floors), (stop, 255, 255))
             mask = part if mask is None else cv2.bitwise_or(mask, part)
         return mask
-
-    @cached_property
-    def weight_table(self) -> np.ndarray:
-        """Per-channel lookup table (256 x 1 x 3, uint8) of the soft membership `weights`."""
-        levels = np.arange(256)
-        hue_offset = np.abs((levels * 360.0 / 256.0 - self.hue_deg + 180.0) % 360.0 - 180.0)
-        hue = np.where(hue_offset <= 2 * self.hue_tolerance_deg, 255, 0)
-        ramp = (levels / 255.0 - 0.5 * self.min_saturation) / self.min_saturation
-        saturation = np.round(255 * np.clip(ramp, 0.0, 1.0))
-        value = np.where(levels >= round(self.min_value * 255), 255, 0)
-        return np.stack([hue, saturation, value], axis=-1).astype(np.uint8)[:, None, :]
-
-    def weights(self, hsv: np.ndarray) -> np.ndarray:
-        """Soft membership (uint8, 0-255) of an HSV_FULL image: saturation ramped from half to
-        1.5 times the floor, hue within twice the tolerance, value above its floor."""
-        return cv2.LUT(hsv, self.weight_table).min(axis=2)
 
 
 COLOUR_PARAMETERS = tuple(
@@ -91,7 +113,23 @@ class Blob:
     area_px: int
 
 
+class Tile(NamedTuple):
+    """Rows `top`..`bottom`-1 and columns `left`..`right`-1 of a mask: an image window whose
+    top-left pixel is `origin` (u, v) in the image."""
+
+    top: int
+    bottom: int
+    left: int
+    right: int
+    origin: tuple[int, int]
+
+
+Bounds = tuple[int, int, int, int]  # left, top, right, bottom (exclusive) of a window, px
+Box = tuple[int, int, int, int]  # x, y, width, height of a contour's bounding box, px
+Crop = tuple[slice, slice]  # rows, columns of a mask
+Weights = Callable[[Crop], np.ndarray]  # soft membership of a crop of a mask
 GROW = np.ones((3, 3), np.uint8)  # a blob's region grown by one pixel for its centroid
+THIN_HOLE_PX = 4  # a hole whose contour is this narrow is at most 2 px across: grown over
 
 
 def hsv_from_rgb(image: np.ndarray) -> np.ndarray:
@@ -114,37 +152,176 @@ def find_blobs(
     mask = colour.mask(hsv)
     if cv2.countNonZero(mask) < min_area_px:
         return []
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    blobs = [measure_blob(hsv, mask, colour, contour, origin) for contour in contours]
-    return sorted(
-        (blob for blob in blobs if blob.area_px >= min_area_px), key=lambda blob: -blob.area_px
+
+    def weights(crop: Crop) -> np.ndarray:
+        return colour.weights(hsv[crop])
+
+    def grown(crop: Crop) -> np.ndarray:
+        return cv2.bitwise_and(weights(crop), cv2.dilate(mask[crop], GROW))
+
+    tile = Tile(0, mask.shape[0], 0, mask.shape[1], origin)
+    return blobs_in_tiles(mask, [tile], weights, grown, min_area_px)[0]
+
+
+class WindowSearch:
+    """`find_blobs` in each window of an RGB image, each for its own colour, all at once.
+
+    The windows are copied onto one canvas (`shelf_tiles`) and converted to HSV together;
+    each window's hues are turned to put its colour's at `CENTRE_HUE`, so that one threshold,
+    one soft membership and one contour search serve every window whose colours share
+    tolerances. The canvases are kept from one call to the next.
+    """
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def __call__(
+        self, image: np.ndarray, windows: Sequence[tuple[Bounds, ColourMatch]], min_area_px: int
+    ) -> list[list[Blob]]:
+        """Each window's blobs (bounds in the image, colour), largest first."""
+        found: list[list[Blob]] = [[] for _ in windows]
+        groups: dict[ColourMatch, list[int]] = {}
+        for index, ((left, top, right, bottom), colour) in enumerate(windows):
+            if right > left and bottom > top:
+                groups.setdefault(colour.centred, []).append(index)
+        for centred, indices in groups.items():
+            chosen = [windows[index] for index in indices]
+            searched = self._together(image, chosen, centred, min_area_px)
+            for index, blobs in zip(indices, searched, strict=True):
+                found[index] = blobs
+        return found
+
+    def _together(
+        self,
+        image: np.ndarray,
+        windows: Sequence[tuple[Bounds, ColourMatch]],
+        centred: ColourMatch,
+        min_area_px: int,
+    ) -> list[list[Blob]]:
+        tiles = shelf_tiles(windows)
+        shape = (max(tile.bottom for tile in tiles), max(tile.right for tile in tiles), 3)
+        canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
+        canvas.fill(0)
+        shifts.fill(0)
+        for tile, ((left, top, right, bottom), colour) in zip(tiles, windows, strict=True):
+            canvas[tile.top : tile.bottom, tile.left : tile.right] = image[top:bottom, left:right]
+            shifts[tile.top : tile.bottom, tile.left : tile.right, 0] = colour.hue_shift
+        hsv = cv2.cvtColor(canvas, cv2.COLOR_RGB2HSV_FULL, dst=self._buffer("hsv", shape))
+        np.add(hsv, shifts, out=hsv)  # hues wrap around
+        mask, weights = centred.mask(hsv), centred.weights(hsv)
+        grown = cv2.bitwise_and(weights, cv2.dilate(mask, GROW))
+        return blobs_in_tiles(mask, tiles, weights.__getitem__, grown.__getitem__, min_area_px)
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A uint8 array of `shape` on the buffer `name`, grown when too small."""
+        size = math.prod(shape)
+        if name not in self._buffers or self._buffers[name].size < size:
+            self._buffers[name] = np.empty(2 * size, np.uint8)
+        return self._buffers[name][:size].reshape(shape)
+
+
+def shelf_tiles(windows: Sequence[tuple[Bounds, ColourMatch]]) -> list[Tile]:
+    """Places for the windows on one canvas: left to right in shelves as wide as the widest
+    window, a pixel apart, so that no region touches another window's."""
+    width = max(right - left for (left, _, right, _), _ in windows)
+    tiles, column, shelf, shelf_height = [], 0, 0, 0
+    for (left, top, right, bottom), _ in windows:
+        if column + right - left > width:
+            column, shelf, shelf_height = 0, shelf + shelf_height + 1, 0
+        tiles.append(Tile(shelf, shelf + bottom - top, column, column + right - left, (left, top)))
+        column, shelf_height = column + right - left + 1, max(shelf_height, bottom - top)
+    return tiles
+
+
+def blobs_in_tiles(
+    mask: np.ndarray, tiles: Sequence[Tile], weights: Weights, grown: Weights, min_area_px: int
+) -> list[list[Blob]]:
+    """The blobs of each tile of a mask (uint8, 255 where matching; tiles a pixel apart),
+    largest first. `weights` gives the soft membership of a crop, `grown` the same over the
+    mask grown by one pixel."""
+    contours, hierarchy = cv2.findContours(mask, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
+    if hierarchy is None:
+        return [[] for _ in tiles]
+    outer: list[list[tuple[np.ndarray, Box]]] = [[] for _ in tiles]
+    thick_holes = [False] * len(tiles)
+    find = _tile_finder(tiles)
+    for contour, parent in zip(contours, hierarchy[0, :, 3].tolist(), strict=True):
+        box = cv2.boundingRect(contour)
+        index = find(box[0], box[1])
+        if parent < 0:
+            outer[index].append((contour, box))
+        elif min(box[2:]) > THIN_HOLE_PX:
+            thick_holes[index] = True
+    found = []
+    for tile, regions, thick in zip(tiles, outer, thick_holes, strict=True):
+        if len(regions) == 1 and not thick:
+            blob = _measure_alone(mask, grown, regions[0][1], tile)
+            found.append([blob] if blob.area_px >= min_area_px else [])
+            continue
+        blobs = [
+            measure_blob(mask, weights, contour, box, tile)
+            for contour, box in regions
+            if box[2] * box[3] >= min_area_px
+        ]
+        found.append(
+            sorted((b for b in blobs if b.area_px >= min_area_px), key=lambda b: -b.area_px)
+        )
+    return found
+
+
+def _tile_finder(tiles: Sequence[Tile]) -> Callable[[int, int], int]:
+    """The index of the tile holding a pixel (x, y) of the canvas (tiles in shelves)."""
+    tops = sorted({tile.top for tile in tiles})
+    shelves: list[list[tuple[int, int]]] = [[] for _ in tops]
+    for index, tile in enumerate(tiles):
+        shelves[bisect.bisect_right(tops, tile.top) - 1].append((tile.left, index))
+
+    def find(x: int, y: int) -> int:
+        shelf = shelves[bisect.bisect_right(tops, y) - 1]
+        return shelf[bisect.bisect_right(shelf, (x, len(tiles))) - 1][1]
+
+    return find
+
+
+def _crop(box: Box, tile: Tile) -> Crop:
+    """A contour's bounding box grown by one pixel, within its tile."""
+    x, y, w, h = box
+    return slice(max(y - 1, tile.top), min(y + h + 1, tile.bottom)), slice(
+        max(x - 1, tile.left), min(x + w + 1, tile.right)
     )
 
 
 def measure_blob(
-    hsv: np.ndarray,
-    mask: np.ndarray,
-    colour: ColourMatch,
-    contour: np.ndarray,
-    origin: tuple[int, int],
+    mask: np.ndarray, weights: Weights, contour: np.ndarray, box: Box, tile: Tile
 ) -> Blob:
-    """The blob inside an outer contour of `mask`: the matching pixels it encloses, and their
-    centroid weighted by the colour's soft membership over the region grown by one pixel."""
-    height, width = mask.shape
-    x, y, w, h = cv2.boundingRect(contour)
-    left, top = max(x - 1, 0), max(y - 1, 0)
-    right, bottom = min(x + w + 1, width), min(y + h + 1, height)
-    region = np.zeros((bottom - top, right - left), np.uint8)
-    cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED, offset=(-left, -top))
-    area = cv2.countNonZero(cv2.bitwise_and(mask[top:bottom, left:right], region))
-    moments = cv2.moments(colour.weights(hsv[top:bottom, left:right]) * cv2.dilate(region, GROW))
-    u = origin[0] + left + moments["m10"] / moments["m00"]
-    return Blob(u, origin[1] + top + moments["m01"] / moments["m00"], area)
+    """The blob inside an outer contour (bounding `box`) of `mask`: the matching pixels it
+    encloses, and their centroid weighted by the colour's soft membership over the region
+    grown by one pixel."""
+    rows, columns = crop = _crop(box, tile)
+    region = np.zeros((rows.stop - rows.start, columns.stop - columns.start), np.uint8)
+    offset = (-columns.start, -rows.start)
+    cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED, offset=offset)
+    area = cv2.countNonZero(cv2.bitwise_and(mask[crop], region))
+    return _centroid(weights(crop) * cv2.dilate(region, GROW), crop, area, tile)
+
+
+def _measure_alone(mask: np.ndarray, grown: Weights, box: Box, tile: Tile) -> Blob:
+    """`measure_blob` for the only region of a tile, whose holes are all thin: every matching
+    pixel of the tile is the blob's, and growing the mask grows the region (holes filled)."""
+    crop = _crop(box, tile)
+    return _centroid(grown(crop), crop, cv2.countNonZero(mask[crop]), tile)
+
+
+def _centroid(weighted: np.ndarray, crop: Crop, area: int, tile: Tile) -> Blob:
+    moments = cv2.moments(weighted)
+    u = tile.origin[0] + (crop[1].start - tile.left) + moments["m10"] / moments["m00"]
+    v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / moments["m00"]
+    return Blob(u, v, area)
 
 
 def window_bounds(
     centre: tuple[float, float], radius_px: float, size_px: tuple[int, int]
-) -> tuple[int, int, int, int]:
+) -> Bounds:
     """Integer bounds (left, top, right, bottom; right/bottom exclusive) of a square window
     around `centre`, clipped to an image of `size_px` (width, height)."""
     width, height = size_px
