@@ -233,6 +233,7 @@ class Replay:
             name: reported_from_true(cell, name, timeline.joints_rad)
             for name, timeline in self.timelines.items()
         }
+        self.joint_limits = {name: _arm_limits(cell, name) for name in cell.robots}
         couple_fingers(cell, settings)
         p.setTimeStep(1 / PHYSICS_HZ, physicsClientId=cell.client)
         self._place_carton(poses if self.truth is None else self.truth)
@@ -250,7 +251,7 @@ class Replay:
         end_s = max(op.times_s[-1] for op in self.plan.operations) + self.settings.settle_s
         steps = int(np.ceil(end_s * PHYSICS_HZ))
         every = max(round(PHYSICS_HZ / self.settings.sample_hz), 1)
-        carries = [op for op in self.plan.operations if op.kind in CARRY_KINDS]
+        holds = [(op, window) for op in self.plan.operations if (window := _hold_window(op))]
         snapshot_steps = {0, steps} | {
             round(op.times_s[-1] * PHYSICS_HZ) for op in self.plan.operations
         }
@@ -274,8 +275,9 @@ class Replay:
                     name, held.get(name, joints), opening, self.settings.finger_force_n
                 )
             p.stepSimulation(physicsClientId=self.cell.client)
-            for index, op in enumerate(carries):
-                self._watch_grip(index, op, time_s, grip)
+            for index, (op, (first_s, last_s)) in enumerate(holds):
+                if first_s <= time_s <= last_s:
+                    self._watch_grip(index, op, time_s, grip)
             if step % every == 0:
                 self.times_s.append(time_s)
                 self.carton_ref.append(
@@ -298,9 +300,6 @@ class Replay:
     def _watch_grip(self, index: int, op: Operation, time_s: float, grip: dict) -> None:
         """While a carry holds the carton, track its motion relative to the hand (slip) and
         whether the fingers still touch it."""
-        closed = op.times_s[op.gripper_opening_m <= 0.0]
-        if len(closed) < 2 or not (closed[0] <= time_s <= closed[-2]):
-            return
         relative = (
             np.linalg.inv(self.cell.T_world_from_hand(op.robot)) @ self.cell.T_world_from_carton()
         )
@@ -322,11 +321,10 @@ class Replay:
         for name, robot in self.cell.robots.items():
             if p.getContactPoints(robot.body, self.cell.table, physicsClientId=self.cell.client):
                 self._event_once(time_s, "table collision", name, "a robot link touches the table")
-            for joint in robot.kinematics.arm_joints:
-                info = p.getJointInfo(robot.body, joint, physicsClientId=self.cell.client)
+            for joint, lower, upper, joint_name in self.joint_limits[name]:
                 angle = p.getJointState(robot.body, joint, physicsClientId=self.cell.client)[0]
-                if min(angle - info[8], info[9] - angle) < 0.005:
-                    self._event_once(time_s, "joint limit", name, info[1].decode())
+                if min(angle - lower, upper - angle) < 0.005:
+                    self._event_once(time_s, "joint limit", name, joint_name)
 
     def _event_once(self, time_s: float, kind: str, robot: str, detail: str) -> None:
         if not any(e.kind == kind and e.robot == robot and e.detail == detail for e in self.events):
@@ -368,6 +366,25 @@ class Replay:
             snapshot_times_s=np.array(self.snapshot_times_s),
             snapshots=np.array(self.snapshots),
         )
+
+
+def _hold_window(op: Operation) -> tuple[float, float] | None:
+    """When a carry holds the carton: from the gripper's closing to its last closed sample
+    before it opens; None for operations that hold nothing."""
+    closed = op.times_s[op.gripper_opening_m <= 0.0]
+    if op.kind not in CARRY_KINDS or len(closed) < 2:
+        return None
+    return float(closed[0]), float(closed[-2])
+
+
+def _arm_limits(cell: Cell, name: str) -> list[tuple[int, float, float, str]]:
+    """Each arm joint of a robot: index, lower and upper limit (rad), name."""
+    robot = cell.robots[name]
+    infos = [
+        p.getJointInfo(robot.body, joint, physicsClientId=cell.client)
+        for joint in robot.kinematics.arm_joints
+    ]
+    return [(info[0], info[8], info[9], info[1].decode()) for info in infos]
 
 
 def reported_from_true(cell: Cell, name: str, commanded_rad: np.ndarray) -> np.ndarray:
