@@ -221,24 +221,25 @@ def _assert_reached(result: ReplayResult) -> None:
     assert result.max_slip_m <= 0.002
 
 
-def test_a_turn_beyond_the_wrist_range_is_done_with_a_regrasp() -> None:
-    # 420 degrees about the vertical: more than the Panda's last joint turns (332 degrees)
+@pytest.mark.parametrize(
+    "carry",
+    [
+        # 420 degrees about the vertical: more than the Panda's last joint turns (332 degrees)
+        {"start_xy_m": (0.45, -0.15), "end_xy_m": (0.5, 0.15), "turn_deg": 420.0},
+        # upside down: no grasp keeps the gripper above the table from start to end
+        {
+            "start_xy_m": (0.42, -0.15),
+            "end_xy_m": (0.52, 0.14),
+            "turn_deg": -180.0,
+            "turn_axis": "x",
+            "lift_m": 0.14,
+        },
+    ],
+    ids=["wrist range", "upside down"],
+)
+def test_a_carry_no_single_grasp_can_do_takes_a_set_down_and_a_regrasp(carry: dict) -> None:
     scene = load_scene(SAMPLES / "push_pick_push")
-    poses, segmentation = carry_demonstration((0.45, -0.15), (0.5, 0.15), turn_deg=420.0)
-    plan, result = _plan_and_replay(
-        scene, _calibration(scene, {"left": np.eye(4)}), poses, segmentation
-    )
-    kinds = [op.kind for op in plan.operations if op.kind != "transit"]
-    assert kinds == ["pick_place", "regrasp"]
-    _assert_reached(result)
-
-
-def test_turning_the_carton_upside_down_takes_a_set_down_on_its_side() -> None:
-    # no grasp keeps the gripper above the table from upright to upside down
-    scene = load_scene(SAMPLES / "push_pick_push")
-    poses, segmentation = carry_demonstration(
-        (0.42, -0.15), (0.52, 0.14), turn_deg=-180.0, turn_axis="x", lift_m=0.14
-    )
+    poses, segmentation = carry_demonstration(**carry)
     plan, result = _plan_and_replay(
         scene, _calibration(scene, {"left": np.eye(4)}), poses, segmentation
     )
