@@ -140,15 +140,18 @@ def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fig
 
 
 def _execute(executor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    segmentations = load_segmentations(run.segments_path)
-    figures = {}
-    for demo in scene.demonstrations:
-        plan = Plan.load_json(run.plan_path(demo))
-        poses = PosePath.load(run.demo_path(demo, "poses.csv"))
-        result = executor.execute(scene, plan, poses, segmentations[demo], progress)
-        result.save(run.replay_path(demo))
-        figures[demo] = replay_figures(result)
-    return figures
+    return {
+        demo: _replay(
+            executor,
+            scene,
+            Plan.load_json(run.plan_path(demo)),
+            run,
+            demo,
+            run.replay_path(demo),
+            progress,
+        )
+        for demo in scene.demonstrations
+    }
 
 
 def replay_program(
@@ -158,7 +161,20 @@ def replay_program(
     (RUN/<demo>/program.json); write the result to `out`."""
     scene_root, demo, plan = load_program(program)
     scene = load_scene(scene_root, open_video=manager.open_video)
-    run = RunFolder(program.parent.parent)
+    return _replay(executor, scene, plan, RunFolder(program.parent.parent), demo, out, progress)
+
+
+def _replay(
+    executor: Any,
+    scene: Scene,
+    plan: Plan,
+    run: RunFolder,
+    demo: str,
+    out: Path,
+    progress: Progress,
+) -> Figures:
+    """Replay one demonstration's plan, graded against the run's poses and segments; save the
+    result to `out`."""
     poses = PosePath.load(run.demo_path(demo, "poses.csv"))
     segmentation = load_segmentations(run.segments_path)[demo]
     result = executor.execute(scene, plan, poses, segmentation, progress)
