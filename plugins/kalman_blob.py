@@ -41,7 +41,7 @@ from workbench.video import VideoSource, prefetched
 WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
 EMERGING_GROWTH = 1.2  # a marker coming out of hiding is taken once its blob grows less than this
-COARSE = 2  # frame-wide searches find candidates in the frame reduced this many times
+COARSE = 4  # frame-wide searches find candidates in every this-many-th pixel of each axis
 
 
 class TrackingError(WorkbenchError):
@@ -132,6 +132,7 @@ class CameraFilters:
         self.noise_px2 = settings.measurement_sigma_px**2
         self.kalman = constant_velocity_filter(settings, count)
         self.count = count
+        self._measurement_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def start(self, marker: int, pixel: tuple[float, float]) -> None:
         """Start a marker's filter at `pixel`, at rest."""
@@ -157,12 +158,19 @@ class CameraFilters:
     def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
         """Correct the markers measured this frame (marker index -> pixel)."""
         if measured:
-            rows = np.ravel([(2 * marker, 2 * marker + 1) for marker in measured])
-            self.kalman.update(
-                np.ravel(list(measured.values())),
-                R=self.kalman.R[np.ix_(rows, rows)],
-                H=self.kalman.H[rows],
+            R, H = self._measuring(tuple(measured))
+            self.kalman.update(np.ravel(list(measured.values())), R=R, H=H)
+
+    def _measuring(self, markers: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The measurement noise and matrix of a set of measured markers (kept: a camera sees
+        the same few sets again and again)."""
+        if markers not in self._measurement_models:
+            rows = np.ravel([(2 * marker, 2 * marker + 1) for marker in markers])
+            self._measurement_models[markers] = (
+                self.kalman.R[np.ix_(rows, rows)],
+                self.kalman.H[rows],
             )
+        return self._measurement_models[markers]
 
     def rate(self, marker: int) -> tuple[float, float]:
         """A marker's estimated pixel rate (px per frame)."""
@@ -274,8 +282,9 @@ class FrameSearch:
 
     Each marker's windows (around its prediction, or around the candidates of a frame-wide
     search) are searched at full resolution, all in one pass (`WindowSearch`). A frame-wide
-    search looks for candidates in the frame reduced `COARSE` times (reduced and converted
-    once per frame) and measures each in a full-resolution window around it.
+    search looks for candidates in every `COARSE`-th pixel of each row and column (sampled,
+    not averaged, so that marker pixels keep their colour; sampled and converted once per
+    frame) and measures each in a full-resolution window around it.
     """
 
     def __init__(self, frame: np.ndarray, min_area_px: int, search: WindowSearch) -> None:
@@ -289,14 +298,14 @@ class FrameSearch:
         self, tracks: Sequence[MarkerTrack], predictions: Sequence[Prediction]
     ) -> list[list[Blob]]:
         """Each marker's blobs: around its prediction, or frame-wide when it is due (largest
-        first); none for a marker never found that is not due."""
+        first); none for a lost marker that is not due (its prediction has gone stale)."""
         windows: list[tuple[Bounds, ColourMatch]] = []
         spans = []
         for track, prediction in zip(tracks, predictions, strict=True):
             start = len(windows)
             if track.searches_whole_frame:
                 windows += [(bounds, track.colour) for bounds in self.candidates(track.colour)]
-            elif track.started:
+            elif not track.is_lost:
                 windows.append(
                     (window_bounds(*track.window(prediction), self.size_px), track.colour)
                 )
@@ -305,14 +314,15 @@ class FrameSearch:
         return [merged(found[start:stop]) for start, stop in spans]
 
     def candidates(self, colour: ColourMatch) -> list[Bounds]:
-        """Full-resolution windows around the blobs of `colour` in the reduced frame."""
+        """Full-resolution windows around the blobs of `colour` in the sampled frame."""
         if self._coarse_hsv is None:
             size = (self.size_px[0] // COARSE, self.size_px[1] // COARSE)
-            reduced = cv2.resize(self.frame, size, interpolation=cv2.INTER_AREA)
-            self._coarse_hsv = hsv_from_rgb(reduced)
+            # pixel (i, j) of the sampled frame is the frame's (COARSE i, COARSE j)
+            sampled = cv2.resize(self.frame, size, interpolation=cv2.INTER_NEAREST)
+            self._coarse_hsv = hsv_from_rgb(sampled)
         windows = []
         for candidate in find_blobs(self._coarse_hsv, colour, min_area_px=1):
-            centre = (COARSE * (candidate.u + 0.5) - 0.5, COARSE * (candidate.v + 0.5) - 0.5)
+            centre = (COARSE * candidate.u, COARSE * candidate.v)
             radius = COARSE * (math.sqrt(candidate.area_px) + 2)
             windows.append(window_bounds(centre, radius, self.size_px))
         return windows
