@@ -90,6 +90,9 @@ def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Pro
     for demo in scene.demonstrations:
         tracks = PixelTracks.load(run.demo_path(demo, "tracks.npz"))
         markers, poses = reconstructor.reconstruct(tracks, calibration, scene, progress)
+        if not np.array_equal(scene.T_ref_from_demonstration, np.eye(4)):
+            markers = markers.transformed(scene.T_ref_from_demonstration)
+            poses = poses.transformed(scene.T_ref_from_demonstration)
         markers.save(run.demo_path(demo, "markers.csv"))
         poses.save(run.demo_path(demo, "poses.csv"))
         figures[demo] = {"valid_pose_fraction": round(float(np.mean(poses.valid)), 4)}

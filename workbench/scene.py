@@ -15,8 +15,10 @@ from typing import Any
 
 import numpy as np
 import pybullet_data
+from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError, SceneError
+from workbench.geometry import transform_from_rotation_translation
 from workbench.io import read_csv
 from workbench.tomlfields import TomlFields
 from workbench.video import VideoSource, find_camera_video, open_video_file_or_folder
@@ -99,7 +101,11 @@ class CalibrationRecording(Recording):
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene folder. `settings` is the parsed scene.toml, for added fields."""
+    """A validated scene folder. `settings` is the parsed scene.toml, for added fields.
+
+    `T_ref_from_demonstration` (4x4) maps points of the demonstration bench's frame, in which
+    its cameras are calibrated, into the reference robot's frame (identity: the same frame).
+    """
 
     root: Path
     name: str
@@ -114,6 +120,7 @@ class Scene:
     calibrations: dict[str, CalibrationRecording]
     demonstrations: dict[str, Recording]
     settings: dict[str, Any]
+    T_ref_from_demonstration: np.ndarray = field(default_factory=lambda: np.eye(4))
 
 
 def _scene_error(file: Path, field: str, text: str) -> SceneError:
@@ -198,6 +205,15 @@ def _read_placement(fields: TomlFields, placements: dict, name: str) -> RobotPla
         base_rpy_deg=fields.vector(table, "base_rpy", path, 3, default=(0.0, 0.0, 0.0)),
         joint_offsets_deg=fields.vector(table, "joint_offsets", path, None, default=()),
     )
+
+
+def _read_demonstration_frame(fields: TomlFields, settings: dict) -> np.ndarray:
+    """The optional `[demonstration]` transform q_ref = R q_demo + P (identity when absent)."""
+    table = fields.table(settings, "demonstration", default={})
+    rpy_deg = fields.vector(table, "rotation_rpy_deg", "demonstration", 3, default=(0.0, 0.0, 0.0))
+    translation = fields.vector(table, "translation", "demonstration", 3, default=(0.0, 0.0, 0.0))
+    rotation = Rotation.from_euler("xyz", rpy_deg, degrees=True).as_matrix()
+    return transform_from_rotation_translation(rotation, translation)
 
 
 def _open_recording(
@@ -342,6 +358,7 @@ def load_scene(root: Path, open_video: VideoOpener = open_video_file_or_folder) 
         ),
         robots=robots,
         cell=_read_cell(fields, settings, robots),
+        T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
         calibrations=_read_calibrations(root, robots, cameras, open_video),
         demonstrations=_read_demonstrations(root, cameras, open_video),
         settings=settings,

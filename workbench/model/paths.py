@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError
+from workbench.geometry import transform_points
 from workbench.io import read_csv, write_csv
 from workbench.model.codec import Record, array_field
 
@@ -55,6 +58,15 @@ class MarkerPath(Record):
         for name in ("positions_m", "residual_px", "valid", "sigma_m", "estimated"):
             if getattr(self, name).shape[:2] != expected:
                 raise ValueError(f"MarkerPath.{name}: expected {expected} frames x markers")
+
+    def transformed(self, transform: np.ndarray) -> MarkerPath:
+        """This path in another frame: `transform` (4x4) maps points of this path's frame into
+        it. Triangulated and estimated positions move; NaN positions, residuals, flags and
+        `sigma_m` (a covariance's trace, unchanged by a rotation) stay as they are."""
+        placed = np.all(np.isfinite(self.positions_m), axis=-1)
+        positions = self.positions_m.copy()
+        positions[placed] = transform_points(np.asarray(transform, float), positions[placed])
+        return dataclasses.replace(self, positions_m=positions)
 
     def save(self, path: Path) -> None:
         """Write markers.csv: one row per frame and marker."""
@@ -116,6 +128,17 @@ class PosePath(Record):
         for name in ("times_s", "positions_m", "quaternions_xyzw", "valid"):
             if len(getattr(self, name)) != len(self.frames):
                 raise ValueError(f"PosePath.{name}: expected {len(self.frames)} frames")
+
+    def transformed(self, transform: np.ndarray) -> PosePath:
+        """This path in another frame: `transform` (4x4, rotation R and translation P) maps
+        points of this path's frame into it, so each valid pose becomes (R p + P, R R_pose);
+        invalid frames stay as they are."""
+        transform = np.asarray(transform, float)
+        positions, quaternions = self.positions_m.copy(), self.quaternions_xyzw.copy()
+        positions[self.valid] = transform_points(transform, positions[self.valid])
+        rotation = Rotation.from_matrix(transform[:3, :3])
+        quaternions[self.valid] = (rotation * Rotation.from_quat(quaternions[self.valid])).as_quat()
+        return dataclasses.replace(self, positions_m=positions, quaternions_xyzw=quaternions)
 
     def save(self, path: Path) -> None:
         """Write poses.csv: one row per frame."""
