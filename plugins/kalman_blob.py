@@ -121,7 +121,20 @@ def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFil
     kalman.R = np.eye(2 * count) * settings.measurement_sigma_px**2
     kalman.Q = np.kron(np.eye(count), np.kron(white_acceleration, np.eye(2)))
     kalman.x = np.zeros(4 * count)
+    kalman.inv = inverse_of_2x2_blocks  # the innovation covariance is block-diagonal
     return kalman
+
+
+def inverse_of_2x2_blocks(matrix: np.ndarray) -> np.ndarray:
+    """The inverse of a block-diagonal matrix of 2x2 blocks, block by block in closed form."""
+    at = np.arange(0, len(matrix), 2)
+    a, b = matrix[at, at], matrix[at, at + 1]
+    c, d = matrix[at + 1, at], matrix[at + 1, at + 1]
+    determinant = a * d - b * c
+    inverse = np.zeros_like(matrix)
+    inverse[at, at], inverse[at, at + 1] = d / determinant, -b / determinant
+    inverse[at + 1, at], inverse[at + 1, at + 1] = -c / determinant, a / determinant
+    return inverse
 
 
 class CameraFilters:
@@ -133,6 +146,7 @@ class CameraFilters:
         self.kalman = constant_velocity_filter(settings, count)
         self.count = count
         self._measurement_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._blocks = np.arange(0, 4 * count, 4)  # each marker's first state
 
     def start(self, marker: int, pixel: tuple[float, float]) -> None:
         """Start a marker's filter at `pixel`, at rest."""
@@ -144,16 +158,9 @@ class CameraFilters:
         """Advance every marker one frame; their predictions."""
         self.kalman.predict()
         x, covariance, noise = self.kalman.x, self.kalman.P, self.noise_px2
-        return [
-            Prediction(
-                float(x[at]),
-                float(x[at + 1]),
-                float(covariance[at, at] + noise),
-                float(covariance[at, at + 1]),
-                float(covariance[at + 1, at + 1] + noise),
-            )
-            for at in range(0, 4 * self.count, 4)
-        ]
+        u, v = self._blocks, self._blocks + 1
+        columns = (x[u], x[v], covariance[u, u] + noise, covariance[u, v], covariance[v, v] + noise)
+        return list(map(Prediction, *(column.tolist() for column in columns)))
 
     def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
         """Correct the markers measured this frame (marker index -> pixel)."""
@@ -213,23 +220,12 @@ class MarkerTrack:
         radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
         return (prediction.u, prediction.v), radius
 
-    def choose(self, blobs: Sequence[Blob], prediction: Prediction) -> Blob | None:
-        """The blob that is this marker: inside the gate (or nearest when re-acquiring)."""
-        if not blobs:
-            return None
-        if not self.started:
-            return blobs[0]
+    def gated_distance(self, blob: Blob, prediction: Prediction) -> float | None:
+        """The blob's squared Mahalanobis distance from the prediction; None outside the gate."""
         u, v, suu, suv, svv = prediction
-        determinant = suu * svv - suv * suv
-
-        def mahalanobis_squared(blob: Blob) -> float:
-            du, dv = blob.u - u, blob.v - v
-            return (svv * du * du - 2 * suv * du * dv + suu * dv * dv) / determinant
-
-        best = min(blobs, key=mahalanobis_squared)
-        if self.is_lost or mahalanobis_squared(best) <= self.settings.gate_sigma**2:
-            return best
-        return None
+        du, dv = blob.u - u, blob.v - v
+        squared = (svv * du * du - 2 * suv * du * dv + suu * dv * dv) / (suu * svv - suv * suv)
+        return squared if squared <= self.settings.gate_sigma**2 else None
 
     def settle(
         self, blob: Blob | None, peer_area_px: float, prediction: Prediction
@@ -241,7 +237,8 @@ class MarkerTrack:
         fraction of the other markers' when that is larger: a marker first seen partly
         hidden) is a partly occluded marker, whose centroid would be off: not taken.
         """
-        usual = max(self.area_px, self.settings.peer_area_fraction * peer_area_px)
+        own = 0.0 if self.is_lost else self.area_px  # stale once lost: it may have come nearer
+        usual = max(own, self.settings.peer_area_fraction * peer_area_px)
         emerging = self.missed > 0
         growing = blob is not None and blob.area_px > EMERGING_GROWTH * self.last_area_px
         if blob is not None:
@@ -264,6 +261,39 @@ class MarkerTrack:
         elif blob.area_px >= WHOLE_AREA_FRACTION * usual_area_px:
             self.area_px = 0.8 * self.area_px + 0.2 * blob.area_px
         self.missed = 0
+
+
+def assigned(
+    tracks: Sequence[MarkerTrack],
+    found: Sequence[Sequence[Blob]],
+    predictions: Sequence[Prediction],
+) -> list[Blob | None]:
+    """Each marker's blob among those its search found, no blob for two markers (markers of
+    close colours find each other's): first the tracked markers, each the blob nearest its
+    prediction inside the gate, the closest pairs first; then the lost or new markers (their
+    predictions stale), each the blob nearest its colour in hue, the closest pairs first."""
+    tracked, lost = [], []
+    for index, (track, blobs, prediction) in enumerate(
+        zip(tracks, found, predictions, strict=True)
+    ):
+        for blob in blobs:
+            if track.is_lost:
+                lost.append((abs(blob.hue_offset_deg), -blob.area_px, index, blob))
+            elif (distance := track.gated_distance(blob, prediction)) is not None:
+                tracked.append((distance, 0, index, blob))
+    chosen: list[Blob | None] = [None] * len(tracks)
+    taken: list[Blob] = []
+    for _, _, index, blob in sorted(tracked, key=_rank) + sorted(lost, key=_rank):
+        if chosen[index] is None and all(
+            math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in taken
+        ):
+            chosen[index] = blob
+            taken.append(blob)
+    return chosen
+
+
+def _rank(pair: tuple[float, int, int, Blob]) -> tuple[float, int, int]:
+    return pair[:3]
 
 
 def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) -> float:
@@ -405,10 +435,7 @@ class KalmanBlobTracker:
         """One frame: each marker's (pixel, visible, predicted)."""
         predictions = filters.predict()
         found = search(tracks, predictions)
-        proposed = [
-            track.choose(blobs, prediction)
-            for track, blobs, prediction in zip(tracks, found, predictions, strict=True)
-        ]
+        proposed = assigned(tracks, found, predictions)
         peers = peer_area(tracks, proposed)
         outcomes, measured = [], {}
         for track, blob, prediction in zip(tracks, proposed, predictions, strict=True):

@@ -14,6 +14,7 @@ from workbench_plugins.kalman_blob import (
     KalmanBlobTracker,
     TrackerSettings,
     TrackingError,
+    inverse_of_2x2_blocks,
 )
 
 SIZE_PX = (320, 240)
@@ -34,8 +35,14 @@ def marker_paths() -> np.ndarray:
     return np.stack([base + offset for offset in ([0, 0], [25, 12], [-15, 30])])
 
 
-def render(paths: np.ndarray, seed: int = 0) -> list[np.ndarray]:
-    """Frames: a wood-like background, shaded marker discs, an occluder, pixel noise."""
+def render(
+    paths: np.ndarray,
+    seed: int = 0,
+    markers: list[MarkerSpec] = MARKERS,
+    occluded: tuple[int, range] = (1, OCCLUDED),
+) -> list[np.ndarray]:
+    """Frames: a wood-like background, shaded marker discs, an occluder over one marker in
+    some frames (`occluded`: marker index, frames), pixel noise."""
     generator = np.random.default_rng(seed)
     width, height = SIZE_PX
     background = np.zeros((height, width, 3), np.uint8)
@@ -48,11 +55,11 @@ def render(paths: np.ndarray, seed: int = 0) -> list[np.ndarray]:
     frames = []
     for index in range(FRAMES):
         image = background.copy()
-        for marker, path in zip(MARKERS, paths, strict=True):
+        for marker, path in zip(markers, paths, strict=True):
             centre = tuple(round(c * 16) for c in path[index])
             cv2.circle(image, centre, int(RADIUS_PX * 16), marker.color_rgb, -1, cv2.LINE_AA, 4)
-        if index in OCCLUDED:
-            u, v = paths[1, index]
+        if index in occluded[1]:
+            u, v = paths[occluded[0], index]
             cv2.rectangle(
                 image, (int(u) - 12, int(v) - 12), (int(u) + 12, int(v) + 12), (225, 180, 160), -1
             )
@@ -102,6 +109,30 @@ def test_the_search_is_gated_to_the_prediction() -> None:
     pixels, visible, _ = KalmanBlobTracker().track_video(frames, MARKERS, FRAMES)
     errors = np.linalg.norm(pixels[0] - paths[0], axis=-1)
     assert visible[0].all() and errors.max() < 1.0
+
+
+def test_markers_of_close_colours_keep_their_identities() -> None:
+    """Thumb and index 10 degrees of hue apart (each colour's match takes the other's pixels)
+    pass 18 px from each other, and the index is hidden meanwhile: neither takes the other's
+    blob, and the index is found again when it comes back."""
+    hand = [MarkerSpec("thumb", (20, 220, 220)), MarkerSpec("index", (20, 200, 235))]
+    thumb = ColourMatch.from_rgb(hand[0].color_rgb)
+    assert thumb.mask(hsv_from_rgb(np.array([[hand[1].color_rgb]], np.uint8)))[0, 0]
+    t = np.linspace(0.0, 1.0, FRAMES)
+    paths = np.stack(
+        [
+            np.stack([60 + 200 * t, 100 + 0 * t], axis=-1),
+            np.stack([260 - 200 * t, 118 + 0 * t], axis=-1),
+        ]
+    )
+    hidden = range(24, 34)  # the index, while the two pass each other at frame 30
+    pixels, visible, _ = KalmanBlobTracker().track_video(
+        render(paths, markers=hand, occluded=(1, hidden)), hand, FRAMES
+    )
+    errors = np.linalg.norm(pixels - paths, axis=-1)
+    assert visible[0].all() and errors[0].max() < 1.0
+    assert not visible[1, list(hidden)].any()
+    assert visible[1, hidden.stop + 2 :].all() and errors[1][visible[1]].max() < 1.0
 
 
 def test_a_marker_never_seen_is_an_error(tmp_path) -> None:
@@ -190,3 +221,12 @@ def test_marker_filter_predicts_constant_velocity_and_converges() -> None:
     assert filters.rate(0) == pytest.approx((2.0, -1.0), abs=0.01)
     assert prediction.suv == 0.0 and prediction.suu == prediction.svv > 0.25
     assert (still.u, still.v) == pytest.approx((5.0, 5.0), abs=1e-6)  # blocks never couple
+
+
+def test_the_filters_invert_their_block_diagonal_innovation_covariance_exactly() -> None:
+    generator = np.random.default_rng(2)
+    blocks = [(lambda m: m @ m.T + np.eye(2))(generator.normal(size=(2, 2))) for _ in range(4)]
+    matrix = np.zeros((8, 8))
+    for index, block in enumerate(blocks):
+        matrix[2 * index : 2 * index + 2, 2 * index : 2 * index + 2] = block
+    np.testing.assert_allclose(inverse_of_2x2_blocks(matrix), np.linalg.inv(matrix), atol=1e-12)

@@ -106,11 +106,13 @@ COLOUR_PARAMETERS = tuple(
 
 @dataclass(frozen=True)
 class Blob:
-    """A connected region of matching pixels: centroid (px, image coordinates) and area."""
+    """A connected region of matching pixels: centroid (px, image coordinates), area, and its
+    mean hue's difference from the colour searched for (degrees; weighted as the centroid)."""
 
     u: float
     v: float
     area_px: int
+    hue_offset_deg: float = 0.0
 
 
 class Tile(NamedTuple):
@@ -128,6 +130,18 @@ Bounds = tuple[int, int, int, int]  # left, top, right, bottom (exclusive) of a 
 Box = tuple[int, int, int, int]  # x, y, width, height of a contour's bounding box, px
 Crop = tuple[slice, slice]  # rows, columns of a mask
 Weights = Callable[[Crop], np.ndarray]  # soft membership of a crop of a mask
+
+
+class Measures(NamedTuple):
+    """What measures the blobs of a mask, each a function of a crop of it: the colour's soft
+    membership, the same over the mask grown by one pixel, and the hues (HSV_FULL steps)
+    turned to put the colour's at `CENTRE_HUE`."""
+
+    weights: Weights
+    grown: Weights
+    hues: Weights
+
+
 GROW = np.ones((3, 3), np.uint8)  # a blob's region grown by one pixel for its centroid
 THIN_HOLE_PX = 4  # a hole whose contour is this narrow is at most 2 px across: grown over
 
@@ -159,8 +173,11 @@ def find_blobs(
     def grown(crop: Crop) -> np.ndarray:
         return cv2.bitwise_and(weights(crop), cv2.dilate(mask[crop], GROW))
 
+    def hues(crop: Crop) -> np.ndarray:
+        return hsv[crop][..., 0] + np.uint8(colour.hue_shift)  # wraps around
+
     tile = Tile(0, mask.shape[0], 0, mask.shape[1], origin)
-    return blobs_in_tiles(mask, [tile], weights, grown, min_area_px)[0]
+    return blobs_in_tiles(mask, [tile], Measures(weights, grown, hues), min_area_px)[0]
 
 
 class WindowSearch:
@@ -210,7 +227,9 @@ class WindowSearch:
         np.add(hsv, shifts, out=hsv)  # hues wrap around
         mask, weights = centred.mask(hsv), centred.weights(hsv)
         grown = cv2.bitwise_and(weights, cv2.dilate(mask, GROW))
-        return blobs_in_tiles(mask, tiles, weights.__getitem__, grown.__getitem__, min_area_px)
+        hue = hsv[..., 0]
+        measures = Measures(weights.__getitem__, grown.__getitem__, hue.__getitem__)
+        return blobs_in_tiles(mask, tiles, measures, min_area_px)
 
     def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A uint8 array of `shape` on the buffer `name`, grown when too small."""
@@ -234,11 +253,10 @@ def shelf_tiles(windows: Sequence[tuple[Bounds, ColourMatch]]) -> list[Tile]:
 
 
 def blobs_in_tiles(
-    mask: np.ndarray, tiles: Sequence[Tile], weights: Weights, grown: Weights, min_area_px: int
+    mask: np.ndarray, tiles: Sequence[Tile], measures: Measures, min_area_px: int
 ) -> list[list[Blob]]:
     """The blobs of each tile of a mask (uint8, 255 where matching; tiles a pixel apart),
-    largest first. `weights` gives the soft membership of a crop, `grown` the same over the
-    mask grown by one pixel."""
+    largest first, measured by `measures`."""
     contours, hierarchy = cv2.findContours(mask, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
         return [[] for _ in tiles]
@@ -255,11 +273,11 @@ def blobs_in_tiles(
     found = []
     for tile, regions, thick in zip(tiles, outer, thick_holes, strict=True):
         if len(regions) == 1 and not thick:
-            blob = _measure_alone(mask, grown, regions[0][1], tile)
+            blob = _measure_alone(mask, measures, regions[0][1], tile)
             found.append([blob] if blob.area_px >= min_area_px else [])
             continue
         blobs = [
-            measure_blob(mask, weights, contour, box, tile)
+            measure_blob(mask, measures, contour, box, tile)
             for contour, box in regions
             if box[2] * box[3] >= min_area_px
         ]
@@ -292,31 +310,34 @@ def _crop(box: Box, tile: Tile) -> Crop:
 
 
 def measure_blob(
-    mask: np.ndarray, weights: Weights, contour: np.ndarray, box: Box, tile: Tile
+    mask: np.ndarray, measures: Measures, contour: np.ndarray, box: Box, tile: Tile
 ) -> Blob:
     """The blob inside an outer contour (bounding `box`) of `mask`: the matching pixels it
-    encloses, and their centroid weighted by the colour's soft membership over the region
-    grown by one pixel."""
+    encloses, and their centroid and hue weighted by the colour's soft membership over the
+    region grown by one pixel."""
     rows, columns = crop = _crop(box, tile)
     region = np.zeros((rows.stop - rows.start, columns.stop - columns.start), np.uint8)
     offset = (-columns.start, -rows.start)
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED, offset=offset)
     area = cv2.countNonZero(cv2.bitwise_and(mask[crop], region))
-    return _centroid(weights(crop) * cv2.dilate(region, GROW), crop, area, tile)
+    weighted = measures.weights(crop) * cv2.dilate(region, GROW)
+    return _centroid(weighted, measures.hues(crop), crop, area, tile)
 
 
-def _measure_alone(mask: np.ndarray, grown: Weights, box: Box, tile: Tile) -> Blob:
+def _measure_alone(mask: np.ndarray, measures: Measures, box: Box, tile: Tile) -> Blob:
     """`measure_blob` for the only region of a tile, whose holes are all thin: every matching
     pixel of the tile is the blob's, and growing the mask grows the region (holes filled)."""
     crop = _crop(box, tile)
-    return _centroid(grown(crop), crop, cv2.countNonZero(mask[crop]), tile)
+    area = cv2.countNonZero(mask[crop])
+    return _centroid(measures.grown(crop), measures.hues(crop), crop, area, tile)
 
 
-def _centroid(weighted: np.ndarray, crop: Crop, area: int, tile: Tile) -> Blob:
+def _centroid(weighted: np.ndarray, hues: np.ndarray, crop: Crop, area: int, tile: Tile) -> Blob:
     moments = cv2.moments(weighted)
     u = tile.origin[0] + (crop[1].start - tile.left) + moments["m10"] / moments["m00"]
     v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / moments["m00"]
-    return Blob(u, v, area)
+    hue = float(np.vdot(weighted.astype(np.float32), hues)) / moments["m00"] - CENTRE_HUE
+    return Blob(u, v, area, hue * 360.0 / HUE_LEVELS)
 
 
 def window_bounds(
