@@ -15,6 +15,7 @@ out (pose NaN, valid 0), not interpolated.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -62,6 +63,7 @@ class TriangulateKabsch:
         robust_scale_px: float,
         max_pose_sigma_deg: float,
         max_pose_sigma_mm: float,
+        outlier_px: float,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
@@ -71,6 +73,7 @@ class TriangulateKabsch:
         self.robust_scale_px = robust_scale_px
         self.max_pose_sigma_deg = max_pose_sigma_deg
         self.max_pose_sigma_mm = max_pose_sigma_mm
+        self.outlier_px = outlier_px
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -79,7 +82,7 @@ class TriangulateKabsch:
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
         seen = tracks.visible
-        tracks = self._smoothed(tracks)
+        tracks = self._smoothed(tracks, [marker.name for marker in scene.object.markers])
         points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
         residual = dlt.reprojection_residuals(dlts, points, tracks.pixels_px, seen)
         valid = np.all(np.isfinite(points), axis=-1) & (residual <= self.max_residual_px)
@@ -104,13 +107,15 @@ class TriangulateKabsch:
         progress("reconstructing", 2, 2)
         return markers, poses
 
-    def _smoothed(self, tracks: PixelTracks) -> PixelTracks:
-        """The tracks with each camera's marker pixels smoothed over their runs of visible
-        frames (`smoothing_frames`; unchanged when off)."""
+    def _smoothed(self, tracks: PixelTracks, names: list[str]) -> PixelTracks:
+        """The tracks with each camera's pixels of the markers `names` (the object's: the
+        hand's move too fast for it) smoothed over their runs of visible frames
+        (`smoothing_frames`; unchanged when off)."""
         if self.smoothing_frames < 3:
             return tracks
         pixels = tracks.pixels_px.copy()
-        for camera, marker in np.ndindex(pixels.shape[:2]):
+        smoothed = [index for index, name in enumerate(tracks.marker_names) if name in names]
+        for camera, marker in itertools.product(range(len(pixels)), smoothed):
             pixels[camera, marker] = smooth_valid_runs(
                 pixels[camera, marker], tracks.visible[camera, marker], self.smoothing_frames
             )
@@ -177,12 +182,8 @@ class TriangulateKabsch:
                 continue
             seed = min(seeds, key=lambda candidate: abs(candidate - frame))
             start = np.r_[Rotation.from_matrix(rotation[seed]).as_rotvec(), translation[seed]]
-            fitted, rms = pose_from_pixels(
-                dlts[cameras],
-                model[markers],
-                pixels[cameras, markers, frame],
-                start,
-                self.robust_scale_px,
+            fitted, rms, cameras, markers = self._fit_pixels(
+                dlts, model, pixels[..., frame, :], cameras, markers, start
             )
             if rms <= self.max_residual_px and self._determined(
                 dlts[cameras], model[markers], fitted
@@ -192,6 +193,30 @@ class TriangulateKabsch:
                 accepted[frame] = True
                 last = frame
         return accepted
+
+    def _fit_pixels(
+        self,
+        dlts: np.ndarray,
+        model: np.ndarray,
+        pixels: np.ndarray,
+        cameras: np.ndarray,
+        markers: np.ndarray,
+        start: np.ndarray,
+    ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """`pose_from_pixels` on the pixels [C, K, 2] seen (`cameras`, `markers`), leaving out
+        the worst pixel and fitting again while it is more than `outlier_px` off and the rest
+        still fix the pose: a marker partly hidden has its centroid pulled aside. Returns the
+        pose, its RMS error and the pixels kept."""
+        while True:
+            fitted, errors = pose_from_pixels(
+                dlts[cameras], model[markers], pixels[cameras, markers], start, self.robust_scale_px
+            )
+            worst = int(np.argmax(errors))
+            kept = np.arange(len(errors)) != worst
+            off = self.outlier_px > 0 and errors[worst] > self.outlier_px
+            if not off or not enough_pixels(cameras[kept], markers[kept]):
+                return fitted, float(np.sqrt(np.mean(errors**2))), cameras, markers
+            cameras, markers, start = cameras[kept], markers[kept], fitted
 
     def _determined(self, dlts: np.ndarray, model: np.ndarray, pose: np.ndarray) -> bool:
         """Whether pixels of `pixel_sigma_px` noise leave the pose's orientation and position
@@ -248,7 +273,8 @@ def pose_from_pixels(
     robust_scale_px: float = 0.0,
 ) -> tuple[np.ndarray, float]:
     """The pose (rotation vector, translation) putting object-frame points `model` [N, 3]
-    onto their pixels [N, 2] in cameras `dlts` [N, 11]; returns it and its RMS error (px).
+    onto their pixels [N, 2] in cameras `dlts` [N, 11]; returns it and each pixel's error
+    [N] (px).
 
     With `robust_scale_px` > 0 the loss is soft L1 at that scale: a pixel farther off than
     that (a marker partly hidden, its centroid pulled aside) pulls less than its square.
@@ -266,19 +292,21 @@ def pose_from_pixels(
         )
     else:
         solution = least_squares(residuals, start, method="lm", x_scale="jac")
-    rms = float(np.sqrt(np.mean(np.sum(solution.fun.reshape(-1, 2) ** 2, axis=1))))
-    return solution.x, rms
+    return solution.x, np.linalg.norm(solution.fun.reshape(-1, 2), axis=1)
 
 
 PARAMETERS = (
     Parameter("pixel_sigma_px", 0.3, "px", "pixel noise assumed for the uncertainty estimate"),
     Parameter("max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out"),
     Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)"),
-    Parameter("smoothing_frames", 0, "frames", "Savitzky-Golay window on marker pixels (0: off)"),
+    Parameter(
+        "smoothing_frames", 7, "frames", "Savitzky-Golay window on object marker pixels (0: off)"
+    ),
     Parameter("refine_pose", True, "", "refine each pose by the reprojection error of all pixels"),
     Parameter("robust_scale_px", 0.5, "px", "soft-L1 scale of the pose refinement (0: squares)"),
     Parameter("max_pose_sigma_deg", 2.0, "deg", "a pose less determined by its pixels is left out"),
     Parameter("max_pose_sigma_mm", 2.0, "mm", "a pose less determined by its pixels is left out"),
+    Parameter("outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)"),
 )
 
 

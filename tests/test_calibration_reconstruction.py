@@ -224,9 +224,9 @@ def test_a_pose_from_one_shared_marker_and_its_predicted_scatter() -> None:
     points = Rotation.from_rotvec(POSE[:3]).apply(LAYOUT) + POSE[3:]
     exact = np.stack([dlt.pixels_from_points(true_dlts()[c], points[m]) for c, m in OBSERVED])
     start = POSE + np.r_[np.radians([4.0, -3.0, 5.0]), 0.01, -0.01, 0.005]
-    found, rms = pose_from_pixels(dlts, model, exact, start)
+    found, errors = pose_from_pixels(dlts, model, exact, start)
     np.testing.assert_allclose(found, POSE, atol=1e-8)
-    assert rms < 1e-6
+    assert errors.shape == (len(OBSERVED),) and errors.max() < 1e-6
     generator = np.random.default_rng(3)
     fits = np.array(
         [
