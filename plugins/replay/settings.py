@@ -17,5 +17,5 @@ class ReplaySettings:
     feedback: bool = True
     feedback_gain: float = 0.4
     feedback_lead_s: float = 0.3
-    feedback_recentre: float = 0.1
+    feedback_recentre: float = 0.15
     sample_hz: float = 30.0
