@@ -4,6 +4,7 @@ positions, and within the issue's figures on the reconstructed ones."""
 from __future__ import annotations
 
 import csv
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,9 @@ import pytest
 
 from workbench.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
 from workbench.model import MarkerPath
+from workbench.sim.cell import FINGER_RADIUS_M
+from workbench.sim.paths import ObjectPath, hand_path, object_path
+from workbench.sim.recipe import Step
 from workbench.truth import load_demo_truth
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
@@ -26,13 +30,20 @@ def _true_gripper(scene: str, demo: str) -> tuple[np.ndarray, np.ndarray]:
     return frames, np.array([[float(row[key]) for key in keys] for row in rows])
 
 
+def _geometry(scene: str) -> HandGeometry:
+    """The hand geometry of a shipped scene's scene.toml."""
+    with (SAMPLES / scene / "scene.toml").open("rb") as stream:
+        return HandGeometry.from_settings(tomllib.load(stream).get("hand"))
+
+
 @pytest.mark.parametrize(("scene", "demo"), DEMOS)
 def test_true_marker_positions_give_the_true_gripper(scene: str, demo: str) -> None:
     truth = load_demo_truth(SAMPLES / scene, demo)
     wrist, thumb, index = (
         truth.markers_m[:, truth.marker_names.index(name)] for name in ("wrist", "thumb", "index")
     )
-    tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, HandGeometry())
+    geometry = _geometry(scene)
+    tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)
     frames, true = _true_gripper(scene, demo)
     assert np.allclose(tool[frames], true[:, :3], atol=1e-6)
     assert np.allclose(approach[frames], true[:, 3:6], atol=1e-5)
@@ -45,7 +56,8 @@ def test_reconstructed_hand_gives_the_gripper_within_the_figures(
     reconstructed, scene: str, demo: str
 ) -> None:
     _, run = reconstructed(scene)
-    found = gripper_path(MarkerPath.load(run.demo_path(demo, "markers.csv")), HandGeometry())
+    markers = MarkerPath.load(run.demo_path(demo, "markers.csv"))
+    found = gripper_path(markers, _geometry(scene))
     frames, true = _true_gripper(scene, demo)
     seen = found.valid[frames]
     assert seen.sum() >= 20  # frames where all three hand markers are reconstructed
@@ -80,3 +92,27 @@ def test_a_recording_without_hand_markers_is_refused() -> None:
                          np.zeros((1, 1)), np.zeros((1, 1), bool))  # fmt: skip
     with pytest.raises(ValueError, match=r"no hand markers \['wrist', 'thumb', 'index'\]"):
         gripper_path(markers, HandGeometry())
+
+
+def _carry_with_hand(opening_m: float) -> tuple[ObjectPath, np.ndarray]:
+    """A rest, a carry pinched along y and a rest, and the hand's fingertip gaps."""
+    steps = (
+        Step("rest", frames=20),
+        Step("carry", duration_s=2.0, to_xy_m=(0.5, 0.1), grasp_axis=1, grasp_height_m=0.02),
+        Step("rest", frames=20),
+    )
+    path = object_path(steps, (0.4, 0.0), 0.0, (0.05, 0.06, 0.08), 0.625, 15.0)
+    return path, hand_path(path, 15.0, opening_m)[1]
+
+
+def test_the_simulated_hand_opens_to_reach_and_closes_on_the_carton() -> None:
+    path, gaps = _carry_with_hand(0.03)
+    carry = path.motions[0]
+    pinch = 0.06 + 2 * FINGER_RADIUS_M
+    assert np.allclose(gaps[carry.start : carry.stop + 1], pinch)
+    assert np.isclose(gaps[0], pinch + 0.03) and np.isclose(gaps[-1], pinch + 0.03)
+    closing = gaps[: carry.start]
+    assert np.all(np.diff(closing) <= 1e-12)  # it only closes on the way down
+    assert closing[-1] < pinch + 0.002 and closing[-6] > pinch + 0.01  # in its last third
+    _, closed = _carry_with_hand(0.0)
+    assert np.allclose(closed, pinch)  # without an opening it reaches with the grip's gap

@@ -20,6 +20,7 @@ import pybullet_data
 from scipy.spatial.transform import Rotation
 
 from workbench.sim.recipe import (
+    FINGER_RADIUS_M,
     MARKER_OFFSET_M,
     MARKER_RADIUS_M,
     OBJECT_COLOR,
@@ -37,7 +38,6 @@ IK_ITERATIONS = 200
 IK_RESIDUAL_M = 1e-5
 IK_TOLERANCE_M = 1e-4
 HIDDEN_POSITION_M = (0.0, 0.0, -20.0)
-FINGER_RADIUS_M = 0.009
 PUSH_GAP_M = 0.03
 PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])
 PALM_HALF_M = np.array([0.045, 0.035, 0.012])
@@ -267,6 +267,7 @@ class HandBodies:
     markers: dict[str, int]
     palm_half_m: np.ndarray
     marker_radius_m: float
+    tip_marker_m: tuple[float, float]
 
 
 @dataclass
@@ -347,7 +348,11 @@ class Cell:
             {}
             if T_world_from_hand is None
             else hand_part_poses(
-                T_world_from_hand, gap_m, self.hand.palm_half_m, self.hand.marker_radius_m
+                T_world_from_hand,
+                gap_m,
+                self.hand.palm_half_m,
+                self.hand.marker_radius_m,
+                self.hand.tip_marker_m,
             )
         )
         bodies = {"palm": self.hand.palm, "thumb": self.hand.thumb, "index": self.hand.index}
@@ -452,13 +457,19 @@ def _build_hand(spec: HandSpec, client: int) -> HandBodies:
         markers={m.name: _sphere(client, spec.marker_radius_m, m.color) for m in spec.markers},
         palm_half_m=palm_half,
         marker_radius_m=spec.marker_radius_m,
+        tip_marker_m=spec.tip_marker_m,
     )
 
 
 def hand_part_poses(
-    T_world_from_hand: np.ndarray, gap_m: float, palm_half_m: np.ndarray, marker_radius_m: float
+    T_world_from_hand: np.ndarray,
+    gap_m: float,
+    palm_half_m: np.ndarray,
+    marker_radius_m: float,
+    tip_marker_m: tuple[float, float],
 ) -> dict[str, np.ndarray]:
-    """World poses of palm, fingers and markers of a hand.
+    """World poses of palm, fingers and markers of a hand; each fingertip marker sits
+    `tip_marker_m` (out along the closing axis, up) from its fingertip's centre.
 
     Hand frame: origin midway between the fingertip centres, y from thumb to index, z up
     towards the palm, x forwards (away from the wrist).
@@ -468,14 +479,14 @@ def hand_part_poses(
     index_tip = np.array([0.0, half_gap, 0.0])
     palm_centre = PALM_CENTRE_M
     wrist = palm_centre + np.array([0.01 - palm_half_m[0], 0.0, palm_half_m[2] + marker_radius_m])
-    side_m = FINGER_RADIUS_M + marker_radius_m
+    out_m, up_m = tip_marker_m
     local = {
         "palm": _translation(palm_centre),
         "thumb": _capsule(np.array([-0.035, -half_gap - 0.004, 0.05]), thumb_tip),
         "index": _capsule(np.array([-0.03, half_gap + 0.004, 0.055]), index_tip),
         "marker_wrist": _translation(wrist),
-        "marker_thumb": _translation(thumb_tip + np.array([0.0, -side_m, 0.012])),
-        "marker_index": _translation(index_tip + np.array([0.0, side_m, 0.012])),
+        "marker_thumb": _translation(thumb_tip + np.array([0.0, -out_m, up_m])),
+        "marker_index": _translation(index_tip + np.array([0.0, out_m, up_m])),
     }
     return {name: T_world_from_hand @ T for name, T in local.items()}
 

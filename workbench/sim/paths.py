@@ -54,6 +54,7 @@ class Motion:
     T_world_from_grip: np.ndarray
     T_object_from_hand: np.ndarray
     gap_m: float
+    pinched: bool  # carried between thumb and index (not pushed)
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,11 @@ def object_path(
         T_object_from_hand = np.linalg.inv(_matrix(position, R)) @ T_world_from_hand
         kind = "constrained" if step.kind == "slide" else "unconstrained"
         start = len(poses)
-        motions.append(Motion(start, start + n - 1, T_world_from_hand, T_object_from_hand, gap_m))
+        motions.append(
+            Motion(
+                start, start + n - 1, T_world_from_hand, T_object_from_hand, gap_m, kind != "slide"
+            )
+        )
         poses += sampled
         labels += [kind] * n
         position, R = sampled[-1][:3, 3], Rotation.from_matrix(sampled[-1][:3, :3])
@@ -172,7 +177,8 @@ def bezier(control_m: np.ndarray, s: np.ndarray) -> np.ndarray:
 def _pinch_grip(
     step: Step, position: np.ndarray, R: np.ndarray, R_goal: np.ndarray, half: np.ndarray
 ) -> Grip:
-    """Hand pose with thumb and index on the two faces normal to the grasp axis, and the gap.
+    """Hand pose with thumb and index on the two faces normal to the grasp axis, and the gap;
+    the fingertips are `grasp_offset` forward and `grasp_height` up from the carton's centre.
 
     The palm sits behind the carton (against the hand's forward axis); of the two ways round,
     the one that leaves the palm higher when the carton is placed (turned to `R_goal`), or on a
@@ -189,17 +195,22 @@ def _pinch_grip(
     tie = abs(palm_at_goal[2] - palm_flipped[2]) < 1e-6
     if (tie and forward[0] < 0) or (not tie and palm_flipped[2] > palm_at_goal[2]):
         forward, pinch = -forward, -pinch
-    centre = position + forward * step.grasp_offset_m
+    centre = position + forward * step.grasp_offset_m + up * step.grasp_height_m
     frame = np.column_stack([forward, pinch, up])
     return _matrix(centre, frame), 2 * (half[step.grasp_axis] + FINGER_RADIUS_M)
 
 
-def hand_path(path: ObjectPath, fps: float) -> tuple[list[np.ndarray], np.ndarray]:
+def hand_path(
+    path: ObjectPath, fps: float, opening_m: float = 0.0
+) -> tuple[list[np.ndarray], np.ndarray]:
     """The hand's world pose and fingertip gap (m) per frame.
 
     While the carton moves the hand holds its grip. Around each motion it takes
     HAND_TRANSIT_S to come down from its waiting pose (raised HAND_AWAY_M) to the grip and to
-    go back up; in a rest too short for both it goes straight over to the next grip.
+    go back up; in a rest too short for both it goes straight over to the next grip. A hand
+    that pinches the carton reaches and leaves with its fingers `opening_m` wider than the
+    grip, closing on the carton at the end of the reach and opening at the start of the
+    leave.
     """
     n = len(path.T_world_from_object)
     transit = max(2, round(HAND_TRANSIT_S * fps))
@@ -209,38 +220,51 @@ def hand_path(path: ObjectPath, fps: float) -> tuple[list[np.ndarray], np.ndarra
         for f in range(motion.start, motion.stop + 1):
             poses[f] = path.T_world_from_object[f] @ motion.T_object_from_hand
         gaps[motion.start : motion.stop + 1] = motion.gap_m
+
+    def reach_gap(motion: Motion) -> float:
+        return motion.gap_m + opening_m if motion.pinched else motion.gap_m
+
+    def approach(motion: Motion) -> list[Grip]:
+        return _approach(motion, reach_gap(motion))
+
+    def retreat(motion: Motion) -> list[Grip]:
+        return _retreat((poses[motion.stop], motion.gap_m), reach_gap(motion))
+
     first, last = path.motions[0], path.motions[-1]
-    away = (_lifted(first.T_world_from_grip, HAND_AWAY_M), first.gap_m)
+    away = approach(first)[0]
     _fill(poses, gaps, [away, away], range(first.start - transit), lead=0, trail=0)
-    _fill(poses, gaps, _approach(first), range(max(first.start - transit, 0), first.start), 1, 1)
+    _fill(poses, gaps, approach(first), range(max(first.start - transit, 0), first.start), 1, 1)
     for before, after in zip(path.motions, path.motions[1:], strict=False):
-        end = (poses[before.stop], before.gap_m)
         frames = range(before.stop + 1, after.start)
         if len(frames) <= 2 * transit:
-            keys = [end, (_lifted(end[0], HAND_LIFT_M), end[1])]
-            keys += _approach(after)[1:]
+            keys = retreat(before)[:-1] + approach(after)[1:]
             _fill(poses, gaps, keys, frames, lead=1, trail=1)
             continue
-        _fill(poses, gaps, _retreat(end), frames[:transit], lead=1, trail=0)
-        drift = [_retreat(end)[-1], _approach(after)[0]]
+        _fill(poses, gaps, retreat(before), frames[:transit], lead=1, trail=0)
+        drift = [retreat(before)[-1], approach(after)[0]]
         _fill(poses, gaps, drift, frames[transit:-transit], lead=1, trail=0)
-        _fill(poses, gaps, _approach(after), frames[-transit:], lead=1, trail=1)
-    end = (poses[last.stop], last.gap_m)
-    _fill(poses, gaps, _retreat(end), range(last.stop + 1, min(last.stop + 1 + transit, n)), 1, 0)
-    _fill(poses, gaps, [_retreat(end)[-1]] * 2, range(last.stop + 1 + transit, n), 0, 0)
+        _fill(poses, gaps, approach(after), frames[-transit:], lead=1, trail=1)
+    leave = retreat(last)
+    _fill(poses, gaps, leave, range(last.stop + 1, min(last.stop + 1 + transit, n)), 1, 0)
+    _fill(poses, gaps, [leave[-1]] * 2, range(last.stop + 1 + transit, n), 0, 0)
     return poses, gaps
 
 
-def _approach(motion: Motion) -> list[Grip]:
-    """Keys from the waiting pose above a motion's grip down onto it."""
-    grip = motion.T_world_from_grip
-    heights = (HAND_AWAY_M, HAND_LIFT_M)
-    return [(_lifted(grip, h), motion.gap_m) for h in heights] + [(grip, motion.gap_m)]
+def _approach(motion: Motion, reach_gap_m: float) -> list[Grip]:
+    """Keys from the waiting pose above a motion's grip down onto it, the fingers `reach_gap_m`
+    apart until they close on the grip."""
+    grip, gap = motion.T_world_from_grip, motion.gap_m
+    keys = [(_lifted(grip, h), reach_gap_m) for h in (HAND_AWAY_M, HAND_LIFT_M)]
+    keys.append((grip, reach_gap_m))
+    return [*keys, (grip, gap)] if reach_gap_m != gap else keys
 
 
-def _retreat(end: Grip) -> list[Grip]:
-    """Keys from a grip up to the waiting pose above it."""
-    return [end] + [(_lifted(end[0], h), end[1]) for h in (HAND_LIFT_M, HAND_AWAY_M)]
+def _retreat(end: Grip, reach_gap_m: float) -> list[Grip]:
+    """Keys from a grip up to the waiting pose above it, the fingers opened to `reach_gap_m`
+    first."""
+    pose, gap = end
+    keys = [end] + ([(pose, reach_gap_m)] if reach_gap_m != gap else [])
+    return keys + [(_lifted(pose, h), reach_gap_m) for h in (HAND_LIFT_M, HAND_AWAY_M)]
 
 
 def _lifted(T: np.ndarray, height_m: float) -> np.ndarray:

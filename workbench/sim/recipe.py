@@ -23,6 +23,7 @@ MARKER_OFFSET_M = (0.0, 0.0, 0.15)
 MARKER_RADIUS_M = 0.01
 OBJECT_COLOR = (190, 150, 100)
 OBJECT_MARKER_RADIUS_M = 0.007
+FINGER_RADIUS_M = 0.009  # the simulated hand's fingers (capsules)
 
 Vector3 = tuple[float, float, float]
 Color = tuple[int, int, int]
@@ -110,11 +111,15 @@ class ObjectSpec:
 
 @dataclass(frozen=True)
 class HandSpec:
-    """The demonstrator's hand: its markers (names among wrist, thumb, index) and skin colour."""
+    """The demonstrator's hand: its markers (names among wrist, thumb, index), skin colour,
+    where the fingertip markers sit (out along the closing axis and up from each fingertip's
+    centre) and how much wider than the grip the fingers open while reaching and leaving."""
 
     markers: tuple[MarkerSpec, ...]
     marker_radius_m: float
     skin_color: Color
+    tip_marker_m: tuple[float, float]
+    approach_opening_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,7 @@ class Step:
     via_m: tuple[Vector3, ...] = ()
     grasp_axis: int = 1
     grasp_offset_m: float = 0.0
+    grasp_height_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -367,10 +373,14 @@ def _hand(read: TomlFields, t: Any) -> HandSpec:
         for i, m in enumerate(read.tables(t, "markers", "hand"))
     )
     _check_unique(read, [m.name for m in markers], "hand.markers", at_least=1)
+    radius = read.number(t, "marker_radius", "hand", 0.007, 0.002, 0.03)
+    out, up = read.vector(t, "tip_marker", "hand", 2, [FINGER_RADIUS_M + radius, 0.012])
     return HandSpec(
         markers=markers,
-        marker_radius_m=read.number(t, "marker_radius", "hand", 0.007, 0.002, 0.03),
+        marker_radius_m=radius,
         skin_color=read.color(t, "skin_color", "hand", [225, 180, 150]),
+        tip_marker_m=(out, up),
+        approach_opening_m=read.number(t, "approach_opening", "hand", 0.0, 0.0, 0.05),
     )
 
 
@@ -406,4 +416,5 @@ def _step(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -
         via_m=tuple(read.vector({"via": v}, "via", where, 3) for v in via),
         grasp_axis="xyz".index(axis),
         grasp_offset_m=read.number(t, "grasp_offset", where, 0.0),
+        grasp_height_m=read.number(t, "grasp_height", where, 0.0),
     )

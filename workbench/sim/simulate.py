@@ -214,7 +214,7 @@ def _film_demo(
     n = len(path.labels)
     _at_home(recipe, cell)
     hand_poses, gaps_m = (
-        hand_path(path, recipe.video.fps)
+        hand_path(path, recipe.video.fps, recipe.hand.approach_opening_m)
         if recipe.hand and path.motions
         else ([None] * n, np.zeros(n))
     )
@@ -263,9 +263,12 @@ def _write_gripper_truth(
     recipe: Recipe, path: ObjectPath, out: Path, T_ref_from_world: np.ndarray
 ) -> None:
     """truth/<demo>/gripper.csv: the gripper-equivalent of the demonstrator's hand."""
-    hand_poses, gaps_m = hand_path(path, recipe.video.fps)
+    hand_poses, gaps_m = hand_path(path, recipe.video.fps, recipe.hand.approach_opening_m)
+    hand = recipe.hand
     wrists = [
-        hand_part_poses(T, gap, PALM_HALF_M, recipe.hand.marker_radius_m)["marker_wrist"][:3, 3]
+        hand_part_poses(T, gap, PALM_HALF_M, hand.marker_radius_m, hand.tip_marker_m)[
+            "marker_wrist"
+        ][:3, 3]
         for T, gap in zip(hand_poses, gaps_m, strict=True)
     ]
     truth.write_gripper_csv(out, hand_poses, wrists, gaps_m - 2 * FINGER_RADIUS_M, T_ref_from_world)

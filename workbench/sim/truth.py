@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.io import write_csv, write_json, write_text
 from workbench.sim.camera import PIXEL_CONVENTION, Camera
-from workbench.sim.cell import HAND_LINK
+from workbench.sim.cell import FINGER_RADIUS_M, HAND_LINK, PALM_HALF_M, hand_part_poses
 from workbench.sim.recipe import STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M, Recipe
 from workbench.sim.record import Visibility
 
@@ -50,6 +50,19 @@ def _toml_table(name: str, fields: Mapping[str, Any]) -> str:
         else:
             lines.append(f"{key} = {_toml_value(value)}")
     return "\n".join(lines) + "\n"
+
+
+def _hand_geometry(recipe: Recipe) -> dict[str, Any]:
+    """The [hand.geometry] of workbench.hand: where the simulated hand's markers sit."""
+    hand = recipe.hand
+    parts = hand_part_poses(np.eye(4), 0.0, PALM_HALF_M, hand.marker_radius_m, hand.tip_marker_m)
+    wrist = parts["marker_wrist"][:3, 3]
+    return {
+        "tip_marker_out": hand.tip_marker_m[0],
+        "tip_marker_up": hand.tip_marker_m[1],
+        "wrist_marker": _round([wrist[0], wrist[2]]),
+        "finger_radius": FINGER_RADIUS_M,
+    }
 
 
 def scene_toml(recipe: Recipe) -> str:
@@ -90,7 +103,7 @@ def scene_toml(recipe: Recipe) -> str:
     ]
     if recipe.hand is not None:
         markers = [{"name": m.name, "color": list(m.color)} for m in recipe.hand.markers]
-        parts.append(_toml_table("hand", {"markers": markers}))
+        parts.append(_toml_table("hand", {"markers": markers, "geometry": _hand_geometry(recipe)}))
     parts += [
         "[[robots]]\n" + _toml_table("", {"name": r.name, "urdf": r.urdf}) for r in recipe.robots
     ]
