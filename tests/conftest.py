@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from scenes import write_scene
 
-from workbench.pipeline import Pipeline
+from workbench.pipeline import Pipeline, StageChoice
 from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
@@ -65,20 +65,24 @@ def run_dir(
 def replayed(
     reconstructed: Callable[[str], tuple[Scene, RunFolder]],
     tmp_path_factory: pytest.TempPathFactory,
-) -> Callable[[str], tuple[Scene, RunFolder]]:
+) -> Callable[..., tuple[Scene, RunFolder]]:
     """A shipped scene (by name) taken through every stage, the reconstruction shared with
-    `reconstructed`, once per session."""
-    done: dict[str, tuple[Scene, RunFolder]] = {}
+    `reconstructed`, once per session and choice of implementations (stage=name keywords;
+    with a bundle selector chosen, the bundle stage runs too)."""
+    done: dict[tuple, tuple[Scene, RunFolder]] = {}
 
-    def run(name: str) -> tuple[Scene, RunFolder]:
-        if name not in done:
+    def run(name: str, **implementations: str) -> tuple[Scene, RunFolder]:
+        key = (name, *sorted(implementations.items()))
+        if key not in done:
             scene, source = reconstructed(name)
             root = tmp_path_factory.mktemp(f"{name}-replayed") / "run"
             shutil.copytree(source.root, root)
-            pipeline = Pipeline(PluginManager.discover())
-            for stage in ("segmenter", "planner", "executor"):
+            choices = {stage: StageChoice(chosen) for stage, chosen in implementations.items()}
+            pipeline = Pipeline(PluginManager.discover(), choices)
+            bundled = ["bundle_selector"] if "bundle_selector" in implementations else []
+            for stage in ["segmenter", *bundled, "planner", "executor"]:
                 pipeline.run_stage(stage, scene, RunFolder(root))
-            done[name] = scene, RunFolder(root)
-        return done[name]
+            done[key] = scene, RunFolder(root)
+        return done[key]
 
     return run

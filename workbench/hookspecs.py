@@ -74,6 +74,8 @@ def workbench_bundle_selectors() -> Iterable[StageImplementation]:
     Input: the PosePath of every demonstration (reference robot frame, metres). Output: the
     members aligned by progress, their mean and envelope (metres), each member's cost and
     feasibility for the robots, and the member chosen (or None when none is feasible).
+    A selector whose ``select`` takes a ``markers`` keyword is also given every
+    demonstration's MarkerPath (object and hand markers), by name.
     """
 
 
@@ -82,7 +84,8 @@ def workbench_planners() -> Iterable[StageImplementation]:
     """Planners: ``plan(scene, calibration, demo, poses, segmentation, progress) -> Plan``.
 
     Output: operations per robot with gripper poses (metres, each robot's own frame), joint
-    trajectories (radians), gripper openings (metres) and times (seconds).
+    trajectories (radians), gripper openings (metres) and times (seconds). A planner whose
+    ``plan`` takes a ``markers`` keyword is also given the demonstration's MarkerPath.
     """
 
 

@@ -6,10 +6,12 @@ pipeline and a single stage re-run on a saved run do exactly the same work.
 
 from __future__ import annotations
 
+import inspect
 import time
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,7 @@ from workbench.errors import PluginError, SceneError
 from workbench.io import write_json
 from workbench.model import (
     Calibration,
+    MarkerPath,
     PixelTracks,
     Plan,
     PosePath,
@@ -112,10 +115,24 @@ def _segment(segmenter: Any, scene: Scene, run: RunFolder, progress: Progress) -
     }
 
 
+def _accepted(method: Callable[..., Any], **inputs: Callable[[], Any]) -> dict[str, Any]:
+    """The optional inputs (by keyword, each made on demand) that a stage's method takes."""
+    names = inspect.signature(method).parameters
+    return {name: make() for name, make in inputs.items() if name in names}
+
+
+def _markers(run: RunFolder, demo: str) -> MarkerPath:
+    return MarkerPath.load(run.demo_path(demo, "markers.csv"))
+
+
 def _select(selector: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
     calibration = Calibration.load_json(run.calibration_path)
     poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in scene.demonstrations}
-    bundle = selector.select(scene, calibration, poses, progress)
+    markers = _accepted(
+        selector.select,
+        markers=lambda: {demo: _markers(run, demo) for demo in scene.demonstrations},
+    )
+    bundle = selector.select(scene, calibration, poses, progress, **markers)
     bundle.save_json(run.bundle_path)
     return {
         "selected": bundle.selected,
@@ -132,7 +149,10 @@ def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fig
     figures = {}
     for demo in scene.demonstrations:
         poses = PosePath.load(run.demo_path(demo, "poses.csv"))
-        plan = planner.plan(scene, calibration, demo, poses, segmentations[demo], progress)
+        markers = _accepted(planner.plan, markers=partial(_markers, run, demo))
+        plan = planner.plan(
+            scene, calibration, demo, poses, segmentations[demo], progress, **markers
+        )
         plan.save_json(run.plan_path(demo))
         save_program(run.program_path(demo), plan, scene.root, demo)
         figures[demo] = {

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 WORKBENCH_HOOK_API = 1
 
 
-def _reason(checks: list[PathCheck]) -> str:
+def reason_of(checks: list[PathCheck]) -> str:
     """One line: the feasible robot and its least manipulability, or each robot's failure."""
     last = checks[-1]
     if last.feasible:
@@ -35,9 +35,17 @@ def _reason(checks: list[PathCheck]) -> str:
     return "; ".join(f"robot '{check.robot}': {check.reason}" for check in checks)
 
 
-def _bridged_note(lost: int) -> str:
+def bridged_note(lost: int) -> str:
     """What the reason declares about frames the cost bridged, if any."""
     return f"; cost bridges {lost} lost frames, ranked after complete members" if lost else ""
+
+
+def chosen(members: list[BundleMember], lost: Mapping[str, int]) -> str | None:
+    """The cheapest feasible member, those with lost frames after complete ones; None when
+    no member is feasible."""
+    feasible = [member for member in members if member.feasible]
+    ranked = sorted(feasible, key=lambda member: (lost[member.demo] > 0, member.cost_m2))
+    return ranked[0].demo if ranked else None
 
 
 class EnergySelector:
@@ -73,13 +81,11 @@ class EnergySelector:
             for done, name in enumerate(names):
                 progress("checking bundle members", done, len(names))
                 checks = checker.check(poses[name])
-                reason = _reason(checks) + _bridged_note(lost[name])
+                reason = reason_of(checks) + bridged_note(lost[name])
                 cost = energy_cost_m2(poses[name].positions_m)
                 members.append(BundleMember(name, cost, checks[-1].feasible, reason))
         progress("checking bundle members", len(names), len(names))
-        feasible = [member for member in members if member.feasible]
-        ranked = sorted(feasible, key=lambda member: (lost[member.demo] > 0, member.cost_m2))
-        selected = ranked[0].demo if ranked else None
+        selected = chosen(members, lost)
         return TrajectoryBundle(members, samples, resampled, mean, envelope, selected)
 
     def _robots(self, scene: Scene, calibration: Calibration) -> dict[str, tuple[Path, np.ndarray]]:

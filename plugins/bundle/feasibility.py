@@ -102,18 +102,19 @@ class FeasibilityChecker:
         self._client = None
         self._loaded = {}
 
-    def check(self, poses: PosePath) -> list[PathCheck]:
-        """Each robot's verdict in turn, up to and including the first that can follow `poses`."""
+    def check(self, poses: PosePath, tool_path: bool = False) -> list[PathCheck]:
+        """Each robot's verdict in turn, up to and including the first that can follow `poses`:
+        an object path held by a top-down grasp, or (`tool_path`) the gripper's own poses."""
         checks = []
         for name in self.robots:
-            checks.append(self.check_robot(name, poses))
+            checks.append(self.check_robot(name, poses, tool_path))
             if checks[-1].feasible:
                 break
         return checks
 
-    def check_robot(self, name: str, poses: PosePath) -> PathCheck:
-        """Whether robot `name` can follow `poses`; the reason names the check and frame."""
-        robot = self._loaded[name]
+    def check_robot(self, name: str, poses: PosePath, tool_path: bool = False) -> PathCheck:
+        """Whether robot `name` can follow `poses` (as in `check`); the reason names the check
+        and frame."""
         valid = np.flatnonzero(
             poses.valid
             & np.all(np.isfinite(poses.positions_m), axis=1)
@@ -122,18 +123,30 @@ class FeasibilityChecker:
         if len(valid) == 0:
             return PathCheck(name, False, "no valid pose", float("nan"), 0)
         T_robot_from_ref = np.linalg.inv(self.robots[name][1])
-        yaw = grasp_yaw_rad(poses.quaternions_xyzw[valid], T_robot_from_ref)
-        grasps = top_down_grasps(poses.positions_m[valid], yaw, T_robot_from_ref)
+        if tool_path:
+            grasps = np.tile(np.eye(4), (len(valid), 1, 1))
+            grasps[:, :3, :3] = Rotation.from_quat(poses.quaternions_xyzw[valid]).as_matrix()
+            grasps[:, :3, 3] = poses.positions_m[valid]
+            grasps = T_robot_from_ref @ grasps
+            turns = grasps[:, :3, 1:3].reshape(len(grasps), 6)  # y, z axes: chords ~ angles
+        else:
+            yaw = grasp_yaw_rad(poses.quaternions_xyzw[valid], T_robot_from_ref)
+            grasps = top_down_grasps(poses.positions_m[valid], yaw, T_robot_from_ref)
+            turns = yaw[:, None]
         taken = spaced_indices(
-            [
-                (grasps[:, :3, 3], self.limits.step_m),
-                (yaw[:, None], np.radians(self.limits.step_deg)),
-            ]
+            [(grasps[:, :3, 3], self.limits.step_m), (turns, np.radians(self.limits.step_deg))]
         )
+        return self._follow(name, grasps, poses.frames[valid], taken)
+
+    def _follow(
+        self, name: str, grasps: np.ndarray, frames: np.ndarray, taken: np.ndarray
+    ) -> PathCheck:
+        """Solve the grasps at indices `taken` in turn, each seeded by the last."""
+        robot = self._loaded[name]
         seed = robot.rest_rad
         lowest = float("inf")
         for index in taken:
-            frame = int(poses.frames[valid[index]])
+            frame = int(frames[index])
             joints, failure = self._solve(robot, grasps[index], seed, frame)
             if failure is None:
                 index_value = manipulability(robot, joints)

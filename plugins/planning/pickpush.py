@@ -50,24 +50,26 @@ class Samples:
     def add(
         self,
         poses: np.ndarray,
-        command_m: float,
-        opening_m: float,
+        command_m: float | np.ndarray,
+        opening_m: float | np.ndarray,
         durations_s: np.ndarray,
         objects: np.ndarray | None = None,
         hints: np.ndarray | None = None,
     ) -> None:
+        """Add poses [K, 4, 4] in the current phase; openings are one for all or one each."""
         if len(poses) == 0:
             return
         objects = np.repeat(self.object_pose[None], len(poses), 0) if objects is None else objects
         hints = [None] * len(poses) if hints is None else list(hints)
-        for pose, duration, held, hint in zip(poses, durations_s, objects, hints, strict=True):
-            self.hints.append(hint)
-            self.phases.append(self.phase)
-            self.poses.append(pose)
-            self.commands_m.append(command_m)
-            self.openings_m.append(opening_m)
-            self.durations_s.append(float(duration))
-            self.objects.append(held)
+        commands = np.broadcast_to(command_m, len(poses)).tolist()
+        openings = np.broadcast_to(opening_m, len(poses)).tolist()
+        self.poses += list(poses)
+        self.commands_m += commands
+        self.openings_m += openings
+        self.durations_s += [float(duration) for duration in durations_s]
+        self.objects += list(objects)
+        self.hints += hints
+        self.phases += [self.phase] * len(poses)
         self.object_pose = objects[-1]
 
     def hold(self, command_m: float, opening_m: float, duration_s: float) -> None:

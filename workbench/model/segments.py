@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +69,10 @@ class TrajectoryBundle(Record):
 
     `member_positions_m` is [member, sample, xyz] on the common progress samples; `mean_m`
     and `envelope_m` (the largest distance of any member from the mean) summarise the bundle.
-    `selected` names the chosen member, None when no member is feasible.
+    `selected` names the chosen member, None when no member is feasible. A bundle of hand
+    trajectories also holds one bundle per hand marker: `components` names them and
+    `component_positions_m` is [component, member, sample, xyz] (each aligned on its own arc
+    length); a member is a demonstration, all its components together.
     """
 
     members: list[BundleMember]
@@ -78,6 +81,8 @@ class TrajectoryBundle(Record):
     mean_m: np.ndarray = array_field(float, (-1, 3))
     envelope_m: np.ndarray = array_field(float, (-1,))
     selected: str | None = None
+    components: list[str] = field(default_factory=list)
+    component_positions_m: np.ndarray | None = array_field(float, (-1, -1, -1, 3), optional=True)
 
     def check(self) -> None:
         names = [member.demo for member in self.members]
@@ -87,3 +92,9 @@ class TrajectoryBundle(Record):
             raise ValueError(f"TrajectoryBundle.selected: '{self.selected}' is not a member")
         if self.member_positions_m.shape[:2] != (len(names), len(self.progress)):
             raise ValueError("TrajectoryBundle.member_positions_m: expected members x samples")
+        shape = (len(self.components), len(names), len(self.progress))
+        found = None if self.component_positions_m is None else self.component_positions_m.shape
+        if self.components and (found is None or found[:3] != shape):
+            raise ValueError(
+                "TrajectoryBundle.component_positions_m: expected components x members x samples"
+            )

@@ -1,0 +1,51 @@
+"""Programming from the demonstrator's hand (second paper): the bundle selector `hand-energy`
+and the planner `hand-mimic`. See docs/hand.md."""
+
+from __future__ import annotations
+
+from workbench.hookspecs import hookimpl
+from workbench.stages import StageImplementation
+from workbench_plugins.bundle import PARAMETERS as BUNDLE_PARAMETERS
+from workbench_plugins.planning import PARAMETERS as PLANNING_PARAMETERS
+
+WORKBENCH_HOOK_API = 1
+
+
+def _selector(**parameters: object) -> object:
+    from workbench_plugins.hand.bundle import HandEnergySelector
+
+    return HandEnergySelector(**parameters)
+
+
+@hookimpl
+def workbench_bundle_selectors() -> list[StageImplementation]:
+    """`hand-energy`: the hand trajectory bundle."""
+    return [
+        StageImplementation(
+            "hand-energy",
+            _selector,
+            "one bundle per hand marker; the demonstration of least summed energy whose "
+            "gripper-equivalent a robot can follow, its markers kept together",
+            BUNDLE_PARAMETERS,
+        )
+    ]
+
+
+def _planner(**parameters: object) -> object:
+    from workbench_plugins.hand.planner import HandMimicPlanner  # loads PyBullet
+
+    return HandMimicPlanner(**parameters)
+
+
+@hookimpl
+def workbench_planners() -> list[StageImplementation]:
+    """`hand-mimic`: the robot follows the demonstrator's hand."""
+    return [
+        StageImplementation(
+            "hand-mimic",
+            _planner,
+            "the gripper follows the hand's gripper-equivalent, closing and opening at the "
+            "detected grasp and release",
+            PLANNING_PARAMETERS,
+        )
+    ]

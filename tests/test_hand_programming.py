@@ -1,0 +1,161 @@
+"""Programming from the demonstrator's hand on the shipped `bundle` scene: grasp and release
+events, the hand trajectory bundle and the `hand-mimic` planner, graded against truth/."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.hand import HAND_MARKERS, HandGeometry, gripper_path
+from workbench.model import (
+    Calibration,
+    MarkerPath,
+    PosePath,
+    ReplayResult,
+    TrajectoryBundle,
+    load_segmentations,
+)
+from workbench.plugins import PluginManager
+from workbench.stages import no_progress
+from workbench_plugins.bundle.align import align_paths
+from workbench_plugins.hand.bundle import hand_components
+from workbench_plugins.hand.events import carries, phases
+
+SAMPLES = Path(__file__).parents[1] / "sample_data"
+DEMOS = ["demo1", "demo2", "demo3"]
+HAND_PLANNING = {"bundle_selector": "hand-energy", "planner": "hand-mimic"}
+ALIGNMENT_STEP_M = 0.005  # the bundle selectors' default
+
+
+@pytest.fixture(scope="module")
+def hand_run(replayed):
+    """`bundle` through every stage with the hand's bundle selector and planner."""
+    return replayed("bundle", **HAND_PLANNING)
+
+
+def _true_opening(demo: str) -> tuple[np.ndarray, np.ndarray]:
+    """Frames and openings (m) of truth/<demo>/gripper.csv."""
+    with (SAMPLES / "bundle" / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
+        rows = list(csv.DictReader(stream))
+    return np.array([int(row["frame"]) for row in rows]), np.array(
+        [float(row["opening"]) for row in rows]
+    )
+
+
+def _gripper(scene, run, demo: str):
+    markers = MarkerPath.load(run.demo_path(demo, "markers.csv"))
+    return gripper_path(markers, HandGeometry.from_settings(scene.settings.get("hand")))
+
+
+@pytest.mark.parametrize("demo", DEMOS)
+def test_grasp_and_release_are_found_within_two_frames(hand_run, demo: str) -> None:
+    scene, run = hand_run
+    segmentation = load_segmentations(run.segments_path)[demo]
+    [carry] = carries(_gripper(scene, run, demo), segmentation, scene.fps)
+    frames, opening = _true_opening(demo)
+    closed = frames[opening <= opening.min() + 1e-6]  # the truth: the fingers on the carton
+    assert carry.from_opening
+    assert abs(carry.grasp - closed[0]) <= 2 and abs(carry.release - closed[-1]) <= 2
+    assert carry.approach_start < carry.grasp and carry.retreat_end > carry.release
+    labels = phases([carry], len(opening))
+    assert labels[carry.grasp] == "transport" and labels[carry.grasp - 1] == "approach"
+    assert labels[carry.release + 1] == "retreat" and labels[0] == "wait"
+
+
+@pytest.mark.parametrize("demo", DEMOS)
+def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, demo) -> None:
+    scene, run = hand_run
+    gripper = _gripper(scene, run, demo)
+    [carry] = carries(gripper, load_segmentations(run.segments_path)[demo], scene.fps)
+    with (SAMPLES / "bundle" / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
+        true = np.array([[float(row[k]) for k in ("x", "y", "z", "ax", "ay", "az", "opening")]
+                         for row in csv.DictReader(stream)])  # fmt: skip
+    acting = np.arange(carry.approach_start, carry.retreat_end + 1)
+    seen = acting[gripper.valid[acting]]
+    assert len(seen) >= 0.7 * len(acting)
+    tool_mm = 1000 * np.linalg.norm(gripper.tool_m[seen] - true[seen, :3], axis=1)
+    cosine = np.clip(np.sum(gripper.approach[seen] * true[seen, 3:6], axis=1), -1.0, 1.0)
+    opening_mm = 1000 * (gripper.opening_m[seen] - true[seen, 6])
+    assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
+    assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
+    assert np.sqrt(np.mean(opening_mm**2)) <= 3.0
+
+
+def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> None:
+    _, run = hand_run
+    for demo in DEMOS:
+        result = ReplayResult.load(run.replay_path(demo))
+        goal = next(error for error in result.goal_errors if error.goal == "truth")
+        assert goal.position_error_m <= 0.005 and goal.orientation_error_deg <= 3.0, demo
+        assert not [event for event in result.events if event.kind == "contact lost"]
+
+
+def _select(scene, run, markers: dict[str, MarkerPath]) -> TrajectoryBundle:
+    selector = PluginManager.discover().get("bundle_selector", "hand-energy").create()
+    poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in markers}
+    calibration = Calibration.load_json(run.calibration_path)
+    return selector.select(scene, calibration, poses, no_progress, markers=markers)
+
+
+def test_the_hand_bundle_chooses_the_cheapest_feasible_member(hand_run) -> None:
+    _, run = hand_run
+    bundle = TrajectoryBundle.load_json(run.bundle_path)
+    feasible = [member for member in bundle.members if member.feasible]
+    assert feasible and bundle.selected == min(feasible, key=lambda m: m.cost_m2).demo
+    assert bundle.components == list(HAND_MARKERS)
+    assert bundle.component_positions_m.shape[:2] == (3, len(DEMOS))
+
+
+def test_the_next_member_is_chosen_when_the_cheapest_is_out_of_reach(hand_run) -> None:
+    scene, run = hand_run
+    markers = {demo: MarkerPath.load(run.demo_path(demo, "markers.csv")) for demo in DEMOS}
+    first = _select(scene, run, markers)
+    costs = {member.demo: member.cost_m2 for member in first.members}
+    cheapest = first.selected
+    moved = markers[cheapest]
+    far = moved.positions_m + np.array([1.5, 0.0, 0.0])
+    markers[cheapest] = dataclasses.replace(moved, positions_m=far)
+    second = _select(scene, run, markers)
+    refused = next(member for member in second.members if member.demo == cheapest)
+    assert not refused.feasible and "robot 'left'" in refused.reason
+    rest = {demo: cost for demo, cost in costs.items() if demo != cheapest}
+    assert second.selected == min(rest, key=rest.get)
+
+
+def test_a_member_is_chosen_whole_never_its_markers_mixed(hand_run) -> None:
+    """Made so that each hand marker alone would pick another demonstration: the wrist is
+    cheapest in one, thumb and index in another; the choice is one demonstration's markers,
+    by their summed cost."""
+    scene, run = hand_run
+    markers = {demo: MarkerPath.load(run.demo_path(demo, "markers.csv")) for demo in DEMOS}
+    geometry = HandGeometry.from_settings(scene.settings.get("hand"))
+    generator = np.random.default_rng(5)
+    wrist, thumb = (markers["demo1"].marker_names.index(name) for name in ("wrist", "thumb"))
+    shaky = {"demo1": thumb, "demo2": wrist}  # a jittering marker costs more
+    for demo, column in shaky.items():
+        positions = markers[demo].positions_m.copy()
+        positions[:, column] += generator.normal(0.0, 0.004, positions[:, column].shape)
+        markers[demo] = dataclasses.replace(markers[demo], positions_m=positions)
+    bundle = _select(scene, run, markers)
+    energy = {
+        demo: {
+            part: float(np.nansum(np.diff(path, axis=0) ** 2))
+            for part, path in hand_components(markers[demo], geometry).items()
+        }
+        for demo in DEMOS
+    }
+    by_marker = {part: min(DEMOS, key=lambda d: energy[d][part]) for part in HAND_MARKERS}
+    assert len(set(by_marker.values())) > 1  # a choice per marker would mix demonstrations
+    selected = bundle.selected
+    assert selected is not None
+    index = [member.demo for member in bundle.members].index(selected)
+    own = hand_components(markers[selected], geometry)
+    for component, part in enumerate(bundle.components):  # the chosen member's own markers
+        _, aligned = align_paths([own[part]], len(bundle.progress), ALIGNMENT_STEP_M)
+        assert np.allclose(bundle.component_positions_m[component, index], aligned[0])
+    feasible = [member for member in bundle.members if member.feasible]
+    assert selected == min(feasible, key=lambda member: member.cost_m2).demo
