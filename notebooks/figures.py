@@ -12,8 +12,10 @@ offline (no JavaScript plotting library fetched from a CDN).
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
@@ -23,7 +25,7 @@ import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 # notebooks/workbench.py would shadow the `workbench` package for code run from this folder
 # (a script's folder comes first on sys.path): import the package with this folder left out.
@@ -45,9 +47,12 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from workbench.errors import DataFileError, WorkbenchError
 from workbench.geometry import transform_points
+from workbench.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
 from workbench.io import read_npz, write_json
 from workbench.model import (
+    BundleMember,
     Calibration,
+    GoalError,
     MarkerPath,
     PixelTracks,
     Plan,
@@ -64,6 +69,9 @@ from workbench.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
 from workbench.stages import STAGES, Progress, no_progress
 
+if TYPE_CHECKING:
+    from workbench_plugins.hand.events import Carry
+
 REPO = Path(__file__).resolve().parent.parent
 SAMPLE_DATA = REPO / "sample_data"
 KIND_COLOURS = {"rest": "#8c8c8c", "constrained": "#1f77b4", "unconstrained": "#ff7f0e"}
@@ -75,6 +83,7 @@ OPERATION_COLOURS = {
     "handover": "#9467bd",
 }
 OTHER_OPERATION_COLOUR = "#17becf"
+PHASE_COLOURS = {"approach": "#bcbd22", "transport": "#ff7f0e", "retreat": "#17becf"}
 REPLAY_FRAMES_FILE = "replay_frames.npz"
 FIGURE_DPI = 80
 
@@ -281,6 +290,27 @@ def _load_replay(view: RunView, run: RunFolder, demo: str) -> None:
                 view.problems[str(path)] = f"cannot be read: {error}"
 
 
+def hand_demos(view: RunView) -> list[str]:
+    """The demonstrations with reconstructed hand markers and segments."""
+    return [
+        demo
+        for demo, markers in view.markers.items()
+        if demo in view.segmentations and set(HAND_MARKERS) <= set(markers.marker_names)
+    ]
+
+
+def true_opening(scene: Scene, demo: str) -> np.ndarray | None:
+    """The true gripper opening [frame] (m) of truth/<demo>/gripper.csv; None without it."""
+    path = scene.root / "truth" / demo / "gripper.csv"
+    if not path.is_file():
+        return None
+    with path.open(encoding="utf-8") as stream:
+        rows = {int(row["frame"]): float(row["opening"]) for row in csv.DictReader(stream)}
+    opening = np.full(max(rows) + 1, np.nan)
+    opening[list(rows)] = list(rows.values())
+    return opening
+
+
 def video_frame(scene: Scene, recording: str, camera: str, frame: int) -> np.ndarray:
     """One RGB frame of a demonstration (or, failing that, a calibration) recording."""
     source = scene.demonstrations.get(recording) or scene.calibrations[recording]
@@ -460,13 +490,17 @@ def residual_bars(grids: list[GridView]) -> Figure:
 
 def _axes_3d(title: str, size: tuple[float, float] = (5.0, 4.2)) -> tuple[Figure, Any]:
     figure = plt.figure(figsize=size)
-    axes = figure.add_subplot(projection="3d")
+    return figure, _labelled_3d(figure.add_subplot(projection="3d"), title)
+
+
+def _labelled_3d(axes: Any, title: str) -> Any:
+    """3D axes titled, their axes named in metres."""
     axes.set_title(title, fontsize=9)
     axes.set_xlabel("x (m)", fontsize=7)
     axes.set_ylabel("y (m)", fontsize=7)
     axes.set_zlabel("z (m)", fontsize=7)
     axes.tick_params(labelsize=6)
-    return figure, axes
+    return axes
 
 
 def _equal_aspect(axes: Any, points: np.ndarray) -> None:
@@ -584,22 +618,100 @@ def speed_profile(poses: PosePath, segmentation: Segmentation | None, title: str
     return figure
 
 
-def bundle_paths(bundle: TrajectoryBundle) -> Figure:
-    """Every member's aligned path, the chosen one highlighted, the mean dashed."""
-    figure, axes = _axes_3d(f"trajectory bundle: selected {bundle.selected}")
-    for index, member in enumerate(bundle.members):
-        path = bundle.member_positions_m[index]
+def _member_label(member: BundleMember, chosen: bool) -> str:
+    selected = " (selected)" if chosen else ""
+    return f"{member.demo}{selected}{'' if member.feasible else ' infeasible'}"
+
+
+def _member_paths(axes: Any, bundle: TrajectoryBundle, paths: np.ndarray) -> None:
+    """Each member's path (`paths` [member, sample, xyz]), the selected one thick."""
+    for member, path in zip(bundle.members, paths, strict=True):
         chosen = member.demo == bundle.selected
         axes.plot(
             *path.T,
             linewidth=3 if chosen else 1,
             alpha=1.0 if chosen else 0.6,
-            label=f"{member.demo}{' (selected)' if chosen else ''}"
-            f"{'' if member.feasible else ' infeasible'}",
+            label=_member_label(member, chosen),
         )
+
+
+def bundle_paths(bundle: TrajectoryBundle) -> Figure:
+    """Every member's aligned path, the chosen one highlighted, the mean dashed."""
+    figure, axes = _axes_3d(f"trajectory bundle: selected {bundle.selected}")
+    _member_paths(axes, bundle, bundle.member_positions_m)
     axes.plot(*bundle.mean_m.T, "k--", linewidth=1, label="mean")
     _equal_aspect(axes, bundle.member_positions_m.reshape(-1, 3))
     axes.legend(fontsize=7)
+    return figure
+
+
+def hand_bundle_paths(bundle: TrajectoryBundle) -> Figure:
+    """A hand bundle: for the tool point and each hand marker, every member's aligned path,
+    the selected one thick."""
+    parts = {"tool point": bundle.member_positions_m}
+    parts |= dict(zip(bundle.components, bundle.component_positions_m, strict=True))
+    columns = 2
+    rows = math.ceil(len(parts) / columns)
+    figure = plt.figure(figsize=(4.2 * columns, 3.8 * rows))
+    for index, (name, paths) in enumerate(parts.items()):
+        axes = _labelled_3d(figure.add_subplot(rows, columns, index + 1, projection="3d"), name)
+        _member_paths(axes, bundle, paths)
+        _equal_aspect(axes, paths.reshape(-1, 3))
+    figure.axes[0].legend(fontsize=7)
+    figure.suptitle(f"hand trajectory bundle: selected {bundle.selected}", fontsize=10)
+    figure.tight_layout()
+    return figure
+
+
+def _runs(labels: list[str]) -> list[tuple[str, int, int]]:
+    """The runs of equal labels: (label, first index, last index)."""
+    runs, start = [], 0
+    for label, group in itertools.groupby(labels):
+        count = len(list(group))
+        runs.append((label, start, start + count - 1))
+        start += count
+    return runs
+
+
+def opening_timeline(
+    gripper: GripperPath,
+    carries: list[Carry],
+    title: str,
+    truth_opening: np.ndarray | None = None,
+) -> Figure:
+    """The hand's gripper opening (mm) over the frames, the phases shaded, grasp and release
+    marked; the true opening (`truth_opening` [frame], m) drawn thin when given."""
+    from workbench_plugins.hand.events import phases
+
+    figure, axes = plt.subplots(figsize=(6, 2.4))
+    frames = gripper.frames
+    shown: set[str] = set()
+    for phase, first, last in _runs(phases(carries, len(frames))):
+        if phase in PHASE_COLOURS:
+            axes.axvspan(
+                frames[first] - 0.5,
+                frames[last] + 0.5,
+                color=PHASE_COLOURS[phase],
+                alpha=0.2,
+                label=_kind_label(phase, shown),
+            )
+    axes.plot(frames, 1000 * gripper.opening_m, color="black", linewidth=1.2, label="hand")
+    if truth_opening is not None:
+        axes.plot(1000 * truth_opening, color="#d62728", linewidth=0.6, label="truth")
+    for carry in carries:
+        for event, style in (("grasp", "--"), ("release", ":")):
+            axes.axvline(
+                frames[getattr(carry, event)],
+                color="black",
+                linewidth=1,
+                linestyle=style,
+                label=_kind_label(event, shown),
+            )
+    axes.set_xlabel("frame")
+    axes.set_ylabel("opening (mm)")
+    axes.set_title(title, fontsize=9)
+    axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure.tight_layout()
     return figure
 
 
@@ -627,10 +739,15 @@ def _kind_label(kind: str, shown: set[str]) -> str | None:
     return kind
 
 
+def plan_duration_s(plan: Plan) -> float:
+    """When the plan's last operation ends (s)."""
+    return max(float(op.times_s[-1]) for op in plan.operations)
+
+
 def plan_timeline(plan: Plan, title: str) -> Figure:
     """Each robot's operations as bars from start to end time, coloured by kind."""
     figure, axes = plt.subplots(figsize=(6, 0.5 * len(plan.robots) + 1.2))
-    duration_s = max(float(op.times_s[-1]) for op in plan.operations)
+    duration_s = plan_duration_s(plan)
     shown: set[str] = set()
     for op in plan.operations:
         lane = plan.robots.index(op.robot)
@@ -906,11 +1023,20 @@ def _note(metric: str, text: str) -> dict[str, Any]:
     return {"metric": metric, "value": text, "tolerance": "", "result": "", "source": ""}
 
 
+def _goal(replay: ReplayResult, name: str) -> GoalError | None:
+    return next((error for error in replay.goal_errors if error.goal == name), None)
+
+
+def demonstrated_goal(replay: ReplayResult) -> GoalError | None:
+    """The replay's final error against the demonstrated goal: the true one when known, else
+    the reconstructed one."""
+    return _goal(replay, "truth") or _goal(replay, "reconstructed")
+
+
 def replay_metric_rows(demo: str, replay: ReplayResult) -> list[dict[str, Any]]:
     """A replay graded against the tolerances: the final pose against the demonstrated goal
     (truth when present), the mean path deviation per segment, the slip; events noted."""
-    goals = {error.goal: error for error in replay.goal_errors}
-    goal = goals.get("truth", goals.get("reconstructed"))
+    goal = demonstrated_goal(replay)
     source = f"{demo}/replay.json"
     rows = []
     if goal is not None:
@@ -1041,6 +1167,52 @@ def metric_rows(view: RunView) -> list[dict[str, Any]]:
     return rows
 
 
+def _goal_text(goal: GoalError | None) -> str:
+    if goal is None:
+        return ""
+    return f"{1000 * goal.position_error_m:.2f} / {goal.orientation_error_deg:.2f}"
+
+
+def _comparison_row(demo: str, label: str, view: RunView) -> dict[str, Any]:
+    replay, plan = view.replays.get(demo), view.plans.get(demo)
+    row = {
+        "demo": demo,
+        "run": label,
+        "planner": view.record.get("stages", {}).get("planner", {}).get("name", ""),
+        "vs true goal (mm / deg)": "",
+        "vs reconstructed goal (mm / deg)": "",
+        "mean path deviation, worst segment (mm)": "",
+        "largest slip (mm)": "",
+        "plan duration (s)": "" if plan is None else f"{plan_duration_s(plan):.2f}",
+        "result": "no replay",
+    }
+    if replay is None:
+        return row
+    goal = demonstrated_goal(replay)
+    passed = (
+        goal is not None
+        and 1000 * goal.position_error_m <= TOLERANCES["replay_position_mm"]
+        and goal.orientation_error_deg <= TOLERANCES["replay_orientation_deg"]
+    )
+    deviations = [1000 * d.mean_m for d in replay.segment_deviations]
+    return row | {
+        "vs true goal (mm / deg)": _goal_text(_goal(replay, "truth")),
+        "vs reconstructed goal (mm / deg)": _goal_text(_goal(replay, "reconstructed")),
+        "mean path deviation, worst segment (mm)": f"{max(deviations):.2f}" if deviations else "",
+        "largest slip (mm)": f"{1000 * replay.max_slip_m:.2f}",
+        "result": "pass" if passed else "FAIL",
+    }
+
+
+def comparison_rows(runs: Mapping[str, RunView]) -> list[dict[str, Any]]:
+    """Per demonstration, a row per run (by label): its planner (run.json), the final error
+    against the true and the reconstructed goal, the worst segment's mean path deviation, the
+    largest slip, the plan's duration, and pass or FAIL of the final error against the
+    tolerances (the true goal when known, else the reconstructed one)."""
+    demos = dict.fromkeys(demo for view in runs.values() for demo in view.demos)
+    return [_comparison_row(demo, label, view) for demo in demos for label, view in runs.items()]
+
+
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     """A Markdown table of `rows` (static HTML once rendered: survives export as is)."""
     if not rows:
@@ -1067,13 +1239,19 @@ def throttled_progress(show: Callable[[str], None], steps: int = 10) -> Progress
 
 
 def resolve_run(
-    given: str, scene_dir: Path, stages: Iterable[str], purpose: str, progress: Progress
+    given: str,
+    scene_dir: Path,
+    stages: Iterable[str],
+    purpose: str,
+    progress: Progress,
+    choices: Mapping[str, StageChoice] | None = None,
 ) -> Path:
-    """The run folder `given` (a path), or else a run of `stages` this notebook makes itself
-    on `scene_dir` (kept in the temporary folder and reused)."""
+    """The run folder `given` (a path), or else a run of `stages` (default plugins unless
+    `choices` says otherwise) this notebook makes itself on `scene_dir` (kept in the
+    temporary folder and reused)."""
     if given.strip():
         return Path(given.strip()).expanduser()
-    return make_run(scene_dir, stages, default_run_dir(scene_dir, purpose), progress)
+    return make_run(scene_dir, stages, default_run_dir(scene_dir, purpose), progress, choices)
 
 
 # --- each stage's pictures, as (PNG, alt text) pairs -------------------------------------
@@ -1183,6 +1361,26 @@ def bundle_pictures(bundle: TrajectoryBundle) -> list[Picture]:
     ]
 
 
+def hand_bundle_pictures(bundle: TrajectoryBundle) -> list[Picture]:
+    """The hand bundle's paths per hand marker and for the tool point."""
+    return [(png(hand_bundle_paths(bundle)), "figure: hand bundle paths")]
+
+
+def opening_pictures(view: RunView, demo: str) -> list[Picture]:
+    """The gripper opening the demonstrator's hand gives, with its grasp, release and phases
+    (`workbench_plugins.hand.events`), over the true opening when the scene has it."""
+    from workbench_plugins.hand.events import carries
+
+    gripper = gripper_path(
+        view.markers[demo], HandGeometry.from_settings(view.scene.settings.get("hand"))
+    )
+    carried = carries(gripper, view.segmentations[demo], view.scene.fps)
+    figure = opening_timeline(
+        gripper, carried, f"{demo}: gripper opening", true_opening(view.scene, demo)
+    )
+    return [(png(figure), f"figure: gripper opening ({demo})")]
+
+
 # --- the controls every stage notebook opens with (marimo passed in: the package and this
 # module's drawing code never import it) ------------------------------------------------
 
@@ -1203,9 +1401,15 @@ def run_field(mo: Any, default_scene: str) -> Any:
 
 
 def open_run(
-    mo: Any, given: str, default_scene: str, stages: Iterable[str], purpose: str
+    mo: Any,
+    given: str,
+    default_scene: str,
+    stages: Iterable[str],
+    purpose: str,
+    choices: Mapping[str, StageChoice] | None = None,
 ) -> RunView:
-    """The run folder typed in `given`, or one this notebook makes, loaded, with a spinner."""
+    """The run folder typed in `given`, or one this notebook makes (with `choices` of
+    implementations), loaded, with a spinner."""
     with mo.status.spinner(title="Loading the run") as spinner:
         run_dir = resolve_run(
             given,
@@ -1213,5 +1417,6 @@ def open_run(
             stages,
             purpose,
             throttled_progress(lambda text: spinner.update(subtitle=text)),
+            choices,
         )
         return load_run(run_dir)

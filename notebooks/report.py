@@ -3,6 +3,7 @@
     workbench report RUN_DIR      (RUN_DIR/report/index.html, viewable without network)
     marimo export html notebooks/report.py -o report.html -- --run RUN_DIR
     python notebooks/report.py --run RUN_DIR     (no --run: makes a run of push_pick_push)
+    python notebooks/report.py --run RUN_DIR --compare OTHER_RUN     (two planners compared)
 
 Tables are Markdown (static HTML in the export); figures are matplotlib PNG images.
 """
@@ -70,6 +71,24 @@ def _(view):
 
 @app.cell
 def _(view):
+    _compared = figures.cli_path(mo.cli_args().get("compare"))
+    mo.stop(_compared is None)
+    _other = figures.load_run(_compared)
+    _table = figures.markdown_table(figures.comparison_rows({"this run": view, "compared": _other}))
+    _intro = (
+        f"This run `{view.root}` and the compared run `{_other.root}`, per demonstration: the "
+        "final error (position / orientation) against the true and the reconstructed goal, "
+        "the largest of the segments' mean path deviations, the largest slip, the plan's "
+        "duration, and the final error against the demonstrated goal graded against "
+        f"{figures.TOLERANCES['replay_position_mm']} mm and "
+        f"{figures.TOLERANCES['replay_orientation_deg']} degrees."
+    )
+    mo.md(f"## Compared with another run\n\n{_intro}\n\n{_table}")
+    return
+
+
+@app.cell
+def _(view):
     mo.stop(view.calibration is None or view.scene is None)
     with mo.status.spinner(title="Calibration figures (finding the grid markers again)"):
         _pictures = figures.calibration_pictures(view, figures.calibration_grids(view))
@@ -117,6 +136,25 @@ def _(view):
             mo.md(f"## Trajectory bundle: selected `{view.bundle.selected}`"),
             figures.show(mo, figures.bundle_pictures(view.bundle)),
             mo.md(figures.markdown_table(figures.bundle_rows(view.bundle))),
+        ]
+    )
+    return
+
+
+@app.cell
+def _(view):
+    mo.stop(view.bundle is None or not view.bundle.components or view.scene is None)
+    with mo.status.spinner(title="Grasp and release from the hand's opening"):
+        _openings = [
+            picture
+            for demo in figures.hand_demos(view)
+            for picture in figures.opening_pictures(view, demo)
+        ]
+    mo.vstack(
+        [
+            mo.md("## Hand trajectory bundle and gripper opening"),
+            figures.show(mo, figures.hand_bundle_pictures(view.bundle)),
+            figures.show(mo, _openings),
         ]
     )
     return

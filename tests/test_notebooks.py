@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS = REPO / "notebooks"
 SCENE = REPO / "sample_data" / "push_pick_push"
 TIMEOUT_S = 120
+HAND_PLANNING = {"bundle_selector": "hand-energy", "planner": "hand-mimic"}
 
 
 def _run(arguments: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
@@ -53,11 +54,22 @@ def test_stage_notebook_runs_as_script_on_a_run(notebook: str, run_dir: Path, tm
     _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run_dir)], tmp_path)
 
 
-@pytest.mark.parametrize("notebook", ["plan", "replay"])
-def test_plan_and_replay_notebooks_run_as_scripts_on_a_replayed_run(
-    notebook: str, replayed: Callable[[str], tuple[Scene, RunFolder]], tmp_path: Path
+@pytest.mark.parametrize(
+    ("notebook", "scene", "implementations"),
+    [
+        ("plan", "push_pick_push", {}),
+        ("replay", "push_pick_push", {}),
+        ("hand", "bundle", HAND_PLANNING),
+    ],
+)
+def test_notebooks_run_as_scripts_on_a_replayed_run(
+    notebook: str,
+    scene: str,
+    implementations: dict[str, str],
+    replayed: Callable[..., tuple[Scene, RunFolder]],
+    tmp_path: Path,
 ):
-    _, run = replayed("push_pick_push")
+    _, run = replayed(scene, **implementations)
     _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run.root)], tmp_path)
 
 
@@ -140,6 +152,18 @@ def test_stage_notebooks_export_to_html(
     assert heading in text and "figure: " in text and "data:image/png" in text
 
 
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_hand_notebook_exports_the_hand_bundle_and_the_openings(
+    replayed: Callable[..., tuple[Scene, RunFolder]], tmp_path: Path
+):
+    _, run = replayed("bundle", **HAND_PLANNING)
+    text = _export("hand", run.root, tmp_path)
+    demos = ("demo1", "demo2", "demo3")
+    for alt in ("figure: hand bundle paths", *(f"figure: gripper opening ({d})" for d in demos)):
+        assert alt in text, alt
+    assert "bundle selector \\u003Ccode\\u003Ehand-energy" in text and "Members" in text
+
+
 def _table_row(text: str, first_cell: str) -> str:
     """The cells after `first_cell` in its row of an exported Markdown table (the page holds
     the rendered HTML JSON-escaped: < is \\u003C)."""
@@ -196,6 +220,31 @@ def test_report_of_a_folder_that_is_no_run(tmp_path: Path, capsys: pytest.Captur
     assert main(["report", str(tmp_path)]) == 2
     assert "not a run folder (no run.json)" in capsys.readouterr().err
     assert not (tmp_path / "report").exists()
+
+
+def test_report_compared_with_a_folder_that_is_no_run(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+):
+    assert main(["report", str(run_dir), "--compare", str(tmp_path)]) == 2
+    assert f"{tmp_path}: not a run folder (no run.json)" in capsys.readouterr().err
+
+
+def test_report_compares_two_planners_on_the_same_scene(
+    replayed: Callable[..., tuple[Scene, RunFolder]], tmp_path: Path
+):
+    _, hand = replayed("bundle", **HAND_PLANNING)
+    _, pick_push = replayed("bundle")
+    run = tmp_path / "run"
+    shutil.copytree(hand.root, run, ignore=shutil.ignore_patterns("report"))
+    assert main(["report", str(run), "--compare", str(pick_push.root)]) == 0
+    text = (run / "report" / "index.html").read_text(encoding="utf-8")
+    assert "Compared with another run" in text
+    for first_cell, planner in (("this run", "hand-mimic"), ("compared", "pick-push")):
+        row = _table_row(text, first_cell)  # demo1's row: planner, errors, ..., result
+        assert planner in row and "pass" in row, row
+        assert re.search(r"\d+\.\d\d / \d+\.\d\d", row), row  # mm / deg against a goal
+    for alt in ("figure: hand bundle paths", "figure: gripper opening (demo1)"):
+        assert alt in text, alt
 
 
 @pytest.mark.usefixtures("no_session_snapshot")

@@ -105,6 +105,13 @@ def _build_parser() -> argparse.ArgumentParser:
         "`python -m http.server --directory RUN/report`.",
     )
     report.add_argument("run", type=Path, help="run folder")
+    report.add_argument(
+        "--compare",
+        type=Path,
+        metavar="OTHER_RUN",
+        help="another run of the same scene (another planner, say): the report compares the "
+        "two runs' replays per demonstration",
+    )
 
     for command, stage in STAGE_COMMANDS.items():
         if stage in SCENE_STAGES:
@@ -209,7 +216,7 @@ def _write_report(run: Path) -> None:
 def _command_report(arguments: argparse.Namespace) -> int:
     from workbench.report import write_report
 
-    page = write_report(arguments.run)
+    page = write_report(arguments.run, arguments.compare)
     print(f"report written to {page}")
     print(f"view it: python -m http.server --directory {page.parent} 8000, open localhost:8000")
     return 0

@@ -50,18 +50,22 @@ def marimo_frontend() -> Path:
     return static
 
 
-def export_html(run_dir: Path, html: Path) -> None:
-    """Run report.py on `run_dir` with `marimo export html` (no code shown), writing `html`.
+def export_html(run_dir: Path, html: Path, compare: Path | None = None) -> None:
+    """Run report.py on `run_dir` with `marimo export html` (no code shown), writing `html`;
+    with `compare`, the report compares the two runs.
 
     marimo's session snapshot and bytecode go to a scratch folder (PYTHONPYCACHEPREFIX), not
     beside the notebook, which may be read-only in an installed package.
     """
     notebook = notebooks_dir() / "report.py"
+    arguments = ["--run", str(run_dir.resolve())]
+    if compare is not None:
+        arguments += ["--compare", str(compare.resolve())]
     with tempfile.TemporaryDirectory(prefix="workbench-report-") as scratch:
         environment = {**os.environ, "PYTHONPYCACHEPREFIX": scratch}
         command = [sys.executable, "-m", "marimo", "export", "html", "--no-include-code", "-f"]
         result = subprocess.run(
-            [*command, str(notebook), "-o", str(html), "--", "--run", str(run_dir.resolve())],
+            [*command, str(notebook), "-o", str(html), "--", *arguments],
             env=environment,
             capture_output=True,
             text=True,
@@ -92,19 +96,27 @@ def make_offline(html: Path) -> None:
     html.write_text(CDN_ASSETS.sub("./", page), encoding="utf-8")
 
 
-def write_report(run_dir: Path) -> Path:
-    """Write RUN/report/ (index.html and marimo's frontend) for the run; the page's path.
-
-    The report shows whatever stages the run has files for. It is built in a temporary
-    folder and renamed when complete, replacing an earlier report.
-    """
-    run = RunFolder(Path(run_dir))
+def _run_folder(path: Path) -> RunFolder:
+    """The run folder at `path`; raises WorkbenchError when it has no run.json."""
+    run = RunFolder(Path(path))
     if not run.record_path.is_file():
         raise WorkbenchError(f"{run.root}: not a run folder (no run.json)")
+    return run
+
+
+def write_report(run_dir: Path, compare: Path | None = None) -> Path:
+    """Write RUN/report/ (index.html and marimo's frontend) for the run; the page's path.
+
+    The report shows whatever stages the run has files for; with `compare` (another run of
+    the scene, another planner say) also a table comparing the two runs' replays. It is built
+    in a temporary folder and renamed when complete, replacing an earlier report.
+    """
+    run = _run_folder(run_dir)
+    other = None if compare is None else _run_folder(compare).root
     target = run.root / REPORT_FOLDER
     work = Path(tempfile.mkdtemp(prefix=f".{REPORT_FOLDER}-", dir=run.root))
     try:
-        export_html(run.root, work / "index.html")
+        export_html(run.root, work / "index.html", other)
         make_offline(work / "index.html")
         shutil.rmtree(target, ignore_errors=True)
         os.replace(work, target)
