@@ -76,7 +76,7 @@ def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, d
                          for row in csv.DictReader(stream)])  # fmt: skip
     acting = np.arange(carry.approach_start, carry.retreat_end + 1)
     seen = acting[gripper.valid[acting]]
-    assert len(seen) >= 0.7 * len(acting)
+    assert len(seen) >= 0.9 * len(acting)
     tool_mm = 1000 * np.linalg.norm(gripper.tool_m[seen] - true[seen, :3], axis=1)
     cosine = np.clip(np.sum(gripper.approach[seen] * true[seen, 3:6], axis=1), -1.0, 1.0)
     opening_mm = 1000 * (gripper.opening_m[seen] - true[seen, 6])
