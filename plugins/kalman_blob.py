@@ -361,6 +361,8 @@ class FrameSearch:
 def merged(windows: Sequence[list[Blob]]) -> list[Blob]:
     """The blobs of overlapping windows, each once (a blob within 1 px of one of an earlier
     window is the same), largest first."""
+    if len(windows) == 1:
+        return windows[0]  # each window's blobs come largest first
     found: list[Blob] = []
     for blobs in windows:
         found += [
