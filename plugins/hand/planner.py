@@ -31,8 +31,8 @@ from workbench_plugins.planning.pickpush import (
     PlanBuilder,
     Samples,
     durations,
+    plan_segments,
     planning_arms,
-    segment_path,
     table_plane,
 )
 from workbench_plugins.planning.poses import filled_transforms, mean_transform
@@ -85,13 +85,7 @@ class HandMimicPlanner:
             builder = MimicBuilder(
                 arms, self.settings, np.array(scene.object.size_m), plane, demo, hand, objects
             )
-            moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
-            for done, index in enumerate(moving):
-                progress(f"planning {demo}", done, len(moving))
-                path = segment_path(objects, segmentation.segments, index)
-                builder.segment(index, segmentation.segments[index], path)
-            progress(f"planning {demo}", len(moving), len(moving))
-            return builder.finish(calibration.reference_robot)
+            return plan_segments(builder, objects, segmentation, calibration, progress)
 
 
 def held_by_the_object(tools: PosePath, objects: np.ndarray, carried: list[Carry]) -> PosePath:

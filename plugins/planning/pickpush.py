@@ -164,13 +164,25 @@ class PickPushPlanner:
         plane = table_plane(segmentation, objects)
         with planning_arms(scene, calibration, plane, self.settings.limits) as arms:
             builder = PlanBuilder(arms, self.settings, np.array(scene.object.size_m), plane, demo)
-            moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
-            for done, index in enumerate(moving):
-                progress(f"planning {demo}", done, len(moving))
-                path = segment_path(objects, segmentation.segments, index)
-                builder.segment(index, segmentation.segments[index], path)
-            progress(f"planning {demo}", len(moving), len(moving))
-            return builder.finish(calibration.reference_robot)
+            return plan_segments(builder, objects, segmentation, calibration, progress)
+
+
+def plan_segments(
+    builder: PlanBuilder,
+    objects: np.ndarray,
+    segmentation: Segmentation,
+    calibration: Calibration,
+    progress: Progress,
+) -> Plan:
+    """Plan every moving segment of a demonstration in order (object poses [F, 4, 4]) and
+    finish the plan in the calibration's reference frame."""
+    moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
+    for done, index in enumerate(moving):
+        progress(f"planning {builder.demo}", done, len(moving))
+        path = segment_path(objects, segmentation.segments, index)
+        builder.segment(index, segmentation.segments[index], path)
+    progress(f"planning {builder.demo}", len(moving), len(moving))
+    return builder.finish(calibration.reference_robot)
 
 
 def table_plane(segmentation: Segmentation, objects: np.ndarray) -> np.ndarray:
