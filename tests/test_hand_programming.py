@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from workbench.errors import PlanningError
 from workbench.hand import HAND_MARKERS, HandGeometry, gripper_path
 from workbench.model import (
     Calibration,
@@ -20,6 +21,8 @@ from workbench.model import (
     load_segmentations,
 )
 from workbench.plugins import PluginManager
+from workbench.runfolder import RunFolder
+from workbench.scene import load_scene
 from workbench.stages import no_progress
 from workbench_plugins.bundle.align import align_paths
 from workbench_plugins.hand.bundle import hand_components
@@ -159,3 +162,27 @@ def test_a_member_is_chosen_whole_never_its_markers_mixed(hand_run) -> None:
         assert np.allclose(bundle.component_positions_m[component, index], aligned[0])
     feasible = [member for member in bundle.members if member.feasible]
     assert selected == min(feasible, key=lambda member: member.cost_m2).demo
+
+
+def test_a_carry_without_the_hands_opening_grasps_when_the_object_starts_moving(
+    run_dir,
+) -> None:
+    """On push_pick_push the carton hides the index marker from one camera all through the
+    carry: with no opening to show the grasp, the object's own start and stop stand for it,
+    and hand-mimic refuses to guess the grip."""
+    scene = load_scene(SAMPLES / "push_pick_push")
+    run = RunFolder(run_dir)
+    segmentation = load_segmentations(run.segments_path)["demo"]
+    found = carries(_gripper(scene, run, "demo"), segmentation, scene.fps)
+    carried = [i for i, s in enumerate(segmentation.segments) if s.kind == "unconstrained"]
+    assert [carry.segment for carry in found] == carried
+    for carry in found:
+        segment = segmentation.segments[carry.segment]
+        assert not carry.from_opening and np.isnan(carry.holding_opening_m)
+        assert (carry.grasp, carry.release) == (segment.start, segment.end)
+    planner = PluginManager.discover().get("planner", "hand-mimic").create()
+    poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+    markers = MarkerPath.load(run.demo_path("demo", "markers.csv"))
+    calibration = Calibration.load_json(run.calibration_path)
+    with pytest.raises(PlanningError, match=r"segment 3 \(unconstrained\): the hand's thumb"):
+        planner.plan(scene, calibration, "demo", poses, segmentation, no_progress, markers=markers)

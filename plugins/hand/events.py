@@ -4,8 +4,9 @@ A carry is an unconstrained segment of the object's path. Its grasp is the first
 run of frames, around the object's start, in which the hand's opening stays within a
 tolerance of the opening it holds the object with (the median over the carry); its release
 is the last frame of that run around the object's stop. A hand that reaches and leaves with
-its fingers no wider than its grip shows no such run end within `max_closing_s`: the events
-are then the object's own start and stop (`from_opening` False).
+its fingers no wider than its grip shows no such run end within `MAX_CLOSING_S`: the events
+are then the object's own start and stop (`from_opening` False), as they are when the hand's
+opening is unknown throughout the carry (its holding opening then NaN).
 
 The phases come from the velocity profile of the hand's tool point: the `velocity-breaks`
 segmenter finds where the hand rests; the approach runs from the end of the hand's last rest
@@ -64,7 +65,9 @@ def carries(
             continue
         opening = gripper.opening_m  # known wherever thumb and index are, wrist or not
         held = opening[segment.start : segment.end + 1]
-        if not np.isfinite(held).any():
+        if not np.isfinite(held).any():  # the hand's opening unknown while it carries
+            found.append(Carry(index, segment.start, segment.start, segment.end, segment.end,
+                               float("nan"), False))  # fmt: skip
             continue
         holding = float(np.nanmedian(held))
         noise = 1.4826 * float(np.nanmedian(np.abs(held - holding)))

@@ -141,11 +141,11 @@ class MimicBuilder(PlanBuilder):
         self.objects = objects
 
     def _pick_place(self, index: int, path: np.ndarray) -> None:
-        carry = self.hand.carries.get(index)
-        if carry is None:
+        carry = self.hand.carries[index]
+        if np.isnan(carry.holding_opening_m):
             raise PlanningError(
-                f"segment {index} (unconstrained): the hand's opening is unknown there, so "
-                "hand-mimic cannot tell when it held the object"
+                f"segment {index} (unconstrained): the hand's thumb and index markers are "
+                "never both reconstructed while it carries, so its grip is unknown"
             )
         failures = []
         for arm in self._arm_order():
