@@ -121,20 +121,7 @@ def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFil
     kalman.R = np.eye(2 * count) * settings.measurement_sigma_px**2
     kalman.Q = np.kron(np.eye(count), np.kron(white_acceleration, np.eye(2)))
     kalman.x = np.zeros(4 * count)
-    kalman.inv = inverse_of_2x2_blocks  # the innovation covariance is block-diagonal
     return kalman
-
-
-def inverse_of_2x2_blocks(matrix: np.ndarray) -> np.ndarray:
-    """The inverse of a block-diagonal matrix of 2x2 blocks, block by block in closed form."""
-    at = np.arange(0, len(matrix), 2)
-    a, b = matrix[at, at], matrix[at, at + 1]
-    c, d = matrix[at + 1, at], matrix[at + 1, at + 1]
-    determinant = a * d - b * c
-    inverse = np.zeros_like(matrix)
-    inverse[at, at], inverse[at, at + 1] = d / determinant, -b / determinant
-    inverse[at + 1, at], inverse[at + 1, at + 1] = -c / determinant, a / determinant
-    return inverse
 
 
 class CameraFilters:
@@ -340,7 +327,10 @@ class FrameSearch:
                     (window_bounds(*track.window(prediction), self.size_px), track.colour)
                 )
             spans.append((start, len(windows)))
-        found = self.search(self.frame, windows, self.min_area_px)
+        hued = [False] * len(windows)  # a lost marker chooses among its candidates by hue
+        for track, (start, stop) in zip(tracks, spans, strict=True):
+            hued[start:stop] = [track.is_lost] * (stop - start)
+        found = self.search(self.frame, windows, self.min_area_px, hued)
         return [merged(found[start:stop]) for start, stop in spans]
 
     def candidates(self, colour: ColourMatch) -> list[Bounds]:

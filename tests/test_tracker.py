@@ -14,7 +14,6 @@ from workbench_plugins.kalman_blob import (
     KalmanBlobTracker,
     TrackerSettings,
     TrackingError,
-    inverse_of_2x2_blocks,
 )
 
 SIZE_PX = (320, 240)
@@ -221,12 +220,3 @@ def test_marker_filter_predicts_constant_velocity_and_converges() -> None:
     assert filters.rate(0) == pytest.approx((2.0, -1.0), abs=0.01)
     assert prediction.suv == 0.0 and prediction.suu == prediction.svv > 0.25
     assert (still.u, still.v) == pytest.approx((5.0, 5.0), abs=1e-6)  # blocks never couple
-
-
-def test_the_filters_invert_their_block_diagonal_innovation_covariance_exactly() -> None:
-    generator = np.random.default_rng(2)
-    blocks = [(lambda m: m @ m.T + np.eye(2))(generator.normal(size=(2, 2))) for _ in range(4)]
-    matrix = np.zeros((8, 8))
-    for index, block in enumerate(blocks):
-        matrix[2 * index : 2 * index + 2, 2 * index : 2 * index + 2] = block
-    np.testing.assert_allclose(inverse_of_2x2_blocks(matrix), np.linalg.inv(matrix), atol=1e-12)

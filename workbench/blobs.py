@@ -106,13 +106,14 @@ COLOUR_PARAMETERS = tuple(
 
 @dataclass(frozen=True)
 class Blob:
-    """A connected region of matching pixels: centroid (px, image coordinates), area, and its
-    mean hue's difference from the colour searched for (degrees; weighted as the centroid)."""
+    """A connected region of matching pixels: centroid (px, image coordinates), area, and,
+    where asked for, its mean hue's difference from the colour searched for (degrees; weighted
+    as the centroid; NaN when not measured)."""
 
     u: float
     v: float
     area_px: int
-    hue_offset_deg: float = 0.0
+    hue_offset_deg: float = math.nan
 
 
 class Tile(NamedTuple):
@@ -124,6 +125,7 @@ class Tile(NamedTuple):
     left: int
     right: int
     origin: tuple[int, int]
+    hued: bool = False  # its blobs' hue measured
 
 
 Bounds = tuple[int, int, int, int]  # left, top, right, bottom (exclusive) of a window, px
@@ -135,11 +137,11 @@ Weights = Callable[[Crop], np.ndarray]  # soft membership of a crop of a mask
 class Measures(NamedTuple):
     """What measures the blobs of a mask, each a function of a crop of it: the colour's soft
     membership, the same over the mask grown by one pixel, and the hues (HSV_FULL steps)
-    turned to put the colour's at `CENTRE_HUE`."""
+    turned to put the colour's at `CENTRE_HUE` (for the tiles whose blobs' hue is measured)."""
 
     weights: Weights
     grown: Weights
-    hues: Weights
+    hues: Weights | None
 
 
 GROW = np.ones((3, 3), np.uint8)  # a blob's region grown by one pixel for its centroid
@@ -173,11 +175,8 @@ def find_blobs(
     def grown(crop: Crop) -> np.ndarray:
         return cv2.bitwise_and(weights(crop), cv2.dilate(mask[crop], GROW))
 
-    def hues(crop: Crop) -> np.ndarray:
-        return hsv[crop][..., 0] + np.uint8(colour.hue_shift)  # wraps around
-
     tile = Tile(0, mask.shape[0], 0, mask.shape[1], origin)
-    return blobs_in_tiles(mask, [tile], Measures(weights, grown, hues), min_area_px)[0]
+    return blobs_in_tiles(mask, [tile], Measures(weights, grown, None), min_area_px)[0]
 
 
 class WindowSearch:
@@ -193,9 +192,14 @@ class WindowSearch:
         self._buffers: dict[str, np.ndarray] = {}
 
     def __call__(
-        self, image: np.ndarray, windows: Sequence[tuple[Bounds, ColourMatch]], min_area_px: int
+        self,
+        image: np.ndarray,
+        windows: Sequence[tuple[Bounds, ColourMatch]],
+        min_area_px: int,
+        hued: Sequence[bool] = (),
     ) -> list[list[Blob]]:
-        """Each window's blobs (bounds in the image, colour), largest first."""
+        """Each window's blobs (bounds in the image, colour), largest first; the blobs of the
+        windows `hued` marks have their hue measured."""
         found: list[list[Blob]] = [[] for _ in windows]
         groups: dict[ColourMatch, list[int]] = {}
         for index, ((left, top, right, bottom), colour) in enumerate(windows):
@@ -203,7 +207,8 @@ class WindowSearch:
                 groups.setdefault(colour.centred, []).append(index)
         for centred, indices in groups.items():
             chosen = [windows[index] for index in indices]
-            searched = self._together(image, chosen, centred, min_area_px)
+            flags = [index < len(hued) and hued[index] for index in indices]
+            searched = self._together(image, chosen, flags, centred, min_area_px)
             for index, blobs in zip(indices, searched, strict=True):
                 found[index] = blobs
         return found
@@ -212,10 +217,13 @@ class WindowSearch:
         self,
         image: np.ndarray,
         windows: Sequence[tuple[Bounds, ColourMatch]],
+        hued: Sequence[bool],
         centred: ColourMatch,
         min_area_px: int,
     ) -> list[list[Blob]]:
-        tiles = shelf_tiles(windows)
+        tiles = [
+            tile._replace(hued=flag) for tile, flag in zip(shelf_tiles(windows), hued, strict=True)
+        ]
         shape = (max(tile.bottom for tile in tiles), max(tile.right for tile in tiles), 3)
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
         canvas.fill(0)
@@ -321,7 +329,7 @@ def measure_blob(
     cv2.drawContours(region, [contour], 0, 1, thickness=cv2.FILLED, offset=offset)
     area = cv2.countNonZero(cv2.bitwise_and(mask[crop], region))
     weighted = measures.weights(crop) * cv2.dilate(region, GROW)
-    return _centroid(weighted, measures.hues(crop), crop, area, tile)
+    return _centroid(weighted, _hues(measures, crop, tile), crop, area, tile)
 
 
 def _measure_alone(mask: np.ndarray, measures: Measures, box: Box, tile: Tile) -> Blob:
@@ -329,13 +337,22 @@ def _measure_alone(mask: np.ndarray, measures: Measures, box: Box, tile: Tile) -
     pixel of the tile is the blob's, and growing the mask grows the region (holes filled)."""
     crop = _crop(box, tile)
     area = cv2.countNonZero(mask[crop])
-    return _centroid(measures.grown(crop), measures.hues(crop), crop, area, tile)
+    return _centroid(measures.grown(crop), _hues(measures, crop, tile), crop, area, tile)
 
 
-def _centroid(weighted: np.ndarray, hues: np.ndarray, crop: Crop, area: int, tile: Tile) -> Blob:
+def _hues(measures: Measures, crop: Crop, tile: Tile) -> np.ndarray | None:
+    """The crop's hues where the tile's blobs have their hue measured, else None."""
+    return measures.hues(crop) if tile.hued and measures.hues is not None else None
+
+
+def _centroid(
+    weighted: np.ndarray, hues: np.ndarray | None, crop: Crop, area: int, tile: Tile
+) -> Blob:
     moments = cv2.moments(weighted)
     u = tile.origin[0] + (crop[1].start - tile.left) + moments["m10"] / moments["m00"]
     v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / moments["m00"]
+    if hues is None:
+        return Blob(u, v, area)
     hue = float(np.vdot(weighted.astype(np.float32), hues)) / moments["m00"] - CENTRE_HUE
     return Blob(u, v, area, hue * 360.0 / HUE_LEVELS)
 
