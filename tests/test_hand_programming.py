@@ -147,7 +147,9 @@ def test_a_member_is_chosen_whole_never_its_markers_mixed(hand_run) -> None:
     energy = {
         demo: {
             part: float(np.nansum(np.diff(path, axis=0) ** 2))
-            for part, path in hand_components(markers[demo], geometry).items()
+            for part, path in hand_components(
+                markers[demo], gripper_path(markers[demo], geometry)
+            ).items()
         }
         for demo in DEMOS
     }
@@ -156,7 +158,7 @@ def test_a_member_is_chosen_whole_never_its_markers_mixed(hand_run) -> None:
     selected = bundle.selected
     assert selected is not None
     index = [member.demo for member in bundle.members].index(selected)
-    own = hand_components(markers[selected], geometry)
+    own = hand_components(markers[selected], gripper_path(markers[selected], geometry))
     for component, part in enumerate(bundle.components):  # the chosen member's own markers
         _, aligned = align_paths([own[part]], len(bundle.progress), ALIGNMENT_STEP_M)
         assert np.allclose(bundle.component_positions_m[component, index], aligned[0])

@@ -117,22 +117,28 @@ def gripper_from_hand(
     return tool, approach, closing, opening
 
 
-def gripper_path(
-    markers: MarkerPath, geometry: HandGeometry, max_gap_frames: int = 5
-) -> GripperPath:
-    """The gripper-equivalent of every frame of a reconstructed recording."""
+def hand_marker_positions(markers: MarkerPath) -> tuple[np.ndarray, np.ndarray]:
+    """Positions [3, F, 3] of the wrist, thumb and index markers of a reconstructed recording
+    and where each is known [3, F] (triangulated, or placed by a pose)."""
     missing = [name for name in HAND_MARKERS if name not in markers.marker_names]
     if missing:
         raise ValueError(f"the recording has no hand markers {missing} (scene.toml [hand])")
     columns = [markers.marker_names.index(name) for name in HAND_MARKERS]
-    known = markers.valid[:, columns] | markers.estimated[:, columns]
+    known = (markers.valid[:, columns] | markers.estimated[:, columns]).T
+    return markers.positions_m[:, columns].transpose(1, 0, 2), known
+
+
+def gripper_path(
+    markers: MarkerPath, geometry: HandGeometry, max_gap_frames: int = 5
+) -> GripperPath:
+    """The gripper-equivalent of every frame of a reconstructed recording."""
+    positions, known = hand_marker_positions(markers)
     wrist, thumb, index = (
-        bridged(markers.positions_m[:, column], known[:, k], max_gap_frames)
-        for k, column in enumerate(columns)
+        bridged(path, seen, max_gap_frames) for path, seen in zip(positions, known, strict=True)
     )
     with np.errstate(invalid="ignore"):
         tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)
     valid = np.all(np.isfinite(tool), axis=1)
     return GripperPath(
-        markers.frames, tool, approach, closing, opening, valid, valid & ~np.all(known, axis=1)
+        markers.frames, tool, approach, closing, opening, valid, valid & ~np.all(known, axis=0)
     )

@@ -16,7 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.hand import HAND_MARKERS, HandGeometry, gripper_path
+from workbench.hand import (
+    HAND_MARKERS,
+    GripperPath,
+    HandGeometry,
+    gripper_path,
+    hand_marker_positions,
+)
 from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, TrajectoryBundle
 from workbench.scene import Scene
 from workbench.stages import Progress
@@ -33,14 +39,13 @@ if TYPE_CHECKING:
     from workbench_plugins.bundle.feasibility import FeasibilityChecker
 
 
-def hand_components(markers: MarkerPath, geometry: HandGeometry) -> dict[str, np.ndarray]:
-    """The hand markers' positions [F, 3] (NaN where unknown) and the tool point's, by name."""
-    gripper = gripper_path(markers, geometry)
-    columns = [markers.marker_names.index(name) for name in HAND_MARKERS]
-    known = markers.valid[:, columns] | markers.estimated[:, columns]
+def hand_components(markers: MarkerPath, gripper: GripperPath) -> dict[str, np.ndarray]:
+    """The hand markers' positions [F, 3] (NaN where unknown) and the tool point's (of the
+    recording's gripper-equivalent `gripper`), by name."""
+    positions, known = hand_marker_positions(markers)
     paths = {
-        name: np.where(known[:, k, None], markers.positions_m[:, column], np.nan)
-        for k, (name, column) in enumerate(zip(HAND_MARKERS, columns, strict=True))
+        name: np.where(seen[:, None], path, np.nan)
+        for name, path, seen in zip(HAND_MARKERS, positions, known, strict=True)
     }
     return {**paths, "tool": np.where(gripper.valid[:, None], gripper.tool_m, np.nan)}
 
@@ -64,7 +69,8 @@ class HandEnergySelector(EnergySelector):
             )
         geometry = HandGeometry.from_settings(scene.settings.get("hand"))
         names = list(markers)
-        components = {name: hand_components(markers[name], geometry) for name in names}
+        grippers = {name: gripper_path(markers[name], geometry) for name in names}
+        components = {name: hand_components(markers[name], grippers[name]) for name in names}
         aligned = {
             part: align_paths(
                 [components[name][part] for name in names],
@@ -79,7 +85,7 @@ class HandEnergySelector(EnergySelector):
             name: max(lost_frames(components[name][part]) for part in HAND_MARKERS)
             for name in names
         }
-        members = self._members(scene, calibration, markers, components, lost, progress)
+        members = self._members(scene, calibration, grippers, components, lost, progress)
         return TrajectoryBundle(
             members,
             samples,
@@ -95,7 +101,7 @@ class HandEnergySelector(EnergySelector):
         self,
         scene: Scene,
         calibration: Calibration,
-        markers: Mapping[str, MarkerPath],
+        grippers: Mapping[str, GripperPath],
         components: Mapping[str, Mapping[str, np.ndarray]],
         lost: Mapping[str, int],
         progress: Progress,
@@ -104,18 +110,17 @@ class HandEnergySelector(EnergySelector):
         robots following its gripper-equivalent poses)."""
         from workbench_plugins.bundle.feasibility import FeasibilityChecker  # loads PyBullet
 
-        geometry = HandGeometry.from_settings(scene.settings.get("hand"))
         members = []
         with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
-            for done, name in enumerate(markers):
-                progress("checking hand bundle members", done, len(markers))
-                tools = tool_poses(gripper_path(markers[name], geometry), scene.fps)
+            for done, name in enumerate(grippers):
+                progress("checking hand bundle members", done, len(grippers))
+                tools = tool_poses(grippers[name], scene.fps)
                 feasible, reason = _verdict(checker, tools)
                 cost = sum(energy_cost_m2(components[name][part]) for part in HAND_MARKERS)
                 members.append(
                     BundleMember(name, cost, feasible, reason + bridged_note(lost[name]))
                 )
-        progress("checking hand bundle members", len(markers), len(markers))
+        progress("checking hand bundle members", len(grippers), len(grippers))
         return members
 
 
