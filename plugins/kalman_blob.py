@@ -131,7 +131,6 @@ class CameraFilters:
     def __init__(self, settings: TrackerSettings, count: int) -> None:
         self.noise_px2 = settings.measurement_sigma_px**2
         self.kalman = constant_velocity_filter(settings, count)
-        self.count = count
         self._measurement_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._blocks = np.arange(0, 4 * count, 4)  # each marker's first state
 
@@ -317,6 +316,7 @@ class FrameSearch:
         """Each marker's blobs: around its prediction, or frame-wide when it is due (largest
         first); none for a lost marker that is not due (its prediction has gone stale)."""
         windows: list[tuple[Bounds, ColourMatch]] = []
+        hued: list[bool] = []  # a lost marker chooses among its candidates by hue
         spans = []
         for track, prediction in zip(tracks, predictions, strict=True):
             start = len(windows)
@@ -326,10 +326,8 @@ class FrameSearch:
                 windows.append(
                     (window_bounds(*track.window(prediction), self.size_px), track.colour)
                 )
+            hued += [track.is_lost] * (len(windows) - start)
             spans.append((start, len(windows)))
-        hued = [False] * len(windows)  # a lost marker chooses among its candidates by hue
-        for track, (start, stop) in zip(tracks, spans, strict=True):
-            hued[start:stop] = [track.is_lost] * (stop - start)
         found = self.search(self.frame, windows, self.min_area_px, hued)
         return [merged(found[start:stop]) for start, stop in spans]
 

@@ -59,11 +59,12 @@ def carries(
     `tolerance_m` widens the opening tolerance (default: `CLOSED_TOLERANCE_M` or three times
     the opening's noise while holding)."""
     rests = hand_rests(gripper, fps) if gripper.valid.any() else []
+    opening = gripper.opening_m  # known wherever thumb and index are, wrist or not
+    reach = max(1, round(MAX_CLOSING_S * fps))
     found = []
     for index, segment in enumerate(segmentation.segments):
         if segment.kind != "unconstrained":
             continue
-        opening = gripper.opening_m  # known wherever thumb and index are, wrist or not
         held = opening[segment.start : segment.end + 1]
         if not np.isfinite(held).any():  # the hand's opening unknown while it carries
             found.append(Carry(index, segment.start, segment.start, segment.end, segment.end,
@@ -72,7 +73,6 @@ def carries(
         holding = float(np.nanmedian(held))
         noise = 1.4826 * float(np.nanmedian(np.abs(held - holding)))
         closed = opening <= holding + max(tolerance_m, CLOSED_TOLERANCE_M, NOISE_FACTOR * noise)
-        reach = max(1, round(MAX_CLOSING_S * fps))
         grasp = _run_end(closed, opening, segment.start, -1, reach)
         release = _run_end(closed, opening, segment.end, +1, reach)
         seen = grasp is not None and release is not None
