@@ -12,7 +12,6 @@ offline (no JavaScript plotting library fetched from a CDN).
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import io
 import itertools
@@ -301,13 +300,13 @@ def hand_demos(view: RunView) -> list[str]:
 
 def true_opening(scene: Scene, demo: str) -> np.ndarray | None:
     """The true gripper opening [frame] (m) of truth/<demo>/gripper.csv; None without it."""
-    path = scene.root / "truth" / demo / "gripper.csv"
-    if not path.is_file():
+    from workbench.truth import load_true_gripper
+
+    truth = load_true_gripper(scene.root, demo)
+    if truth is None:
         return None
-    with path.open(encoding="utf-8") as stream:
-        rows = {int(row["frame"]): float(row["opening"]) for row in csv.DictReader(stream)}
-    opening = np.full(max(rows) + 1, np.nan)
-    opening[list(rows)] = list(rows.values())
+    opening = np.full(truth.frames.max() + 1, np.nan)
+    opening[truth.frames] = truth.opening_m
     return opening
 
 

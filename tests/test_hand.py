@@ -3,7 +3,6 @@ positions, and within the issue's figures on the reconstructed ones."""
 
 from __future__ import annotations
 
-import csv
 import tomllib
 from pathlib import Path
 
@@ -15,19 +14,10 @@ from workbench.model import MarkerPath
 from workbench.sim.cell import FINGER_RADIUS_M
 from workbench.sim.paths import ObjectPath, hand_path, object_path
 from workbench.sim.recipe import Step
-from workbench.truth import load_demo_truth
+from workbench.truth import load_demo_truth, load_true_gripper
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
 DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bundle", "demo1")]
-
-
-def _true_gripper(scene: str, demo: str) -> tuple[np.ndarray, np.ndarray]:
-    """Frames and rows (x, y, z, ax, ay, az, cx, cy, cz, opening) of truth/<demo>/gripper.csv."""
-    with (SAMPLES / scene / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
-        rows = list(csv.DictReader(stream))
-    frames = np.array([int(row["frame"]) for row in rows])
-    keys = ("x", "y", "z", "ax", "ay", "az", "cx", "cy", "cz", "opening")
-    return frames, np.array([[float(row[key]) for key in keys] for row in rows])
 
 
 def _geometry(scene: str) -> HandGeometry:
@@ -44,11 +34,12 @@ def test_true_marker_positions_give_the_true_gripper(scene: str, demo: str) -> N
     )
     geometry = _geometry(scene)
     tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)
-    frames, true = _true_gripper(scene, demo)
-    assert np.allclose(tool[frames], true[:, :3], atol=1e-6)
-    assert np.allclose(approach[frames], true[:, 3:6], atol=1e-5)
-    assert np.allclose(closing[frames], true[:, 6:9], atol=1e-5)
-    assert np.allclose(opening[frames], true[:, 9], atol=1e-6)
+    true = load_true_gripper(SAMPLES / scene, demo)
+    frames = true.frames
+    assert np.allclose(tool[frames], true.tool_m, atol=1e-6)
+    assert np.allclose(approach[frames], true.approach, atol=1e-5)
+    assert np.allclose(closing[frames], true.closing, atol=1e-5)
+    assert np.allclose(opening[frames], true.opening_m, atol=1e-6)
 
 
 @pytest.mark.parametrize(("scene", "demo"), [("push_pick_push", "demo"), ("bundle", "demo2")])
@@ -58,13 +49,13 @@ def test_reconstructed_hand_gives_the_gripper_within_the_figures(
     _, run = reconstructed(scene)
     markers = MarkerPath.load(run.demo_path(demo, "markers.csv"))
     found = gripper_path(markers, _geometry(scene))
-    frames, true = _true_gripper(scene, demo)
-    seen = found.valid[frames]
+    true = load_true_gripper(SAMPLES / scene, demo)
+    seen = found.valid[true.frames]
     assert seen.sum() >= 20  # frames where all three hand markers are reconstructed
-    frames, true = frames[seen], true[seen]
-    tool_mm = 1000 * np.linalg.norm(found.tool_m[frames] - true[:, :3], axis=1)
-    cosine = np.clip(np.sum(found.approach[frames] * true[:, 3:6], axis=1), -1.0, 1.0)
-    opening_mm = 1000 * (found.opening_m[frames] - true[:, 9])
+    frames = true.frames[seen]
+    tool_mm = 1000 * np.linalg.norm(found.tool_m[frames] - true.tool_m[seen], axis=1)
+    cosine = np.clip(np.sum(found.approach[frames] * true.approach[seen], axis=1), -1.0, 1.0)
+    opening_mm = 1000 * (found.opening_m[frames] - true.opening_m[seen])
     assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
     assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
     assert np.sqrt(np.mean(opening_mm**2)) <= 3.0

@@ -3,7 +3,6 @@ events, the hand trajectory bundle and the `hand-mimic` planner, graded against 
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
 from workbench.stages import no_progress
+from workbench.truth import load_true_gripper
 from workbench_plugins.bundle.align import align_paths
 from workbench_plugins.hand.bundle import hand_components
 from workbench_plugins.hand.events import carries, phases
@@ -40,15 +40,6 @@ def hand_run(replayed):
     return replayed("bundle", **HAND_PLANNING)
 
 
-def _true_opening(demo: str) -> tuple[np.ndarray, np.ndarray]:
-    """Frames and openings (m) of truth/<demo>/gripper.csv."""
-    with (SAMPLES / "bundle" / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
-        rows = list(csv.DictReader(stream))
-    return np.array([int(row["frame"]) for row in rows]), np.array(
-        [float(row["opening"]) for row in rows]
-    )
-
-
 def _gripper(scene, run, demo: str):
     markers = MarkerPath.load(run.demo_path(demo, "markers.csv"))
     return gripper_path(markers, HandGeometry.from_settings(scene.settings.get("hand")))
@@ -59,8 +50,9 @@ def test_grasp_and_release_are_found_within_two_frames(hand_run, demo: str) -> N
     scene, run = hand_run
     segmentation = load_segmentations(run.segments_path)[demo]
     [carry] = carries(_gripper(scene, run, demo), segmentation, scene.fps)
-    frames, opening = _true_opening(demo)
-    closed = frames[opening <= opening.min() + 1e-6]  # the truth: the fingers on the carton
+    true = load_true_gripper(SAMPLES / "bundle", demo)
+    opening = true.opening_m
+    closed = true.frames[opening <= opening.min() + 1e-6]  # the truth: the fingers on the carton
     assert carry.from_opening
     assert abs(carry.grasp - closed[0]) <= 2 and abs(carry.release - closed[-1]) <= 2
     assert carry.approach_start < carry.grasp and carry.retreat_end > carry.release
@@ -74,15 +66,15 @@ def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, d
     scene, run = hand_run
     gripper = _gripper(scene, run, demo)
     [carry] = carries(gripper, load_segmentations(run.segments_path)[demo], scene.fps)
-    with (SAMPLES / "bundle" / "truth" / demo / "gripper.csv").open(encoding="utf-8") as stream:
-        true = np.array([[float(row[k]) for k in ("x", "y", "z", "ax", "ay", "az", "opening")]
-                         for row in csv.DictReader(stream)])  # fmt: skip
+    true = load_true_gripper(SAMPLES / "bundle", demo)
     acting = np.arange(carry.approach_start, carry.retreat_end + 1)
     seen = acting[gripper.valid[acting]]
     assert len(seen) >= 0.9 * len(acting)
-    tool_mm = 1000 * np.linalg.norm(gripper.tool_m[seen] - true[seen, :3], axis=1)
-    cosine = np.clip(np.sum(gripper.approach[seen] * true[seen, 3:6], axis=1), -1.0, 1.0)
-    opening_mm = 1000 * (gripper.opening_m[seen] - true[seen, 6])
+    rows = np.searchsorted(true.frames, seen)  # the truth's rows of those frames
+    assert np.array_equal(true.frames[rows], seen)
+    tool_mm = 1000 * np.linalg.norm(gripper.tool_m[seen] - true.tool_m[rows], axis=1)
+    cosine = np.clip(np.sum(gripper.approach[seen] * true.approach[rows], axis=1), -1.0, 1.0)
+    opening_mm = 1000 * (gripper.opening_m[seen] - true.opening_m[rows])
     assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
     assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
     assert np.sqrt(np.mean(opening_mm**2)) <= 3.0

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.geometry import rotation_angle_deg
+from workbench.hand import GripperPath
 from workbench.io import read_json
 from workbench.model import MarkerPath, PixelTracks, PosePath
 
@@ -37,6 +38,27 @@ class DemoTruth:
     pixels_px: np.ndarray  # [C, M, F, 2]
     visible: np.ndarray  # [C, M, F]
     visible_fraction: np.ndarray  # [C, M, F]: share of the marker's unoccluded disc in view
+
+
+def load_true_gripper(scene_root: Path, demo: str) -> GripperPath | None:
+    """The true gripper-equivalent of the demonstrator's hand, one entry per row of
+    truth/<demo>/gripper.csv (its `frames`); None when the scene has no such file."""
+    path = Path(scene_root) / "truth" / demo / "gripper.csv"
+    if not path.is_file():
+        return None
+    rows = _rows(path)
+    columns = ("x", "y", "z", "ax", "ay", "az", "cx", "cy", "cz", "opening")
+    values = np.array([[float(row[key]) for key in columns] for row in rows]).reshape(-1, 10)
+    count = len(values)
+    return GripperPath(
+        np.array([int(row["frame"]) for row in rows], dtype=int),
+        values[:, 0:3],
+        values[:, 3:6],
+        values[:, 6:9],
+        values[:, 9],
+        np.ones(count, bool),
+        np.zeros(count, bool),
+    )
 
 
 def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
