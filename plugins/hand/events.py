@@ -52,12 +52,10 @@ def hand_rests(gripper: GripperPath, fps: float) -> list[tuple[int, int]]:
     return [(s.start, s.end) for s in found.segments if s.kind == "rest"]
 
 
-def carries(
-    gripper: GripperPath, segmentation: Segmentation, fps: float, tolerance_m: float = 0.0
-) -> list[Carry]:
+def carries(gripper: GripperPath, segmentation: Segmentation, fps: float) -> list[Carry]:
     """Every grasped carry of a demonstration: its events and the hand's approach and retreat.
-    `tolerance_m` widens the opening tolerance (default: `CLOSED_TOLERANCE_M` or three times
-    the opening's noise while holding)."""
+    The opening tolerance is `CLOSED_TOLERANCE_M`, or three times the opening's noise while
+    holding when that is more."""
     rests = hand_rests(gripper, fps) if gripper.valid.any() else []
     opening = gripper.opening_m  # known wherever thumb and index are, wrist or not
     reach = max(1, round(MAX_CLOSING_S * fps))
@@ -72,7 +70,7 @@ def carries(
             continue
         holding = float(np.nanmedian(held))
         noise = 1.4826 * float(np.nanmedian(np.abs(held - holding)))
-        closed = opening <= holding + max(tolerance_m, CLOSED_TOLERANCE_M, NOISE_FACTOR * noise)
+        closed = opening <= holding + max(CLOSED_TOLERANCE_M, NOISE_FACTOR * noise)
         grasp = _run_end(closed, opening, segment.start, -1, reach)
         release = _run_end(closed, opening, segment.end, +1, reach)
         seen = grasp is not None and release is not None
