@@ -99,28 +99,26 @@ Outcome = tuple[tuple[float, float], bool, bool]  # a marker's pixel, visible, p
 
 
 class Prediction(NamedTuple):
-    """A marker's predicted pixel (px) and the covariance (px^2) of its next measurement about
-    it: (suu, suv, svv)."""
+    """A marker's predicted pixel (px) and the variance (px^2) of its next measurement about
+    it, the same along u and v."""
 
     u: float
     v: float
-    suu: float
-    suv: float
-    svv: float
+    variance_px2: float
 
 
 def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFilter:
-    """One filterpy filter for `count` markers: each marker's state (u, v, du, dv) per frame,
-    measured (u, v), is a block of its own (block-diagonal F, Q, H, R), so the markers never
-    couple."""
-    single = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    """One filterpy filter for `count` markers: each marker's position and rate (px, px per
+    frame) along an image axis is a block of its own (block-diagonal F, Q, H, R), so the
+    markers never couple. The two axes follow the same model, so they share the covariance:
+    the state holds them as two columns, u and v, and measurements are rows (u, v)."""
     white_acceleration = np.array([[0.25, 0.5], [0.5, 1.0]]) * settings.acceleration_sigma_px**2
-    kalman = KalmanFilter(dim_x=4 * count, dim_z=2 * count)
-    kalman.F = np.kron(np.eye(count), single)
-    kalman.H = np.kron(np.eye(count), np.eye(2, 4))
-    kalman.R = np.eye(2 * count) * settings.measurement_sigma_px**2
-    kalman.Q = np.kron(np.eye(count), np.kron(white_acceleration, np.eye(2)))
-    kalman.x = np.zeros(4 * count)
+    kalman = KalmanFilter(dim_x=2 * count, dim_z=count)
+    kalman.F = np.kron(np.eye(count), [[1.0, 1.0], [0.0, 1.0]])
+    kalman.H = np.kron(np.eye(count), [[1.0, 0.0]])
+    kalman.R = np.eye(count) * settings.measurement_sigma_px**2
+    kalman.Q = np.kron(np.eye(count), white_acceleration)
+    kalman.x = np.zeros((2 * count, 2))
     return kalman
 
 
@@ -132,33 +130,35 @@ class CameraFilters:
         self.noise_px2 = settings.measurement_sigma_px**2
         self.kalman = constant_velocity_filter(settings, count)
         self._measurement_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
-        self._blocks = np.arange(0, 4 * count, 4)  # each marker's first state
+        self._positions = np.arange(0, 2 * count, 2)  # each marker's position row
 
     def start(self, marker: int, pixel: tuple[float, float]) -> None:
         """Start a marker's filter at `pixel`, at rest."""
-        block = slice(4 * marker, 4 * marker + 4)
-        self.kalman.x[block] = [pixel[0], pixel[1], 0.0, 0.0]
-        self.kalman.P[block, block] = np.diag([self.noise_px2] * 2 + [100.0, 100.0])
+        block = slice(2 * marker, 2 * marker + 2)
+        self.kalman.x[block] = [pixel, (0.0, 0.0)]
+        self.kalman.P[block, block] = np.diag([self.noise_px2, 100.0])
 
     def predict(self) -> list[Prediction]:
         """Advance every marker one frame; their predictions."""
         self.kalman.predict()
-        x, covariance, noise = self.kalman.x, self.kalman.P, self.noise_px2
-        u, v = self._blocks, self._blocks + 1
-        columns = (x[u], x[v], covariance[u, u] + noise, covariance[u, v], covariance[v, v] + noise)
-        return list(map(Prediction, *(column.tolist() for column in columns)))
+        rows = self._positions
+        variances = self.kalman.P[rows, rows] + self.noise_px2
+        pixels = self.kalman.x[rows]
+        return list(
+            map(Prediction, pixels[:, 0].tolist(), pixels[:, 1].tolist(), variances.tolist())
+        )
 
     def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
         """Correct the markers measured this frame (marker index -> pixel)."""
         if measured:
             R, H = self._measuring(tuple(measured))
-            self.kalman.update(np.ravel(list(measured.values())), R=R, H=H)
+            self.kalman.update(np.array(list(measured.values())), R=R, H=H)
 
     def _measuring(self, markers: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """The measurement noise and matrix of a set of measured markers (kept: a camera sees
         the same few sets again and again)."""
         if markers not in self._measurement_models:
-            rows = np.ravel([(2 * marker, 2 * marker + 1) for marker in markers])
+            rows = list(markers)
             self._measurement_models[markers] = (
                 self.kalman.R[np.ix_(rows, rows)],
                 self.kalman.H[rows],
@@ -167,7 +167,8 @@ class CameraFilters:
 
     def rate(self, marker: int) -> tuple[float, float]:
         """A marker's estimated pixel rate (px per frame)."""
-        return float(self.kalman.x[4 * marker + 2]), float(self.kalman.x[4 * marker + 3])
+        du, dv = self.kalman.x[2 * marker + 1]
+        return float(du), float(dv)
 
 
 class MarkerTrack:
@@ -200,17 +201,15 @@ class MarkerTrack:
 
     def window(self, prediction: Prediction) -> tuple[tuple[float, float], float]:
         """Centre and half-width (px) of the search window around the prediction."""
-        suu, suv, svv = prediction.suu, prediction.suv, prediction.svv
-        largest = 0.5 * (suu + svv) + math.hypot(0.5 * (suu - svv), suv)
-        radius = self.settings.gate_sigma * math.sqrt(largest) + math.sqrt(self.area_px / math.pi)
+        spread = math.sqrt(prediction.variance_px2)
+        radius = self.settings.gate_sigma * spread + math.sqrt(self.area_px / math.pi)
         radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
         return (prediction.u, prediction.v), radius
 
     def gated_distance(self, blob: Blob, prediction: Prediction) -> float | None:
         """The blob's squared Mahalanobis distance from the prediction; None outside the gate."""
-        u, v, suu, suv, svv = prediction
-        du, dv = blob.u - u, blob.v - v
-        squared = (svv * du * du - 2 * suv * du * dv + suu * dv * dv) / (suu * svv - suv * suv)
+        du, dv = blob.u - prediction.u, blob.v - prediction.v
+        squared = (du * du + dv * dv) / prediction.variance_px2
         return squared if squared <= self.settings.gate_sigma**2 else None
 
     def settle(

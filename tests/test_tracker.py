@@ -218,5 +218,5 @@ def test_marker_filter_predicts_constant_velocity_and_converges() -> None:
     assert prediction.u == pytest.approx(68.0, abs=0.05)
     assert prediction.v == pytest.approx(-9.0, abs=0.05)
     assert filters.rate(0) == pytest.approx((2.0, -1.0), abs=0.01)
-    assert prediction.suv == 0.0 and prediction.suu == prediction.svv > 0.25
+    assert prediction.variance_px2 > 0.25
     assert (still.u, still.v) == pytest.approx((5.0, 5.0), abs=1e-6)  # blocks never couple

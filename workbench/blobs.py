@@ -7,7 +7,6 @@ hue, saturation and value above floors, so shading changes brightness but not id
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
@@ -56,9 +55,14 @@ class ColourMatch:
 
     def mask(self, hsv: np.ndarray) -> np.ndarray:
         """Mask (uint8, 255 where matching) of an HSV_FULL image (uint8, hue 0-255)."""
+        return _within(hsv, self._mask_ranges)
+
+    @cached_property
+    def _mask_ranges(self) -> list[HsvRange]:
         reach = int(self.hue_tolerance_deg * HUE_LEVELS / 360.0)
-        floors = (round(self.min_saturation * 255), round(self.min_value * 255))
-        return self._hue_within(hsv, reach, floors)
+        return self._hue_ranges(
+            reach, (round(self.min_saturation * 255), round(self.min_value * 255))
+        )
 
     @cached_property
     def saturation_ramp(self) -> np.ndarray:
@@ -69,24 +73,35 @@ class ColourMatch:
     def weights(self, hsv: np.ndarray) -> np.ndarray:
         """Soft membership (uint8, 0-255) of an HSV_FULL image: saturation ramped from half to
         1.5 times the floor, hue within twice the tolerance, value above its floor."""
-        reach = int(2 * self.hue_tolerance_deg * HUE_LEVELS / 360.0)
-        gate = self._hue_within(hsv, reach, (0, round(self.min_value * 255)))
+        gate = _within(hsv, self._weight_ranges)
         return cv2.bitwise_and(cv2.LUT(cv2.extractChannel(hsv, 1), self.saturation_ramp), gate)
 
-    def _hue_within(self, hsv: np.ndarray, reach: int, floors: tuple[int, int]) -> np.ndarray:
-        """Mask of pixels within `reach` hue steps of the marker's, saturation and value at
-        least `floors`."""
+    @cached_property
+    def _weight_ranges(self) -> list[HsvRange]:
+        reach = int(2 * self.hue_tolerance_deg * HUE_LEVELS / 360.0)
+        return self._hue_ranges(reach, (0, round(self.min_value * 255)))
+
+    def _hue_ranges(self, reach: int, floors: tuple[int, int]) -> list[HsvRange]:
+        """The HSV boxes of pixels within `reach` hue steps of the marker's (two where the
+        hues wrap around), saturation and value at least `floors`."""
         low, high = self.hue_level - reach, self.hue_level + reach
-        ranges = [(max(low, 0), min(high, 255))]
+        hues = [(max(low, 0), min(high, 255))]
         if low < 0:
-            ranges.append((low + HUE_LEVELS, 255))
+            hues.append((low + HUE_LEVELS, 255))
         if high > 255:
-            ranges.append((0, high - HUE_LEVELS))
-        mask = None
-        for start, stop in ranges:
-            part = cv2.inRange(hsv, (start, *floors), (stop, 255, 255))
-            mask = part if mask is None else cv2.bitwise_or(mask, part)
-        return mask
+            hues.append((0, high - HUE_LEVELS))
+        return [((start, *floors), (stop, 255, 255)) for start, stop in hues]
+
+
+HsvRange = tuple[tuple[int, int, int], tuple[int, int, int]]  # lowest and highest HSV
+
+
+def _within(hsv: np.ndarray, ranges: Sequence[HsvRange]) -> np.ndarray:
+    """Mask (uint8, 255 where matching) of the pixels inside any of the HSV boxes."""
+    mask = cv2.inRange(hsv, *ranges[0])
+    for lowest, highest in ranges[1:]:
+        mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lowest, highest))
+    return mask
 
 
 COLOUR_PARAMETERS = tuple(
@@ -221,9 +236,7 @@ class WindowSearch:
         centred: ColourMatch,
         min_area_px: int,
     ) -> list[list[Blob]]:
-        tiles = [
-            tile._replace(hued=flag) for tile, flag in zip(shelf_tiles(windows), hued, strict=True)
-        ]
+        tiles = shelf_tiles(windows, hued)
         shape = (max(tile.bottom for tile in tiles), max(tile.right for tile in tiles), 3)
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
         canvas.fill(0)
@@ -247,15 +260,17 @@ class WindowSearch:
         return self._buffers[name][:size].reshape(shape)
 
 
-def shelf_tiles(windows: Sequence[tuple[Bounds, ColourMatch]]) -> list[Tile]:
+def shelf_tiles(windows: Sequence[tuple[Bounds, ColourMatch]], hued: Sequence[bool]) -> list[Tile]:
     """Places for the windows on one canvas: left to right in shelves as wide as the widest
-    window, a pixel apart, so that no region touches another window's."""
+    window, a pixel apart, so that no region touches another window's; `hued` marks the
+    windows whose blobs' hue is measured."""
     width = max(right - left for (left, _, right, _), _ in windows)
     tiles, column, shelf, shelf_height = [], 0, 0, 0
-    for (left, top, right, bottom), _ in windows:
+    for ((left, top, right, bottom), _), flag in zip(windows, hued, strict=True):
         if column + right - left > width:
             column, shelf, shelf_height = 0, shelf + shelf_height + 1, 0
-        tiles.append(Tile(shelf, shelf + bottom - top, column, column + right - left, (left, top)))
+        place = (shelf, shelf + bottom - top, column, column + right - left)
+        tiles.append(Tile(*place, (left, top), flag))
         column, shelf_height = column + right - left + 1, max(shelf_height, bottom - top)
     return tiles
 
@@ -270,10 +285,10 @@ def blobs_in_tiles(
         return [[] for _ in tiles]
     outer: list[list[tuple[np.ndarray, Box]]] = [[] for _ in tiles]
     thick_holes = [False] * len(tiles)
-    find = _tile_finder(tiles)
+    owner = _tile_owner(mask.shape, tiles)
     for contour, parent in zip(contours, hierarchy[0, :, 3].tolist(), strict=True):
         box = cv2.boundingRect(contour)
-        index = find(box[0], box[1])
+        index = owner(box[0], box[1])
         if parent < 0:
             outer[index].append((contour, box))
         elif min(box[2:]) > THIN_HOLE_PX:
@@ -295,18 +310,14 @@ def blobs_in_tiles(
     return found
 
 
-def _tile_finder(tiles: Sequence[Tile]) -> Callable[[int, int], int]:
-    """The index of the tile holding a pixel (x, y) of the canvas (tiles in shelves)."""
-    tops = sorted({tile.top for tile in tiles})
-    shelves: list[list[tuple[int, int]]] = [[] for _ in tops]
+def _tile_owner(shape: tuple[int, ...], tiles: Sequence[Tile]) -> Callable[[int, int], int]:
+    """The index of the tile holding a pixel (x, y) of a mask of `shape`."""
+    if len(tiles) == 1:
+        return lambda x, y: 0
+    owners = np.empty(shape[:2], np.intp)
     for index, tile in enumerate(tiles):
-        shelves[bisect.bisect_right(tops, tile.top) - 1].append((tile.left, index))
-
-    def find(x: int, y: int) -> int:
-        shelf = shelves[bisect.bisect_right(tops, y) - 1]
-        return shelf[bisect.bisect_right(shelf, (x, len(tiles))) - 1][1]
-
-    return find
+        owners[tile.top : tile.bottom, tile.left : tile.right] = index
+    return lambda x, y: int(owners[y, x])
 
 
 def _crop(box: Box, tile: Tile) -> Crop:
