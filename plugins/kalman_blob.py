@@ -119,7 +119,13 @@ def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFil
     kalman.R = np.eye(count) * settings.measurement_sigma_px**2
     kalman.Q = np.kron(np.eye(count), white_acceleration)
     kalman.x = np.zeros((2 * count, 2))
+    kalman.inv = inverse_of_diagonal  # one measured row per marker, and no coupling: S is diagonal
     return kalman
+
+
+def inverse_of_diagonal(matrix: np.ndarray) -> np.ndarray:
+    """The inverse of a diagonal matrix."""
+    return np.eye(len(matrix)) / matrix.diagonal()
 
 
 class CameraFilters:
@@ -130,7 +136,6 @@ class CameraFilters:
         self.noise_px2 = settings.measurement_sigma_px**2
         self.kalman = constant_velocity_filter(settings, count)
         self._measurement_models: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
-        self._positions = np.arange(0, 2 * count, 2)  # each marker's position row
 
     def start(self, marker: int, pixel: tuple[float, float]) -> None:
         """Start a marker's filter at `pixel`, at rest."""
@@ -141,11 +146,10 @@ class CameraFilters:
     def predict(self) -> list[Prediction]:
         """Advance every marker one frame; their predictions."""
         self.kalman.predict()
-        rows = self._positions
-        variances = self.kalman.P[rows, rows] + self.noise_px2
-        pixels = self.kalman.x[rows]
+        positions = self.kalman.x[::2]
+        variances = self.kalman.P.diagonal()[::2] + self.noise_px2
         return list(
-            map(Prediction, pixels[:, 0].tolist(), pixels[:, 1].tolist(), variances.tolist())
+            map(Prediction, positions[:, 0].tolist(), positions[:, 1].tolist(), variances.tolist())
         )
 
     def update(self, measured: Mapping[int, tuple[float, float]]) -> None:
@@ -193,18 +197,18 @@ class MarkerTrack:
         return not self.started or self.missed >= self.settings.reacquire_after
 
     @property
-    def searches_whole_frame(self) -> bool:
+    def due_frame_wide(self) -> bool:
         """A lost marker is searched frame-wide every `frame_wide_every` frames, and in the
         frame after one where a blob of its colour was found but not yet taken."""
-        due = self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
-        return self.is_lost and due
+        return self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
 
-    def window(self, prediction: Prediction) -> tuple[tuple[float, float], float]:
-        """Centre and half-width (px) of the search window around the prediction."""
+    def window(self, prediction: Prediction, size_px: tuple[int, int]) -> Bounds:
+        """The search window around the prediction, in an image of `size_px`: as wide as the
+        gate and the marker's blob, within the settings' limits."""
         spread = math.sqrt(prediction.variance_px2)
         radius = self.settings.gate_sigma * spread + math.sqrt(self.area_px / math.pi)
         radius = min(max(radius, self.settings.window_min_px), self.settings.window_max_px)
-        return (prediction.u, prediction.v), radius
+        return window_bounds((prediction.u, prediction.v), radius, size_px)
 
     def gated_distance(self, blob: Blob, prediction: Prediction) -> float | None:
         """The blob's squared Mahalanobis distance from the prediction; None outside the gate."""
@@ -319,13 +323,12 @@ class FrameSearch:
         spans = []
         for track, prediction in zip(tracks, predictions, strict=True):
             start = len(windows)
-            if track.searches_whole_frame:
+            if not track.is_lost:
+                windows.append((track.window(prediction, self.size_px), track.colour))
+                hued.append(False)
+            elif track.due_frame_wide:
                 windows += [(bounds, track.colour) for bounds in self.candidates(track.colour)]
-            elif not track.is_lost:
-                windows.append(
-                    (window_bounds(*track.window(prediction), self.size_px), track.colour)
-                )
-            hued += [track.is_lost] * (len(windows) - start)
+                hued += [True] * (len(windows) - start)
             spans.append((start, len(windows)))
         found = self.search(self.frame, windows, self.min_area_px, hued)
         return [merged(found[start:stop]) for start, stop in spans]

@@ -119,8 +119,7 @@ COLOUR_PARAMETERS = tuple(
 """The colour-match parameters every stage that detects markers offers."""
 
 
-@dataclass(frozen=True)
-class Blob:
+class Blob(NamedTuple):
     """A connected region of matching pixels: centroid (px, image coordinates), area, and,
     where asked for, its mean hue's difference from the colour searched for (degrees; weighted
     as the centroid; NaN when not measured)."""
