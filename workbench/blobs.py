@@ -294,18 +294,17 @@ def blobs_in_tiles(
             thick_holes[index] = True
     found = []
     for tile, regions, thick in zip(tiles, outer, thick_holes, strict=True):
-        if len(regions) == 1 and not thick:
-            blob = _measure_alone(mask, measures, regions[0][1], tile)
-            found.append([blob] if blob.area_px >= min_area_px else [])
-            continue
-        blobs = [
-            measure_blob(mask, measures, contour, box, tile)
-            for contour, box in regions
-            if box[2] * box[3] >= min_area_px
-        ]
-        found.append(
-            sorted((b for b in blobs if b.area_px >= min_area_px), key=lambda b: -b.area_px)
-        )
+        blobs = []
+        for contour, box in regions:
+            if box[2] * box[3] < min_area_px:
+                continue  # fewer pixels than the smallest blob
+            if not thick and all(other is box or _apart(box, other) for _, other in regions):
+                blob = _measure_alone(mask, measures, box, tile)
+            else:
+                blob = measure_blob(mask, measures, contour, box, tile)
+            if blob.area_px >= min_area_px:
+                blobs.append(blob)
+        found.append(sorted(blobs, key=lambda b: -b.area_px) if len(blobs) > 1 else blobs)
     return found
 
 
@@ -342,9 +341,18 @@ def measure_blob(
     return _centroid(weighted, _hues(measures, crop, tile), crop, area, tile)
 
 
+def _apart(box: Box, other: Box) -> bool:
+    """True when no pixel of the region in `other` is within a pixel of the crop of `box`
+    (`_crop`): it neither counts in that region's area nor grows into its weights."""
+    x, y, w, h = box
+    left, top, width, height = other
+    return left + width <= x - 2 or left >= x + w + 2 or top + height <= y - 2 or top >= y + h + 2
+
+
 def _measure_alone(mask: np.ndarray, measures: Measures, box: Box, tile: Tile) -> Blob:
-    """`measure_blob` for the only region of a tile, whose holes are all thin: every matching
-    pixel of the tile is the blob's, and growing the mask grows the region (holes filled)."""
+    """`measure_blob` for a region apart from the tile's others, whose holes are all thin:
+    every matching pixel of its crop is the region's, and growing the mask grows the region
+    (holes filled)."""
     crop = _crop(box, tile)
     area = cv2.countNonZero(mask[crop])
     return _centroid(measures.grown(crop), _hues(measures, crop, tile), crop, area, tile)
