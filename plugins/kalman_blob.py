@@ -27,7 +27,6 @@ from workbench.blobs import (
     Bounds,
     ColourMatch,
     WindowSearch,
-    find_blobs,
     hsv_from_rgb,
     window_bounds,
 )
@@ -42,6 +41,7 @@ WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
 EMERGING_GROWTH = 1.2  # a marker coming out of hiding is taken once its blob grows less than this
 COARSE = 4  # frame-wide searches find candidates in every this-many-th pixel of each axis
+CANDIDATE_MARGIN = 2  # sampled pixels around a candidate region that its window also holds
 
 
 class TrackingError(WorkbenchError):
@@ -196,11 +196,11 @@ class MarkerTrack:
         """True until first found, and after `reacquire_after` missed frames."""
         return not self.started or self.missed >= self.settings.reacquire_after
 
-    @property
-    def due_frame_wide(self) -> bool:
-        """A lost marker is searched frame-wide every `frame_wide_every` frames, and in the
-        frame after one where a blob of its colour was found but not yet taken."""
-        return self.missed % self.settings.frame_wide_every == 0 or self.candidate_pending
+    def due_frame_wide(self, frame_index: int) -> bool:
+        """Lost markers are searched frame-wide every `frame_wide_every` frames, all in the
+        same frames (which share the sampled frame), and a lost marker also in the frame after
+        one where a blob of its colour was found but not yet taken."""
+        return frame_index % self.settings.frame_wide_every == 0 or self.candidate_pending
 
     def window(self, prediction: Prediction, size_px: tuple[int, int]) -> Bounds:
         """The search window around the prediction, in an image of `size_px`: as wide as the
@@ -306,8 +306,11 @@ class FrameSearch:
     frame) and measures each in a full-resolution window around it.
     """
 
-    def __init__(self, frame: np.ndarray, min_area_px: int, search: WindowSearch) -> None:
+    def __init__(
+        self, frame: np.ndarray, index: int, min_area_px: int, search: WindowSearch
+    ) -> None:
         self.frame = frame
+        self.index = index
         self.min_area_px = min_area_px
         self.size_px = (frame.shape[1], frame.shape[0])
         self.search = search
@@ -326,7 +329,7 @@ class FrameSearch:
             if not track.is_lost:
                 windows.append((track.window(prediction, self.size_px), track.colour))
                 hued.append(False)
-            elif track.due_frame_wide:
+            elif track.due_frame_wide(self.index):
                 windows += [(bounds, track.colour) for bounds in self.candidates(track.colour)]
                 hued += [True] * (len(windows) - start)
             spans.append((start, len(windows)))
@@ -334,17 +337,22 @@ class FrameSearch:
         return [merged(found[start:stop]) for start, stop in spans]
 
     def candidates(self, colour: ColourMatch) -> list[Bounds]:
-        """Full-resolution windows around the blobs of `colour` in the sampled frame."""
+        """Full-resolution windows around the regions of `colour` in the sampled frame, wide
+        enough to hold the whole of each marker a region samples."""
         if self._coarse_hsv is None:
             size = (self.size_px[0] // COARSE, self.size_px[1] // COARSE)
             # pixel (i, j) of the sampled frame is the frame's (COARSE i, COARSE j)
             sampled = cv2.resize(self.frame, size, interpolation=cv2.INTER_NEAREST)
             self._coarse_hsv = hsv_from_rgb(sampled)
+        mask = colour.mask(self._coarse_hsv)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        width, height = self.size_px
         windows = []
-        for candidate in find_blobs(self._coarse_hsv, colour, min_area_px=1):
-            centre = (COARSE * candidate.u, COARSE * candidate.v)
-            radius = COARSE * (math.sqrt(candidate.area_px) + 2)
-            windows.append(window_bounds(centre, radius, self.size_px))
+        for contour in contours:
+            x, y, w, h = cv2.boundingRect(contour)
+            left, top = COARSE * (x - CANDIDATE_MARGIN), COARSE * (y - CANDIDATE_MARGIN)
+            right, bottom = COARSE * (x + w + CANDIDATE_MARGIN), COARSE * (y + h + CANDIDATE_MARGIN)
+            windows.append((max(left, 0), max(top, 0), min(right, width), min(bottom, height)))
         return windows
 
 
@@ -414,7 +422,7 @@ class KalmanBlobTracker:
         source = frames if isinstance(frames, Sequence) else prefetched(frames)
         search = WindowSearch()
         for frame_index, frame in enumerate(source):
-            frame_search = FrameSearch(frame, self.settings.min_area_px, search)
+            frame_search = FrameSearch(frame, frame_index, self.settings.min_area_px, search)
             outcomes.append(self._track_frame(frame_search, tracks, filters))
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):
                 progress(label, frame_index + 1, frame_count)
