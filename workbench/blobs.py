@@ -7,6 +7,7 @@ hue, saturation and value above floors, so shading changes brightness but not id
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
@@ -196,7 +197,7 @@ def find_blobs(
 class WindowSearch:
     """`find_blobs` in each window of an RGB image, each for its own colour, all at once.
 
-    The windows are copied onto one canvas (`shelf_tiles`) and converted to HSV together;
+    The windows are copied onto one canvas (`stacked_tiles`) and converted to HSV together;
     each window's hues are turned to put its colour's at `CENTRE_HUE`, so that one threshold,
     one soft membership and one contour search serve every window whose colours share
     tolerances. The canvases are kept from one call to the next.
@@ -235,8 +236,8 @@ class WindowSearch:
         centred: ColourMatch,
         min_area_px: int,
     ) -> list[list[Blob]]:
-        tiles = shelf_tiles(windows, hued)
-        shape = (max(tile.bottom for tile in tiles), max(tile.right for tile in tiles), 3)
+        tiles = stacked_tiles(windows, hued)
+        shape = (tiles[-1].bottom, max(tile.right for tile in tiles), 3)
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
         canvas.fill(0)
         shifts.fill(0)
@@ -259,35 +260,35 @@ class WindowSearch:
         return self._buffers[name][:size].reshape(shape)
 
 
-def shelf_tiles(windows: Sequence[tuple[Bounds, ColourMatch]], hued: Sequence[bool]) -> list[Tile]:
-    """Places for the windows on one canvas: left to right in shelves as wide as the widest
-    window, a pixel apart, so that no region touches another window's; `hued` marks the
-    windows whose blobs' hue is measured."""
-    width = max(right - left for (left, _, right, _), _ in windows)
-    tiles, column, shelf, shelf_height = [], 0, 0, 0
-    for ((left, top, right, bottom), _), flag in zip(windows, hued, strict=True):
-        if column + right - left > width:
-            column, shelf, shelf_height = 0, shelf + shelf_height + 1, 0
-        place = (shelf, shelf + bottom - top, column, column + right - left)
-        tiles.append(Tile(*place, (left, top), flag))
-        column, shelf_height = column + right - left + 1, max(shelf_height, bottom - top)
+def stacked_tiles(
+    windows: Sequence[tuple[Bounds, ColourMatch]], hued: Sequence[bool]
+) -> list[Tile]:
+    """Places for the windows on one canvas: one below the other from column 0, a row apart,
+    so that no region touches another window's; `hued` marks the windows whose blobs' hue is
+    measured."""
+    tiles, top = [], 0
+    for ((left, window_top, right, bottom), _), flag in zip(windows, hued, strict=True):
+        tiles.append(
+            Tile(top, top + bottom - window_top, 0, right - left, (left, window_top), flag)
+        )
+        top += bottom - window_top + 1
     return tiles
 
 
 def blobs_in_tiles(
     mask: np.ndarray, tiles: Sequence[Tile], measures: Measures, min_area_px: int
 ) -> list[list[Blob]]:
-    """The blobs of each tile of a mask (uint8, 255 where matching; tiles a pixel apart),
-    largest first, measured by `measures`."""
+    """The blobs of each tile of a mask (uint8, 255 where matching; tiles one below the other,
+    a row apart), largest first, measured by `measures`."""
     contours, hierarchy = cv2.findContours(mask, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
         return [[] for _ in tiles]
     outer: list[list[tuple[np.ndarray, Box]]] = [[] for _ in tiles]
     thick_holes = [False] * len(tiles)
-    owner = _tile_owner(mask.shape, tiles)
+    tops = [tile.top for tile in tiles]
     for contour, parent in zip(contours, hierarchy[0, :, 3].tolist(), strict=True):
         box = cv2.boundingRect(contour)
-        index = owner(box[0], box[1])
+        index = bisect.bisect_right(tops, box[1]) - 1
         if parent < 0:
             outer[index].append((contour, box))
         elif min(box[2:]) > THIN_HOLE_PX:
@@ -306,16 +307,6 @@ def blobs_in_tiles(
                 blobs.append(blob)
         found.append(sorted(blobs, key=lambda b: -b.area_px) if len(blobs) > 1 else blobs)
     return found
-
-
-def _tile_owner(shape: tuple[int, ...], tiles: Sequence[Tile]) -> Callable[[int, int], int]:
-    """The index of the tile holding a pixel (x, y) of a mask of `shape`."""
-    if len(tiles) == 1:
-        return lambda x, y: 0
-    owners = np.empty(shape[:2], np.intp)
-    for index, tile in enumerate(tiles):
-        owners[tile.top : tile.bottom, tile.left : tile.right] = index
-    return lambda x, y: int(owners[y, x])
 
 
 def _crop(box: Box, tile: Tile) -> Crop:
