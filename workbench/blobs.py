@@ -132,13 +132,12 @@ class Blob(NamedTuple):
 
 
 class Tile(NamedTuple):
-    """Rows `top`..`bottom`-1 and columns `left`..`right`-1 of a mask: an image window whose
+    """Rows `top`..`bottom`-1 and columns 0..`width`-1 of a mask: an image window whose
     top-left pixel is `origin` (u, v) in the image."""
 
     top: int
     bottom: int
-    left: int
-    right: int
+    width: int
     origin: tuple[int, int]
     hued: bool = False  # its blobs' hue measured
 
@@ -190,7 +189,7 @@ def find_blobs(
     def grown(crop: Crop) -> np.ndarray:
         return cv2.bitwise_and(weights(crop), cv2.dilate(mask[crop], GROW))
 
-    tile = Tile(0, mask.shape[0], 0, mask.shape[1], origin)
+    tile = Tile(0, mask.shape[0], mask.shape[1], origin)
     return blobs_in_tiles(mask, [tile], Measures(weights, grown, None), min_area_px)[0]
 
 
@@ -237,13 +236,13 @@ class WindowSearch:
         min_area_px: int,
     ) -> list[list[Blob]]:
         tiles = stacked_tiles(windows, hued)
-        shape = (tiles[-1].bottom, max(tile.right for tile in tiles), 3)
+        shape = (tiles[-1].bottom, max(tile.width for tile in tiles), 3)
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
         canvas.fill(0)
         shifts.fill(0)
         for tile, ((left, top, right, bottom), colour) in zip(tiles, windows, strict=True):
-            canvas[tile.top : tile.bottom, tile.left : tile.right] = image[top:bottom, left:right]
-            shifts[tile.top : tile.bottom, tile.left : tile.right, 0] = colour.hue_shift
+            canvas[tile.top : tile.bottom, : tile.width] = image[top:bottom, left:right]
+            shifts[tile.top : tile.bottom, : tile.width, 0] = colour.hue_shift
         hsv = cv2.cvtColor(canvas, cv2.COLOR_RGB2HSV_FULL, dst=self._buffer("hsv", shape))
         np.add(hsv, shifts, out=hsv)  # hues wrap around
         mask, weights = centred.mask(hsv), centred.weights(hsv)
@@ -268,9 +267,7 @@ def stacked_tiles(
     measured."""
     tiles, top = [], 0
     for ((left, window_top, right, bottom), _), flag in zip(windows, hued, strict=True):
-        tiles.append(
-            Tile(top, top + bottom - window_top, 0, right - left, (left, window_top), flag)
-        )
+        tiles.append(Tile(top, top + bottom - window_top, right - left, (left, window_top), flag))
         top += bottom - window_top + 1
     return tiles
 
@@ -313,7 +310,7 @@ def _crop(box: Box, tile: Tile) -> Crop:
     """A contour's bounding box grown by one pixel, within its tile."""
     x, y, w, h = box
     return slice(max(y - 1, tile.top), min(y + h + 1, tile.bottom)), slice(
-        max(x - 1, tile.left), min(x + w + 1, tile.right)
+        max(x - 1, 0), min(x + w + 1, tile.width)
     )
 
 
@@ -358,11 +355,12 @@ def _centroid(
     weighted: np.ndarray, hues: np.ndarray | None, crop: Crop, area: int, tile: Tile
 ) -> Blob:
     moments = cv2.moments(weighted)
-    u = tile.origin[0] + (crop[1].start - tile.left) + moments["m10"] / moments["m00"]
-    v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / moments["m00"]
+    weight = moments["m00"]
+    u = tile.origin[0] + crop[1].start + moments["m10"] / weight
+    v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / weight
     if hues is None:
         return Blob(u, v, area)
-    hue = float(np.vdot(weighted.astype(np.float32), hues)) / moments["m00"] - CENTRE_HUE
+    hue = float(np.vdot(weighted.astype(np.float32), hues)) / weight - CENTRE_HUE
     return Blob(u, v, area, hue * 360.0 / HUE_LEVELS)
 
 
