@@ -369,9 +369,15 @@ def window_bounds(
 ) -> Bounds:
     """Integer bounds (left, top, right, bottom; right/bottom exclusive) of a square window
     around `centre`, clipped to an image of `size_px` (width, height)."""
-    width, height = size_px
-    left = min(max(math.floor(centre[0] - radius_px), 0), width)
-    top = min(max(math.floor(centre[1] - radius_px), 0), height)
-    right = min(max(math.ceil(centre[0] + radius_px) + 1, 0), width)
-    bottom = min(max(math.ceil(centre[1] + radius_px) + 1, 0), height)
-    return left, top, right, bottom
+    (u, v), (width, height) = centre, size_px
+    return (
+        _clipped(math.floor(u - radius_px), width),
+        _clipped(math.floor(v - radius_px), height),
+        _clipped(math.ceil(u + radius_px) + 1, width),
+        _clipped(math.ceil(v + radius_px) + 1, height),
+    )
+
+
+def _clipped(value: int, high: int) -> int:
+    """`value` within 0..`high`."""
+    return 0 if value < 0 else high if value > high else value
