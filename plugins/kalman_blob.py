@@ -273,9 +273,7 @@ def assigned(
     chosen: list[Blob | None] = [None] * len(tracks)
     taken: list[Blob] = []
     for _, _, index, blob in sorted(tracked, key=_rank) + sorted(lost, key=_rank):
-        if chosen[index] is None and all(
-            math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in taken
-        ):
+        if chosen[index] is None and not _within_a_pixel(blob, taken):
             chosen[index] = blob
             taken.append(blob)
     return chosen
@@ -283,6 +281,12 @@ def assigned(
 
 def _rank(pair: tuple[float, int, int, Blob]) -> tuple[float, int, int]:
     return pair[:3]
+
+
+def _within_a_pixel(blob: Blob, others: Sequence[Blob]) -> bool:
+    """True when one of `others` is within 1 px of `blob`: the same blob, found by another
+    marker's search."""
+    return any((blob.u - other.u) ** 2 + (blob.v - other.v) ** 2 <= 1.0 for other in others)
 
 
 def peer_area(tracks: Sequence[MarkerTrack], proposed: Sequence[Blob | None]) -> float:
@@ -363,11 +367,7 @@ def merged(windows: Sequence[list[Blob]]) -> list[Blob]:
         return windows[0]  # each window's blobs come largest first
     found: list[Blob] = []
     for blobs in windows:
-        found += [
-            blob
-            for blob in blobs
-            if all(math.dist((blob.u, blob.v), (b.u, b.v)) > 1.0 for b in found)
-        ]
+        found += [blob for blob in blobs if not _within_a_pixel(blob, found)]
     return sorted(found, key=lambda blob: -blob.area_px)
 
 
