@@ -6,10 +6,11 @@ driver, another container) plug in through the `workbench_open_video` hook.
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -33,13 +34,22 @@ class VideoSource(Protocol):
         ...
 
 
+def decoder_threads() -> int:
+    """Threads a video is decoded on: every core this process may use but one, which is left
+    to the work the frames go to (docs/vision.md, Speed)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, (cores or 1) - 1)
+
+
 @dataclass
 class VideoFile:
-    """A video file decoded by OpenCV."""
+    """A video file decoded by OpenCV; `threads` 0 lets OpenCV's FFmpeg decoder use a
+    thread per core."""
 
     path: Path
     frame_count: int
     size_px: tuple[int, int]
+    threads: int = field(default_factory=decoder_threads)
 
     @classmethod
     def open(cls, path: Path) -> VideoFile:
@@ -62,7 +72,9 @@ class VideoFile:
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
         """Decode frames start..stop-1; a frame that fails to decode raises SceneError."""
         stop = self.frame_count if stop is None else stop
-        capture = cv2.VideoCapture(str(self.path))
+        capture = cv2.VideoCapture(
+            str(self.path), cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, self.threads]
+        )
         try:
             if start:
                 capture.set(cv2.CAP_PROP_POS_FRAMES, start)
