@@ -5,10 +5,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from filterpy.kalman import KalmanFilter
 
 from workbench.blobs import ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
 from workbench.scene import MarkerSpec
-from workbench.video import prefetched
+from workbench.video import VideoFile, decoder_threads, prefetched
 from workbench_plugins.kalman_blob import (
     CameraFilters,
     KalmanBlobTracker,
@@ -220,3 +221,67 @@ def test_marker_filter_predicts_constant_velocity_and_converges() -> None:
     assert filters.rate(0) == pytest.approx((2.0, -1.0), abs=0.01)
     assert prediction.variance_px2 > 0.25
     assert (still.u, still.v) == pytest.approx((5.0, 5.0), abs=1e-6)  # blocks never couple
+
+
+def test_camera_filters_are_each_markers_own_kalman_filter() -> None:
+    """A camera's markers share one filter (two state columns, u and v): each marker's
+    predictions match a filterpy filter of its own, state (u, v, du, dv), through occlusions
+    and a late start."""
+    settings = TrackerSettings()
+    generator = np.random.default_rng(3)
+    filters = CameraFilters(settings, 3)
+    own = {}
+    for frame in range(40):
+        if frame == 0:
+            for marker in (0, 1):
+                filters.start(marker, (100.0 * marker, 50.0))
+                own[marker] = single_marker_filter(settings, (100.0 * marker, 50.0))
+        if frame == 12:
+            filters.start(2, (30.0, 40.0))
+            own[2] = single_marker_filter(settings, (30.0, 40.0))
+        predictions = filters.predict()
+        measured = {}
+        for marker, kalman in own.items():
+            kalman.predict()
+            variance = kalman.P[0, 0] + settings.measurement_sigma_px**2
+            assert (predictions[marker].u, predictions[marker].v) == pytest.approx(kalman.x[:2])
+            assert predictions[marker].variance_px2 == pytest.approx(variance)
+            if not (marker == 1 and 20 <= frame < 26):  # marker 1 hidden
+                pixel = kalman.x[:2] + generator.normal(0.0, 2.0, 2)
+                measured[marker] = tuple(pixel)
+                kalman.update(pixel)
+        filters.update(measured)
+
+
+def single_marker_filter(settings: TrackerSettings, pixel: tuple[float, float]) -> KalmanFilter:
+    """The textbook constant-velocity filter of one marker, at rest at `pixel`."""
+    kalman = KalmanFilter(dim_x=4, dim_z=2)
+    kalman.F = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    kalman.H = np.eye(2, 4)
+    kalman.R = np.eye(2) * settings.measurement_sigma_px**2
+    acceleration = np.array([[0.25, 0.5], [0.5, 1.0]]) * settings.acceleration_sigma_px**2
+    kalman.Q = np.kron(acceleration, np.eye(2))
+    kalman.x = np.array([pixel[0], pixel[1], 0.0, 0.0])
+    kalman.P = np.diag([settings.measurement_sigma_px**2] * 2 + [100.0, 100.0])
+    return kalman
+
+
+def test_video_decodes_the_same_frames_on_any_number_of_threads(tmp_path) -> None:
+    path = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, SIZE_PX)
+    for frame in render(marker_paths())[:12]:
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+    video = VideoFile.open(path)
+    assert video.threads == decoder_threads() >= 1
+    by_threads = [list(VideoFile(path, 12, SIZE_PX, threads).frames()) for threads in (0, 1, 2)]
+    assert len(by_threads[0]) == 12
+    for frames in by_threads[1:]:
+        assert all(np.array_equal(a, b) for a, b in zip(by_threads[0], frames, strict=True))
+
+
+def test_decoding_leaves_a_core_to_the_tracker(monkeypatch) -> None:
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert decoder_threads() == 3
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0}, raising=False)
+    assert decoder_threads() == 1
