@@ -14,7 +14,7 @@ from workbench.model import MarkerPath
 from workbench.sim.cell import FINGER_RADIUS_M
 from workbench.sim.paths import ObjectPath, hand_path, object_path
 from workbench.sim.recipe import Step
-from workbench.truth import load_demo_truth, load_true_gripper
+from workbench.truth import gripper_errors, load_demo_truth, load_true_gripper
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
 DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bundle", "demo1")]
@@ -52,13 +52,10 @@ def test_reconstructed_hand_gives_the_gripper_within_the_figures(
     true = load_true_gripper(SAMPLES / scene, demo)
     seen = found.valid[true.frames]
     assert seen.sum() >= 20  # frames where all three hand markers are reconstructed
-    frames = true.frames[seen]
-    tool_mm = 1000 * np.linalg.norm(found.tool_m[frames] - true.tool_m[seen], axis=1)
-    cosine = np.clip(np.sum(found.approach[frames] * true.approach[seen], axis=1), -1.0, 1.0)
-    opening_mm = 1000 * (found.opening_m[frames] - true.opening_m[seen])
-    assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
-    assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
-    assert np.sqrt(np.mean(opening_mm**2)) <= 3.0
+    errors = gripper_errors(found, true.frames[seen], true, seen)
+    assert errors["tool_rms_mm"] <= 3.0
+    assert errors["approach_rms_deg"] <= 3.0
+    assert errors["opening_rms_mm"] <= 3.0
 
 
 def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:

@@ -23,7 +23,7 @@ from workbench.plugins import PluginManager
 from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
 from workbench.stages import no_progress
-from workbench.truth import load_true_gripper
+from workbench.truth import gripper_errors, load_true_gripper
 from workbench_plugins.bundle.align import align_paths
 from workbench_plugins.hand.bundle import hand_components
 from workbench_plugins.hand.events import carries, phases
@@ -72,12 +72,10 @@ def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, d
     assert len(seen) >= 0.9 * len(acting)
     rows = np.searchsorted(true.frames, seen)  # the truth's rows of those frames
     assert np.array_equal(true.frames[rows], seen)
-    tool_mm = 1000 * np.linalg.norm(gripper.tool_m[seen] - true.tool_m[rows], axis=1)
-    cosine = np.clip(np.sum(gripper.approach[seen] * true.approach[rows], axis=1), -1.0, 1.0)
-    opening_mm = 1000 * (gripper.opening_m[seen] - true.opening_m[rows])
-    assert np.sqrt(np.mean(tool_mm**2)) <= 3.0
-    assert np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2)) <= 3.0
-    assert np.sqrt(np.mean(opening_mm**2)) <= 3.0
+    errors = gripper_errors(gripper, seen, true, rows)
+    assert errors["tool_rms_mm"] <= 3.0
+    assert errors["approach_rms_deg"] <= 3.0
+    assert errors["opening_rms_mm"] <= 3.0
 
 
 def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> None:

@@ -144,6 +144,21 @@ def tracking_errors(tracks: PixelTracks, truth: DemoTruth) -> dict[str, float]:
     }
 
 
+def gripper_errors(
+    found: GripperPath, frames: np.ndarray, true: GripperPath, rows: np.ndarray
+) -> dict[str, float]:
+    """RMS error of a gripper-equivalent path's `frames` against the true one's `rows` (the
+    same frames): tool point, approach axis, opening."""
+    tool_mm = 1000 * np.linalg.norm(found.tool_m[frames] - true.tool_m[rows], axis=1)
+    cosine = np.clip(np.sum(found.approach[frames] * true.approach[rows], axis=1), -1.0, 1.0)
+    opening_mm = 1000 * (found.opening_m[frames] - true.opening_m[rows])
+    return {
+        "tool_rms_mm": float(np.sqrt(np.mean(tool_mm**2))),
+        "approach_rms_deg": float(np.sqrt(np.mean(np.degrees(np.arccos(cosine)) ** 2))),
+        "opening_rms_mm": float(np.sqrt(np.mean(opening_mm**2))),
+    }
+
+
 def reconstruction_errors(
     markers: MarkerPath, poses: PosePath, truth: DemoTruth
 ) -> dict[str, float]:
