@@ -11,6 +11,7 @@ one pass, and video is decoded in a background thread while frames are tracked.
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 from collections.abc import Iterable, Mapping, Sequence
@@ -125,7 +126,15 @@ def constant_velocity_filter(settings: TrackerSettings, count: int) -> KalmanFil
 
 def inverse_of_diagonal(matrix: np.ndarray) -> np.ndarray:
     """The inverse of a diagonal matrix."""
-    return np.eye(len(matrix)) / matrix.diagonal()
+    return _identity(len(matrix)) / matrix.diagonal()
+
+
+@functools.cache
+def _identity(size: int) -> np.ndarray:
+    """The identity matrix of `size` (read-only: it is shared)."""
+    identity = np.eye(size)
+    identity.flags.writeable = False
+    return identity
 
 
 class CameraFilters:

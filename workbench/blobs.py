@@ -243,7 +243,9 @@ class WindowSearch:
         for tile, ((left, top, right, bottom), colour) in zip(tiles, windows, strict=True):
             canvas[tile.top : tile.bottom, : tile.width] = image[top:bottom, left:right]
             shifts[tile.top : tile.bottom, : tile.width, 0] = colour.hue_shift
-        hsv = cv2.cvtColor(canvas, cv2.COLOR_RGB2HSV_FULL, dst=self._buffer("hsv", shape))
+        hsv = self._buffer("hsv", shape)
+        # converted as one long row: OpenCV converts wide rows faster than narrow ones
+        cv2.cvtColor(canvas.reshape(1, -1, 3), cv2.COLOR_RGB2HSV_FULL, dst=hsv.reshape(1, -1, 3))
         np.add(hsv, shifts, out=hsv)  # hues wrap around
         mask, weights = centred.mask(hsv), centred.weights(hsv)
         grown = cv2.bitwise_and(weights, cv2.dilate(mask, GROW))
