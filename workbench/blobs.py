@@ -132,12 +132,12 @@ class Blob(NamedTuple):
 
 
 class Tile(NamedTuple):
-    """Rows `top`..`bottom`-1 and columns 0..`width`-1 of a mask: an image window whose
+    """Columns `left`..`right`-1 and rows 0..`height`-1 of a mask: an image window whose
     top-left pixel is `origin` (u, v) in the image."""
 
-    top: int
-    bottom: int
-    width: int
+    left: int
+    right: int
+    height: int
     origin: tuple[int, int]
     hued: bool = False  # its blobs' hue measured
 
@@ -189,7 +189,7 @@ def find_blobs(
     def grown(crop: Crop) -> np.ndarray:
         return cv2.bitwise_and(weights(crop), cv2.dilate(mask[crop], GROW))
 
-    tile = Tile(0, mask.shape[0], mask.shape[1], origin)
+    tile = Tile(0, mask.shape[1], mask.shape[0], origin)
     return blobs_in_tiles(mask, [tile], Measures(weights, grown, None), min_area_px)[0]
 
 
@@ -236,16 +236,14 @@ class WindowSearch:
         min_area_px: int,
     ) -> list[list[Blob]]:
         tiles = stacked_tiles(windows, hued)
-        shape = (tiles[-1].bottom, max(tile.width for tile in tiles), 3)
+        shape = (max(tile.height for tile in tiles), tiles[-1].right, 3)
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
         canvas.fill(0)
         shifts.fill(0)
         for tile, ((left, top, right, bottom), colour) in zip(tiles, windows, strict=True):
-            canvas[tile.top : tile.bottom, : tile.width] = image[top:bottom, left:right]
-            shifts[tile.top : tile.bottom, : tile.width, 0] = colour.hue_shift
-        hsv = self._buffer("hsv", shape)
-        # converted as one long row: OpenCV converts wide rows faster than narrow ones
-        cv2.cvtColor(canvas.reshape(1, -1, 3), cv2.COLOR_RGB2HSV_FULL, dst=hsv.reshape(1, -1, 3))
+            canvas[: tile.height, tile.left : tile.right] = image[top:bottom, left:right]
+            shifts[: tile.height, tile.left : tile.right, 0] = colour.hue_shift
+        hsv = cv2.cvtColor(canvas, cv2.COLOR_RGB2HSV_FULL, dst=self._buffer("hsv", shape))
         np.add(hsv, shifts, out=hsv)  # hues wrap around
         mask, weights = centred.mask(hsv), centred.weights(hsv)
         grown = cv2.bitwise_and(weights, cv2.dilate(mask, GROW))
@@ -264,30 +262,31 @@ class WindowSearch:
 def stacked_tiles(
     windows: Sequence[tuple[Bounds, ColourMatch]], hued: Sequence[bool]
 ) -> list[Tile]:
-    """Places for the windows on one canvas: one below the other from column 0, a row apart,
-    so that no region touches another window's; `hued` marks the windows whose blobs' hue is
-    measured."""
-    tiles, top = [], 0
-    for ((left, window_top, right, bottom), _), flag in zip(windows, hued, strict=True):
-        tiles.append(Tile(top, top + bottom - window_top, right - left, (left, window_top), flag))
-        top += bottom - window_top + 1
+    """Places for the windows on one canvas: side by side from row 0, a column apart, so that
+    no region touches another window's (and the canvas's rows are long: OpenCV filters and
+    converts long rows faster than many short ones); `hued` marks the windows whose blobs' hue
+    is measured."""
+    tiles, start = [], 0
+    for ((left, top, right, bottom), _), flag in zip(windows, hued, strict=True):
+        tiles.append(Tile(start, start + right - left, bottom - top, (left, top), flag))
+        start += right - left + 1
     return tiles
 
 
 def blobs_in_tiles(
     mask: np.ndarray, tiles: Sequence[Tile], measures: Measures, min_area_px: int
 ) -> list[list[Blob]]:
-    """The blobs of each tile of a mask (uint8, 255 where matching; tiles one below the other,
-    a row apart), largest first, measured by `measures`."""
+    """The blobs of each tile of a mask (uint8, 255 where matching; tiles side by side, a
+    column apart), largest first, measured by `measures`."""
     contours, hierarchy = cv2.findContours(mask, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
         return [[] for _ in tiles]
     outer: list[list[tuple[np.ndarray, Box]]] = [[] for _ in tiles]
     thick_holes = [False] * len(tiles)
-    tops = [tile.top for tile in tiles]
+    lefts = [tile.left for tile in tiles]
     for contour, parent in zip(contours, hierarchy[0, :, 3].tolist(), strict=True):
         box = cv2.boundingRect(contour)
-        index = bisect.bisect_right(tops, box[1]) - 1
+        index = bisect.bisect_right(lefts, box[0]) - 1
         if parent < 0:
             outer[index].append((contour, box))
         elif min(box[2:]) > THIN_HOLE_PX:
@@ -311,8 +310,8 @@ def blobs_in_tiles(
 def _crop(box: Box, tile: Tile) -> Crop:
     """A contour's bounding box grown by one pixel, within its tile."""
     x, y, w, h = box
-    return slice(max(y - 1, tile.top), min(y + h + 1, tile.bottom)), slice(
-        max(x - 1, 0), min(x + w + 1, tile.width)
+    return slice(max(y - 1, 0), min(y + h + 1, tile.height)), slice(
+        max(x - 1, tile.left), min(x + w + 1, tile.right)
     )
 
 
@@ -358,8 +357,8 @@ def _centroid(
 ) -> Blob:
     moments = cv2.moments(weighted)
     weight = moments["m00"]
-    u = tile.origin[0] + crop[1].start + moments["m10"] / weight
-    v = tile.origin[1] + (crop[0].start - tile.top) + moments["m01"] / weight
+    u = tile.origin[0] + (crop[1].start - tile.left) + moments["m10"] / weight
+    v = tile.origin[1] + crop[0].start + moments["m01"] / weight
     if hues is None:
         return Blob(u, v, area)
     hue = float(np.vdot(weighted.astype(np.float32), hues)) / weight - CENTRE_HUE
