@@ -49,7 +49,7 @@ class ColourMatch:
         """The same test for an image whose hues are turned by `hue_shift`."""
         return replace(self, hue_deg=CENTRE_HUE * 360.0 / HUE_LEVELS)
 
-    @property
+    @cached_property
     def hue_shift(self) -> int:
         """Hue steps (mod 256) that turn this marker's hue to `CENTRE_HUE`."""
         return (CENTRE_HUE - self.hue_level) % HUE_LEVELS
@@ -237,12 +237,14 @@ class WindowSearch:
     ) -> list[list[Blob]]:
         tiles = stacked_tiles(windows, hued)
         shape = (max(tile.height for tile in tiles), tiles[-1].right, 3)
-        canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", shape)
+        # the hue shifts are one row, a shift per column, added all down the canvas: no hue
+        # matters where the canvas is black (below or between tiles), its value below every floor
+        canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", (1, *shape[1:]))
         canvas.fill(0)
         shifts.fill(0)
         for tile, ((left, top, right, bottom), colour) in zip(tiles, windows, strict=True):
             canvas[: tile.height, tile.left : tile.right] = image[top:bottom, left:right]
-            shifts[: tile.height, tile.left : tile.right, 0] = colour.hue_shift
+            shifts[0, tile.left : tile.right, 0] = colour.hue_shift
         hsv = cv2.cvtColor(canvas, cv2.COLOR_RGB2HSV_FULL, dst=self._buffer("hsv", shape))
         np.add(hsv, shifts, out=hsv)  # hues wrap around
         mask, weights = centred.mask(hsv), centred.weights(hsv)
@@ -297,7 +299,9 @@ def blobs_in_tiles(
         for contour, box in regions:
             if box[2] * box[3] < min_area_px:
                 continue  # fewer pixels than the smallest blob
-            if not thick and all(other is box or _apart(box, other) for _, other in regions):
+            if not thick and (
+                len(regions) == 1 or all(other is box or _apart(box, other) for _, other in regions)
+            ):
                 blob = _measure_alone(mask, measures, box, tile)
             else:
                 blob = measure_blob(mask, measures, contour, box, tile)
