@@ -358,6 +358,8 @@ class FrameSearch:
             sampled = cv2.resize(self.frame, size, interpolation=cv2.INTER_NEAREST)
             self._coarse_hsv = hsv_from_rgb(sampled)
         mask = colour.mask(self._coarse_hsv)
+        if cv2.countNonZero(mask) == 0:
+            return []  # the usual case for a marker out of view, and quicker to tell
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         width, height = self.size_px
         windows = []
