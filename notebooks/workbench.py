@@ -38,10 +38,11 @@ with app.setup:
         default = DEFAULT_NAMES[stage] if DEFAULT_NAMES[stage] in names else names[0]
         return mo.ui.dropdown(names, value=default, label=f"{stage} plugin")
 
-    def parameter_controls(implementation):
-        """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
+    def parameter_controls(manager, stage, picker):
+        """A UI element per parameter of the plugin `picker` chose for `stage`: checkbox
+        (bool), slider (number), text (str)."""
         controls = {}
-        for parameter in implementation.parameters:
+        for parameter in manager.get(stage, picker.value).parameters:
             default, unit = parameter.default, f" ({parameter.unit})" if parameter.unit else ""
             label = f"{parameter.description}{unit}"  # the dictionary shows the name beside it
             if isinstance(default, bool):
@@ -69,19 +70,36 @@ with app.setup:
         values = {name: kinds[name](value) for name, value in controls.value.items()}
         return StageChoice(picker.value, values)
 
-    def run_stage(manager, scene, stage, choice, upstream, cache_dir):
-        """Run (or find already run) one stage, showing progress; its run folder."""
-        with mo.status.spinner(title=f"{stage}: {choice.name}") as spinner:
-            progress = figures.throttled_progress(lambda text: spinner.update(subtitle=text))
-            return figures.run_stage_cached(
-                manager, scene, stage, choice, upstream, cache_dir, progress
-            )
+    class StageRunner:
+        """Runs a scene's stages into the notebook's cache as the dropdowns and controls
+        choose: a stage already run with the same plugin, parameters and inputs is found, not
+        run again (`figures.run_stage_cached`)."""
 
-    def stage_panel(stage, picker, controls, manager):
-        """A stage's plugin dropdown, its description and its parameters."""
+        def __init__(self, manager, scene, cache_dir, wanted_stages):
+            self.manager, self.scene = manager, scene
+            self.cache_dir, self.wanted_stages = cache_dir, wanted_stages
+
+        def wants(self, stage):
+            """False when --stages leaves `stage` out."""
+            return stage in self.wanted_stages
+
+        def run(self, stage, picker, controls, upstream):
+            """`stage` run on the run folders `upstream`, showing progress: its run folder.
+            Stops the cell when --stages leaves the stage out."""
+            mo.stop(not self.wants(stage), mo.md(f"_{stage} not run (--stages)_"))
+            choice = stage_choice(picker, controls, self.manager, stage)
+            with mo.status.spinner(title=f"{stage}: {choice.name}") as spinner:
+                progress = figures.throttled_progress(lambda text: spinner.update(subtitle=text))
+                return figures.run_stage_cached(
+                    self.manager, self.scene, stage, choice, upstream, self.cache_dir, progress
+                )
+
+    def stage_panel(heading, stage, picker, controls, manager):
+        """A stage's heading, plugin dropdown, the plugin's description and its parameters."""
         implementation = manager.get(stage, picker.value)
         return mo.vstack(
             [
+                mo.md(heading),
                 picker,
                 mo.md(f"_{implementation.description}_"),
                 mo.accordion({f"parameters ({len(implementation.parameters)})": controls})
@@ -132,7 +150,7 @@ def _():
 
 
 @app.cell
-def _(out_arg, scene_pick, scene_text):
+def _(out_arg, scene_pick, scene_text, wanted_stages):
     _folder = (
         Path(scene_text.value.strip()).expanduser()
         if scene_text.value.strip()
@@ -142,7 +160,7 @@ def _(out_arg, scene_pick, scene_text):
         scene = load_scene(_folder)
         manager = PluginManager.discover()
     base_dir = out_arg or figures.REPO / "runs" / f"notebook-{scene.name}"
-    cache_dir = base_dir / ".stages"
+    runner = StageRunner(manager, scene, base_dir / ".stages", wanted_stages)
     _problems = "\n".join(f"- {problem}" for problem in manager.problems)
     mo.output.replace(
         mo.md(
@@ -152,7 +170,7 @@ def _(out_arg, scene_pick, scene_text):
             + (f"\n\n**Plugin problems:**\n{_problems}" if _problems else "")
         )
     )
-    return base_dir, cache_dir, manager, scene
+    return base_dir, manager, runner
 
 
 @app.cell
@@ -177,72 +195,15 @@ def _(manager):
 
 @app.cell
 def _(manager, tracker_pick):
-    tracker_controls = parameter_controls(manager.get("tracker", tracker_pick.value))
+    tracker_controls = parameter_controls(manager, "tracker", tracker_pick)
+    _panel = stage_panel("## 1. Tracking", "tracker", tracker_pick, tracker_controls, manager)
+    mo.output.replace(_panel)
     return (tracker_controls,)
 
 
 @app.cell
-def _(calibrator_pick, manager):
-    calibrator_controls = parameter_controls(manager.get("calibrator", calibrator_pick.value))
-    return (calibrator_controls,)
-
-
-@app.cell
-def _(manager, reconstructor_pick):
-    reconstructor_controls = parameter_controls(
-        manager.get("reconstructor", reconstructor_pick.value)
-    )
-    return (reconstructor_controls,)
-
-
-@app.cell
-def _(manager, segmenter_pick):
-    segmenter_controls = parameter_controls(manager.get("segmenter", segmenter_pick.value))
-    return (segmenter_controls,)
-
-
-@app.cell
-def _(bundle_pick, manager):
-    bundle_controls = parameter_controls(manager.get("bundle_selector", bundle_pick.value))
-    return (bundle_controls,)
-
-
-@app.cell
-def _(manager, planner_pick):
-    planner_controls = parameter_controls(manager.get("planner", planner_pick.value))
-    return (planner_controls,)
-
-
-@app.cell
-def _(executor_pick, manager):
-    executor_controls = parameter_controls(manager.get("executor", executor_pick.value))
-    return (executor_controls,)
-
-
-@app.cell
-def _(manager, tracker_controls, tracker_pick):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 1. Tracking"),
-                stage_panel("tracker", tracker_pick, tracker_controls, manager),
-            ]
-        )
-    )
-    return
-
-
-@app.cell
-def _(cache_dir, manager, scene, tracker_controls, tracker_pick, wanted_stages):
-    mo.stop("tracker" not in wanted_stages, mo.md("_tracker not run (--stages)_"))
-    tracker_dir = run_stage(
-        manager,
-        scene,
-        "tracker",
-        stage_choice(tracker_pick, tracker_controls, manager, "tracker"),
-        [],
-        cache_dir,
-    )
+def _(runner, tracker_controls, tracker_pick):
+    tracker_dir = runner.run("tracker", tracker_pick, tracker_controls, [])
     tracked = figures.load_run(tracker_dir)
     return tracked, tracker_dir
 
@@ -280,29 +241,18 @@ def _(track_demo, track_frame, tracked):
 
 
 @app.cell
-def _(calibrator_controls, calibrator_pick, manager):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 2. Calibration"),
-                stage_panel("calibrator", calibrator_pick, calibrator_controls, manager),
-            ]
-        )
+def _(calibrator_pick, manager):
+    calibrator_controls = parameter_controls(manager, "calibrator", calibrator_pick)
+    _panel = stage_panel(
+        "## 2. Calibration", "calibrator", calibrator_pick, calibrator_controls, manager
     )
-    return
+    mo.output.replace(_panel)
+    return (calibrator_controls,)
 
 
 @app.cell
-def _(cache_dir, calibrator_controls, calibrator_pick, manager, scene, wanted_stages):
-    mo.stop("calibrator" not in wanted_stages, mo.md("_calibrator not run (--stages)_"))
-    calibrator_dir = run_stage(
-        manager,
-        scene,
-        "calibrator",
-        stage_choice(calibrator_pick, calibrator_controls, manager, "calibrator"),
-        [],
-        cache_dir,
-    )
+def _(calibrator_controls, calibrator_pick, runner):
+    calibrator_dir = runner.run("calibrator", calibrator_pick, calibrator_controls, [])
     calibrated = figures.load_run(calibrator_dir)
     return calibrated, calibrator_dir
 
@@ -325,37 +275,19 @@ def _(calibrated, manager):
 
 
 @app.cell
-def _(manager, reconstructor_controls, reconstructor_pick):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 3. Reconstruction"),
-                stage_panel("reconstructor", reconstructor_pick, reconstructor_controls, manager),
-            ]
-        )
+def _(manager, reconstructor_pick):
+    reconstructor_controls = parameter_controls(manager, "reconstructor", reconstructor_pick)
+    _panel = stage_panel(
+        "## 3. Reconstruction", "reconstructor", reconstructor_pick, reconstructor_controls, manager
     )
-    return
+    mo.output.replace(_panel)
+    return (reconstructor_controls,)
 
 
 @app.cell
-def _(
-    cache_dir,
-    calibrator_dir,
-    manager,
-    reconstructor_controls,
-    reconstructor_pick,
-    scene,
-    tracker_dir,
-    wanted_stages,
-):
-    mo.stop("reconstructor" not in wanted_stages, mo.md("_reconstructor not run (--stages)_"))
-    reconstructor_dir = run_stage(
-        manager,
-        scene,
-        "reconstructor",
-        stage_choice(reconstructor_pick, reconstructor_controls, manager, "reconstructor"),
-        [tracker_dir, calibrator_dir],
-        cache_dir,
+def _(calibrator_dir, reconstructor_controls, reconstructor_pick, runner, tracker_dir):
+    reconstructor_dir = runner.run(
+        "reconstructor", reconstructor_pick, reconstructor_controls, [tracker_dir, calibrator_dir]
     )
     reconstructed = figures.load_run(reconstructor_dir)
     _rows = [
@@ -367,37 +299,18 @@ def _(
 
 
 @app.cell
-def _(manager, segmenter_controls, segmenter_pick):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 4. Segmentation"),
-                stage_panel("segmenter", segmenter_pick, segmenter_controls, manager),
-            ]
-        )
+def _(manager, segmenter_pick):
+    segmenter_controls = parameter_controls(manager, "segmenter", segmenter_pick)
+    _panel = stage_panel(
+        "## 4. Segmentation", "segmenter", segmenter_pick, segmenter_controls, manager
     )
-    return
+    mo.output.replace(_panel)
+    return (segmenter_controls,)
 
 
 @app.cell
-def _(
-    cache_dir,
-    manager,
-    reconstructor_dir,
-    scene,
-    segmenter_controls,
-    segmenter_pick,
-    wanted_stages,
-):
-    mo.stop("segmenter" not in wanted_stages, mo.md("_segmenter not run (--stages)_"))
-    segmenter_dir = run_stage(
-        manager,
-        scene,
-        "segmenter",
-        stage_choice(segmenter_pick, segmenter_controls, manager, "segmenter"),
-        [reconstructor_dir],
-        cache_dir,
-    )
+def _(reconstructor_dir, runner, segmenter_controls, segmenter_pick):
+    segmenter_dir = runner.run("segmenter", segmenter_pick, segmenter_controls, [reconstructor_dir])
     segmented = figures.load_run(segmenter_dir)
     _parts = []
     for _demo in segmented.demos:
@@ -414,37 +327,18 @@ def _(
 
 
 @app.cell
-def _(bundle_controls, bundle_pick, manager):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 5. Trajectory bundle"),
-                stage_panel("bundle_selector", bundle_pick, bundle_controls, manager),
-            ]
-        )
+def _(bundle_pick, manager):
+    bundle_controls = parameter_controls(manager, "bundle_selector", bundle_pick)
+    _panel = stage_panel(
+        "## 5. Trajectory bundle", "bundle_selector", bundle_pick, bundle_controls, manager
     )
-    return
+    mo.output.replace(_panel)
+    return (bundle_controls,)
 
 
 @app.cell
-def _(
-    bundle_controls,
-    bundle_pick,
-    cache_dir,
-    manager,
-    reconstructor_dir,
-    scene,
-    wanted_stages,
-):
-    mo.stop("bundle_selector" not in wanted_stages, mo.md("_bundle_selector not run (--stages)_"))
-    bundle_dir = run_stage(
-        manager,
-        scene,
-        "bundle_selector",
-        stage_choice(bundle_pick, bundle_controls, manager, "bundle_selector"),
-        [reconstructor_dir],
-        cache_dir,
-    )
+def _(bundle_controls, bundle_pick, reconstructor_dir, runner):
+    bundle_dir = runner.run("bundle_selector", bundle_pick, bundle_controls, [reconstructor_dir])
     _bundle = figures.load_run(bundle_dir).bundle
     mo.output.replace(
         mo.vstack(
@@ -458,31 +352,19 @@ def _(
 
 
 @app.cell
-def _(manager, planner_controls, planner_pick):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 6. Planning"),
-                stage_panel("planner", planner_pick, planner_controls, manager),
-            ]
-        )
-    )
-    return
+def _(manager, planner_pick):
+    planner_controls = parameter_controls(manager, "planner", planner_pick)
+    _panel = stage_panel("## 6. Planning", "planner", planner_pick, planner_controls, manager)
+    mo.output.replace(_panel)
+    return (planner_controls,)
 
 
 @app.cell
-def _(cache_dir, manager, planner_controls, planner_pick, scene, segmenter_dir, wanted_stages):
+def _(planner_controls, planner_pick, runner, segmenter_dir):
     planner_dir, _shown = None, mo.md("_planner not run (--stages)_")
-    if "planner" in wanted_stages:
+    if runner.wants("planner"):
         try:
-            planner_dir = run_stage(
-                manager,
-                scene,
-                "planner",
-                stage_choice(planner_pick, planner_controls, manager, "planner"),
-                [segmenter_dir],
-                cache_dir,
-            )
+            planner_dir = runner.run("planner", planner_pick, planner_controls, [segmenter_dir])
         except PlanningError as error:
             _shown = mo.md(f"**No plan:**\n\n```\n{error}\n```")
     if planner_dir is not None:
@@ -494,40 +376,20 @@ def _(cache_dir, manager, planner_controls, planner_pick, scene, segmenter_dir, 
 
 
 @app.cell
-def _(executor_controls, executor_pick, manager):
-    mo.output.replace(
-        mo.vstack(
-            [
-                mo.md("## 7. Replay"),
-                stage_panel("executor", executor_pick, executor_controls, manager),
-            ]
-        )
-    )
-    return
+def _(executor_pick, manager):
+    executor_controls = parameter_controls(manager, "executor", executor_pick)
+    _panel = stage_panel("## 7. Replay", "executor", executor_pick, executor_controls, manager)
+    mo.output.replace(_panel)
+    return (executor_controls,)
 
 
 @app.cell
-def _(
-    cache_dir,
-    executor_controls,
-    executor_pick,
-    manager,
-    planner_dir,
-    scene,
-    wanted_stages,
-):
+def _(executor_controls, executor_pick, planner_dir, runner):
     executor_dir, _shown = None, mo.md("_executor not run: no plan_")
-    if "executor" not in wanted_stages:
+    if not runner.wants("executor"):
         _shown = mo.md("_executor not run (--stages)_")
     elif planner_dir is not None:
-        executor_dir = run_stage(
-            manager,
-            scene,
-            "executor",
-            stage_choice(executor_pick, executor_controls, manager, "executor"),
-            [planner_dir],
-            cache_dir,
-        )
+        executor_dir = runner.run("executor", executor_pick, executor_controls, [planner_dir])
         _replayed = figures.load_run(executor_dir)
         _tables = {
             demo: [figures.replay_metric_rows(demo, replay), figures.replay_rows(replay)]
