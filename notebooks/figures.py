@@ -1,4 +1,3 @@
-# ruff: noqa: E402  (the imports follow the sys.path fix below)
 """What the notebooks share: reading a run folder, making a default run, and drawing figures.
 
 No algorithm lives here. Every number drawn comes from a run folder's files (loaded with
@@ -19,21 +18,11 @@ import json
 import math
 import os
 import shutil
-import sys
 import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-
-# notebooks/workbench.py would shadow the `workbench` package for code run from this folder
-# (a script's folder comes first on sys.path): import the package with this folder left out.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-_PATH = list(sys.path)
-sys.path[:] = [entry for entry in _PATH if os.path.abspath(entry or ".") != _HERE]
-import workbench  # noqa: F401  (the package, now in sys.modules)
-
-sys.path[:] = _PATH
 
 import matplotlib
 

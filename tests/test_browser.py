@@ -178,9 +178,9 @@ def test_report_renders_its_figures_and_metrics_without_network(
 
 @pytest.fixture
 def workbench_app(tmp_path: Path, server_environment: dict[str, str]) -> Iterator[tuple[str, Path]]:
-    """`marimo run notebooks/workbench.py` on push_pick_push; its URL and output folder."""
+    """`marimo run notebooks/pipeline.py` on push_pick_push; its URL and output folder."""
     port, out = _free_port(), tmp_path / "out"
-    notebook = ["run", str(REPO / "notebooks" / "workbench.py"), "--headless", "--no-token"]
+    notebook = ["run", str(REPO / "notebooks" / "pipeline.py"), "--headless", "--no-token"]
     arguments = ["--", "--scene", str(SCENE), "--out", str(out)]
     command = [str(BIN / "marimo"), *notebook, "--port", str(port), *arguments]
     url = f"http://127.0.0.1:{port}"

@@ -49,6 +49,14 @@ def _run(arguments: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
     return result
 
 
+def test_every_notebook_passes_marimo_check(tmp_path: Path):
+    """marimo's own checks, warnings included: cell structure, a name defined in two cells,
+    a notebook whose file name shadows a package it imports."""
+    notebooks = sorted(str(path) for path in NOTEBOOKS.glob("*.py") if path.name != "figures.py")
+    marimo = Path(sys.executable).parent / "marimo"
+    _run([str(marimo), "check", "--strict", *notebooks], tmp_path)
+
+
 @pytest.mark.parametrize("notebook", ["track", "calibrate", "segment", "bundle", "report"])
 def test_stage_notebook_runs_as_script_on_a_run(notebook: str, run_dir: Path, tmp_path: Path):
     _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run_dir)], tmp_path)
@@ -84,9 +92,9 @@ def test_bundle_notebook_makes_its_own_run_of_the_bundle_scene(tmp_path: Path):
     assert len(bundle["members"]) == 3
 
 
-def test_workbench_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path):
+def test_pipeline_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path):
     out = tmp_path / "out"
-    arguments = [sys.executable, str(NOTEBOOKS / "workbench.py"), "--scene", str(SCENE)]
+    arguments = [sys.executable, str(NOTEBOOKS / "pipeline.py"), "--scene", str(SCENE)]
     _run([*arguments, "--out", str(out)], tmp_path)
     record = read_json(out / "latest" / "run.json")
     assert set(record["stages"]) == set(STAGES)
@@ -97,9 +105,9 @@ def test_workbench_notebook_runs_every_stage_into_its_run_folder(tmp_path: Path)
     assert sorted(path.name for path in (out / ".stages").iterdir()) == before  # cached
     marimo = Path(sys.executable).parent / "marimo"
     html = tmp_path / "workbench.html"
-    exported = [str(marimo), "export", "html", str(NOTEBOOKS / "workbench.py"), "-o", str(html)]
+    exported = [str(marimo), "export", "html", str(NOTEBOOKS / "pipeline.py"), "-o", str(html)]
     _run([*exported, "--", "--scene", str(SCENE), "--out", str(out)], tmp_path)  # cached stages
-    (NOTEBOOKS / "__marimo__" / "session" / "workbench.py.json").unlink(missing_ok=True)
+    (NOTEBOOKS / "__marimo__" / "session" / "pipeline.py.json").unlink(missing_ok=True)
     assert "data:image/png" in html.read_text(encoding="utf-8")
 
 

@@ -1,9 +1,9 @@
 """The workbench: the pipeline stage by stage on a scene, each stage's plugin and parameters
 chosen here, each result drawn.
 
-    marimo edit notebooks/workbench.py
-    marimo run notebooks/workbench.py -- --scene sample_data/bundle --out runs/mine
-    python notebooks/workbench.py [--scene SCENE_DIR] [--out DIR] [--stages tracker,calibrator]
+    marimo edit notebooks/pipeline.py
+    marimo run notebooks/pipeline.py -- --scene sample_data/bundle --out runs/mine
+    python notebooks/pipeline.py [--scene SCENE_DIR] [--out DIR] [--stages tracker,calibrator]
 
 Every stage runs through `workbench.pipeline.Pipeline.run_stage` into its own run folder
 under DIR/.stages (DIR defaults to runs/notebook-<scene>), named by a key of its plugin, its
@@ -24,7 +24,7 @@ with app.setup:
     import marimo as mo
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures  # first: it imports the workbench package, not this file (same name)
+    import figures
 
     from workbench.errors import PlanningError
     from workbench.pipeline import StageChoice
