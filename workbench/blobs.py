@@ -196,10 +196,10 @@ def find_blobs(
 class WindowSearch:
     """`find_blobs` in each window of an RGB image, each for its own colour, all at once.
 
-    The windows are copied onto one canvas (`stacked_tiles`) and converted to HSV together;
-    each window's hues are turned to put its colour's at `CENTRE_HUE`, so that one threshold,
-    one soft membership and one contour search serve every window whose colours share
-    tolerances. The canvases are kept from one call to the next.
+    The windows are copied onto one canvas, side by side (`tiles_side_by_side`), and converted
+    to HSV together; each window's hues are turned to put its colour's at `CENTRE_HUE`, so that
+    one threshold, one soft membership and one contour search serve every window whose colours
+    share tolerances. The canvases are kept from one call to the next.
     """
 
     def __init__(self) -> None:
@@ -235,10 +235,10 @@ class WindowSearch:
         centred: ColourMatch,
         min_area_px: int,
     ) -> list[list[Blob]]:
-        tiles = stacked_tiles(windows, hued)
+        tiles = tiles_side_by_side(windows, hued)
         shape = (max(tile.height for tile in tiles), tiles[-1].right, 3)
-        # the hue shifts are one row, a shift per column, added all down the canvas: no hue
-        # matters where the canvas is black (below or between tiles), its value below every floor
+        # one hue shift per column, added down the whole canvas: below and between the tiles
+        # the canvas is black, whose value is under every floor, so no hue there matters
         canvas, shifts = self._buffer("canvas", shape), self._buffer("shifts", (1, *shape[1:]))
         canvas.fill(0)
         shifts.fill(0)
@@ -261,7 +261,7 @@ class WindowSearch:
         return self._buffers[name][:size].reshape(shape)
 
 
-def stacked_tiles(
+def tiles_side_by_side(
     windows: Sequence[tuple[Bounds, ColourMatch]], hued: Sequence[bool]
 ) -> list[Tile]:
     """Places for the windows on one canvas: side by side from row 0, a column apart, so that
