@@ -94,6 +94,13 @@ with app.setup:
                     self.manager, self.scene, stage, choice, upstream, self.cache_dir, progress
                 )
 
+    def stage_controls(heading, stage, picker, manager):
+        """The parameter controls of the plugin `picker` chose for `stage`; the cell shows
+        them under the stage's heading, the dropdown and the plugin's description."""
+        controls = parameter_controls(manager, stage, picker)
+        mo.output.replace(stage_panel(heading, stage, picker, controls, manager))
+        return controls
+
     def stage_panel(heading, stage, picker, controls, manager):
         """A stage's heading, plugin dropdown, the plugin's description and its parameters."""
         implementation = manager.get(stage, picker.value)
@@ -195,9 +202,7 @@ def _(manager):
 
 @app.cell
 def _(manager, tracker_pick):
-    tracker_controls = parameter_controls(manager, "tracker", tracker_pick)
-    _panel = stage_panel("## 1. Tracking", "tracker", tracker_pick, tracker_controls, manager)
-    mo.output.replace(_panel)
+    tracker_controls = stage_controls("## 1. Tracking", "tracker", tracker_pick, manager)
     return (tracker_controls,)
 
 
@@ -242,11 +247,9 @@ def _(track_demo, track_frame, tracked):
 
 @app.cell
 def _(calibrator_pick, manager):
-    calibrator_controls = parameter_controls(manager, "calibrator", calibrator_pick)
-    _panel = stage_panel(
-        "## 2. Calibration", "calibrator", calibrator_pick, calibrator_controls, manager
+    calibrator_controls = stage_controls(
+        "## 2. Calibration", "calibrator", calibrator_pick, manager
     )
-    mo.output.replace(_panel)
     return (calibrator_controls,)
 
 
@@ -276,11 +279,9 @@ def _(calibrated, manager):
 
 @app.cell
 def _(manager, reconstructor_pick):
-    reconstructor_controls = parameter_controls(manager, "reconstructor", reconstructor_pick)
-    _panel = stage_panel(
-        "## 3. Reconstruction", "reconstructor", reconstructor_pick, reconstructor_controls, manager
+    reconstructor_controls = stage_controls(
+        "## 3. Reconstruction", "reconstructor", reconstructor_pick, manager
     )
-    mo.output.replace(_panel)
     return (reconstructor_controls,)
 
 
@@ -300,11 +301,7 @@ def _(calibrator_dir, reconstructor_controls, reconstructor_pick, runner, tracke
 
 @app.cell
 def _(manager, segmenter_pick):
-    segmenter_controls = parameter_controls(manager, "segmenter", segmenter_pick)
-    _panel = stage_panel(
-        "## 4. Segmentation", "segmenter", segmenter_pick, segmenter_controls, manager
-    )
-    mo.output.replace(_panel)
+    segmenter_controls = stage_controls("## 4. Segmentation", "segmenter", segmenter_pick, manager)
     return (segmenter_controls,)
 
 
@@ -328,11 +325,9 @@ def _(reconstructor_dir, runner, segmenter_controls, segmenter_pick):
 
 @app.cell
 def _(bundle_pick, manager):
-    bundle_controls = parameter_controls(manager, "bundle_selector", bundle_pick)
-    _panel = stage_panel(
-        "## 5. Trajectory bundle", "bundle_selector", bundle_pick, bundle_controls, manager
+    bundle_controls = stage_controls(
+        "## 5. Trajectory bundle", "bundle_selector", bundle_pick, manager
     )
-    mo.output.replace(_panel)
     return (bundle_controls,)
 
 
@@ -353,9 +348,7 @@ def _(bundle_controls, bundle_pick, reconstructor_dir, runner):
 
 @app.cell
 def _(manager, planner_pick):
-    planner_controls = parameter_controls(manager, "planner", planner_pick)
-    _panel = stage_panel("## 6. Planning", "planner", planner_pick, planner_controls, manager)
-    mo.output.replace(_panel)
+    planner_controls = stage_controls("## 6. Planning", "planner", planner_pick, manager)
     return (planner_controls,)
 
 
@@ -377,9 +370,7 @@ def _(planner_controls, planner_pick, runner, segmenter_dir):
 
 @app.cell
 def _(executor_pick, manager):
-    executor_controls = parameter_controls(manager, "executor", executor_pick)
-    _panel = stage_panel("## 7. Replay", "executor", executor_pick, executor_controls, manager)
-    mo.output.replace(_panel)
+    executor_controls = stage_controls("## 7. Replay", "executor", executor_pick, manager)
     return (executor_controls,)
 
 
