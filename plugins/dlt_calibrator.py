@@ -21,6 +21,7 @@ from workbench import dlt
 from workbench.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
 from workbench.calibrate import calibrate_cameras, calibration_quality, triangulate
 from workbench.dlt import CalibrationInputError
+from workbench.errors import SceneError
 from workbench.geometry import kabsch, transform_from_rotation_translation, transform_points
 from workbench.hookspecs import hookimpl
 from workbench.model import Calibration, CameraCalibration, RobotCalibration
@@ -79,6 +80,17 @@ class DltCalibrator:
 
     def calibrate(self, scene: Scene, progress: Progress) -> Calibration:
         """Calibrate every camera and robot of the scene."""
+        if scene.demonstrated_at_a_bench:
+            raise SceneError(
+                scene.root / "scene.toml",
+                "the demonstrations were filmed at a separate bench, whose cameras must be "
+                "calibrated in the bench's own frame; the `dlt` calibrator calibrates cameras in "
+                "the reference robot's frame, from its hand marker, so it cannot calibrate them. "
+                "Calibrate the bench's cameras, put that calibration.json in the run folder "
+                "beside the tracks (`workbench track SCENE --out RUN` writes them), then go on "
+                "with `workbench reconstruct RUN`",
+                field="demonstration",
+            )
         colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb, **self.colour_tolerances)
         grids = {
             robot: self.observe(recording, colour, progress)

@@ -101,6 +101,17 @@ def test_malformed_section_is_named(
 QUARTER_TURN = transform_from_rotation_translation(RZ90, [1.0, 2.0, 3.0])
 
 
+def test_the_dlt_calibrator_refuses_a_scene_filmed_at_a_bench(tmp_path: Path) -> None:
+    """`dlt` calibrates in the robot's frame; a bench's cameras need the bench's frame."""
+    scene = load_scene(_scene_with(tmp_path, {"translation": [0.3, -0.1, 0.0]}))
+    folder = RunFolder(tmp_path / "run")
+    folder.start(scene.root)
+    with pytest.raises(SceneError, match="separate bench") as raised:
+        Pipeline(PluginManager.discover()).run_stage("calibrator", scene, folder)
+    assert raised.value.field == "demonstration"
+    assert not folder.calibration_path.exists()
+
+
 def test_marker_path_moves_placed_points_only() -> None:
     nan = [np.nan] * 3
     markers = MarkerPath(

@@ -93,7 +93,7 @@ def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Pro
     for demo in scene.demonstrations:
         tracks = PixelTracks.load(run.demo_path(demo, "tracks.npz"))
         markers, poses = reconstructor.reconstruct(tracks, calibration, scene, progress)
-        if not np.array_equal(scene.T_ref_from_demonstration, np.eye(4)):
+        if scene.demonstrated_at_a_bench:
             markers = markers.transformed(scene.T_ref_from_demonstration)
             poses = poses.transformed(scene.T_ref_from_demonstration)
         markers.save(run.demo_path(demo, "markers.csv"))

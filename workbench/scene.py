@@ -122,6 +122,12 @@ class Scene:
     settings: dict[str, Any]
     T_ref_from_demonstration: np.ndarray = field(default_factory=lambda: np.eye(4))
 
+    @property
+    def demonstrated_at_a_bench(self) -> bool:
+        """True when the demonstrations were filmed at a separate bench, whose cameras are
+        calibrated in a frame of its own (`T_ref_from_demonstration` is not the identity)."""
+        return not np.array_equal(self.T_ref_from_demonstration, np.eye(4))
+
 
 def _scene_error(file: Path, field: str, text: str) -> SceneError:
     return SceneError(file, f"expected {text}", field=field)
