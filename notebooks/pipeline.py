@@ -38,11 +38,10 @@ with app.setup:
         default = DEFAULT_NAMES[stage] if DEFAULT_NAMES[stage] in names else names[0]
         return mo.ui.dropdown(names, value=default, label=f"{stage} plugin")
 
-    def parameter_controls(manager, stage, picker):
-        """A UI element per parameter of the plugin `picker` chose for `stage`: checkbox
-        (bool), slider (number), text (str)."""
+    def parameter_controls(implementation):
+        """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
         controls = {}
-        for parameter in manager.get(stage, picker.value).parameters:
+        for parameter in implementation.parameters:
             default, unit = parameter.default, f" ({parameter.unit})" if parameter.unit else ""
             label = f"{parameter.description}{unit}"  # the dictionary shows the name beside it
             if isinstance(default, bool):
@@ -97,14 +96,9 @@ with app.setup:
     def stage_controls(heading, stage, picker, manager):
         """The parameter controls of the plugin `picker` chose for `stage`; the cell shows
         them under the stage's heading, the dropdown and the plugin's description."""
-        controls = parameter_controls(manager, stage, picker)
-        mo.output.replace(stage_panel(heading, stage, picker, controls, manager))
-        return controls
-
-    def stage_panel(heading, stage, picker, controls, manager):
-        """A stage's heading, plugin dropdown, the plugin's description and its parameters."""
         implementation = manager.get(stage, picker.value)
-        return mo.vstack(
+        controls = parameter_controls(implementation)
+        panel = mo.vstack(
             [
                 mo.md(heading),
                 picker,
@@ -114,6 +108,8 @@ with app.setup:
                 else mo.md("_no parameters_"),
             ]
         )
+        mo.output.replace(panel)
+        return controls
 
     def demo_results(view, pictures, tables):
         """Per demonstration in `tables`: a heading, `pictures(view, demo)`, and a table of
