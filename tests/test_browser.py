@@ -3,8 +3,10 @@
 - the report that `workbench report` writes renders with every network request refused;
 - the workbench app served by `marimo run` re-runs a stage when its plugin dropdown changes.
 
-Screenshots go to $WORKBENCH_TEST_ARTIFACTS (default: the test's temporary folder); with
-WORKBENCH_UPDATE_DOCS=1 they also replace docs/report.png and docs/workbench.png.
+Without Chromium these tests are skipped, saying why; with WORKBENCH_REQUIRE_BROWSER=1 (set by
+.ci/run, which installs Chromium) a missing Chromium is a failure. Screenshots go to
+$WORKBENCH_TEST_ARTIFACTS (default: the test's temporary folder); with WORKBENCH_UPDATE_DOCS=1
+they also replace docs/report.png and docs/workbench.png.
 """
 
 from __future__ import annotations
@@ -96,11 +98,14 @@ def server_environment(tmp_path: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
-    """Debian's Chromium, headless; missing Chromium is a failure (CI installs it)."""
+    """Debian's Chromium, headless; missing, it skips the test, or fails it where it is required."""
     from playwright.sync_api import sync_playwright
 
     if not CHROMIUM.is_file():
-        pytest.fail(f"{CHROMIUM} not found: apt-get install chromium (or set WORKBENCH_CHROMIUM)")
+        missing = f"{CHROMIUM} not found: apt-get install chromium (or set WORKBENCH_CHROMIUM)"
+        if os.environ.get("WORKBENCH_REQUIRE_BROWSER") == "1":
+            pytest.fail(missing)
+        pytest.skip(missing)
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield browser
