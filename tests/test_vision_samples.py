@@ -61,10 +61,7 @@ def test_reconstruction_meets_its_figures(processed) -> None:
         figures = reconstruction_errors(markers, poses, truth)
         assert figures["marker_rms_mm"] <= 2.0, (demo, figures)
         assert figures["position_rms_mm"] <= 2.0, (demo, figures)
-        # The goal is 1 degree: met except on bundle/demo2 (1.07), where markers the hand half
-        # hides, but whose blobs are as large as before (they come nearer the camera), are
-        # taken with centroids 1-2.5 px off.
-        assert figures["orientation_rms_deg"] <= 1.15, (demo, figures)
+        assert figures["orientation_rms_deg"] <= 1.0, (demo, figures)
         # A pose wherever three object markers are in view of both cameras.
         rows = [truth.marker_names.index(marker.name) for marker in scene.object.markers]
         in_view = truth.visible[:, rows].all(axis=0).sum(axis=0) >= 3
