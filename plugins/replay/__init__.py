@@ -25,6 +25,10 @@ _DESCRIPTIONS = {
         "",
         "share of the drift of the contact from the plan undone at each look",
     ),
+    "regrasp_feedback": (
+        "",
+        "regrasps and hand-overs steer the carton by its observed pose from the set-down on",
+    ),
     "sample_hz": ("Hz", "rate at which the carton's replayed path is recorded"),
 }
 PARAMETERS = parameters_of(asdict(ReplaySettings()), _DESCRIPTIONS)

@@ -49,7 +49,10 @@ SNAPSHOT_CAMERA = Camera(
 )
 SNAPSHOT_LIGHT = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, False)
 CARRY_KINDS = ("pick_place", "regrasp", "handover")
-FEEDBACK_PHASES = ("push", "settle")
+# Carries that take the carton from where an earlier operation of the plan set it down.
+REGRASP_KINDS = ("regrasp", "handover")
+PUSH_FEEDBACK_PHASES = ("push", "settle")
+CARRY_FEEDBACK_PHASES = ("carry", "release")
 
 
 @dataclass
@@ -112,12 +115,13 @@ def _transforms(positions_m: np.ndarray, quaternions_xyzw: np.ndarray) -> np.nda
     return transforms
 
 
-class PushFeedback:
-    """Closed-loop pushing. While a push moves the object, the cameras' view of it (in the
-    robot's reported frame, in which the cameras were calibrated) says how the fingers touch it
-    now; the fingers are moved as if rigidly stuck to it, so as to carry it
-    part of the way from where it is to where the plan wants it a moment later, drawn slowly
-    back towards the planned contact. Inverse kinematics gives the commanded joints."""
+class PoseFeedback:
+    """Closed-loop contact. While a push moves the object, or a carry holds it, the cameras'
+    view of it (in the robot's reported frame, in which the cameras were calibrated) says how
+    the fingers touch it now; the fingers are moved as if rigidly stuck to it, so as to carry it
+    part of the way from where it is to where the plan wants it a moment later. A push's
+    contact is drawn back towards the planned one each look; a carry keeps its grasp as it
+    is. Inverse kinematics gives the commanded joints."""
 
     def __init__(
         self, op: Operation, cell: Cell, settings: ReplaySettings, T_reported_from_true: np.ndarray
@@ -129,14 +133,17 @@ class PushFeedback:
             self.robot.T_world_from_robot
         )
         self.settings = settings
+        pushing = op.kind == "push"
+        self.recentre = settings.feedback_recentre if pushing else 0.0
         self.objects = _transforms(op.object_positions_m, op.object_quaternions_xyzw)
         tools = _transforms(op.positions_m, op.quaternions_xyzw)
         self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
         hand = self.robot.kinematics.T_robot_from_hand(op.joint_positions_rad[0])
         self.T_tool_from_hand = np.linalg.inv(tools[0]) @ hand
-        pushing = np.flatnonzero(np.isin(op.phases, FEEDBACK_PHASES))
+        phases = PUSH_FEEDBACK_PHASES if pushing else CARRY_FEEDBACK_PHASES
+        touching = np.flatnonzero(np.isin(op.phases, phases))
         self.window = (
-            (op.times_s[pushing[0] - 1], op.times_s[pushing[-1]]) if len(pushing) else None
+            (op.times_s[touching[0] - 1], op.times_s[touching[-1]]) if len(touching) else None
         )
 
     def active(self, time_s: float) -> bool:
@@ -154,7 +161,7 @@ class PushFeedback:
         contact = _blend(
             np.linalg.inv(observed) @ tool,
             self.T_object_from_tool[ahead],
-            self.settings.feedback_recentre,
+            self.recentre,
         )
         target = _blend(observed, self.objects[ahead], self.settings.feedback_gain)
         T_hand = target @ contact @ self.T_tool_from_hand
@@ -234,6 +241,12 @@ class Replay:
             for name, timeline in self.timelines.items()
         }
         self.joint_limits = {name: _arm_limits(cell, name) for name in cell.robots}
+        self.feedbacks = [  # the operations that correct themselves from the observed pose
+            PoseFeedback(op, cell, settings, self.reported_from_true[op.robot])
+            for op in plan.operations
+            if (op.kind == "push" and settings.feedback)
+            or (op.kind in REGRASP_KINDS and settings.regrasp_feedback)
+        ]
         couple_fingers(cell, settings)
         p.setTimeStep(1 / PHYSICS_HZ, physicsClientId=cell.client)
         self._place_carton(poses if self.truth is None else self.truth)
@@ -256,21 +269,18 @@ class Replay:
             round(op.times_s[-1] * PHYSICS_HZ) for op in self.plan.operations
         }
         grip: dict[int, np.ndarray] = {}
-        pushes = [
-            PushFeedback(op, self.cell, self.settings, self.reported_from_true[op.robot])
-            for op in self.plan.operations
-            if op.kind == "push" and self.settings.feedback
-        ]
         held: dict[str, np.ndarray] = {}
         for step in range(steps + 1):
             time_s = step / PHYSICS_HZ
             for name, timeline in self.timelines.items():
                 joints, opening = timeline.at(time_s)
-                push = next((f for f in pushes if f.op.robot == name and f.active(time_s)), None)
-                if push is None:
+                feedback = next(
+                    (f for f in self.feedbacks if f.op.robot == name and f.active(time_s)), None
+                )
+                if feedback is None:
                     held.pop(name, None)
                 elif step % every == 0 or name not in held:
-                    held[name] = push.command(time_s, held.get(name, joints))
+                    held[name] = feedback.command(time_s, held.get(name, joints))
                 self.cell.drive_robot(
                     name, held.get(name, joints), opening, self.settings.finger_force_n
                 )
@@ -360,8 +370,7 @@ class Replay:
             events=self.events,
             max_slip_m=self.slip_m,
             uncalibrated_error_m=self._uncalibrated_error_m(),
-            feedback_used=self.settings.feedback
-            and any(op.kind == "push" for op in self.plan.operations),
+            feedback_used=bool(self.feedbacks),
             path=path,
             snapshot_times_s=np.array(self.snapshot_times_s),
             snapshots=np.array(self.snapshots),

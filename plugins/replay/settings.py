@@ -18,4 +18,5 @@ class ReplaySettings:
     feedback_gain: float = 0.4
     feedback_lead_s: float = 0.3
     feedback_recentre: float = 0.15
+    regrasp_feedback: bool = True
     sample_hz: float = 30.0

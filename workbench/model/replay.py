@@ -52,7 +52,8 @@ class ReplayResult(Record):
     """Replay of one demonstration's plan; `path` is the object's simulated pose path.
 
     `max_slip_m` is the largest motion of the object relative to the hand while held;
-    `feedback_used` says whether pushes corrected themselves from the object's observed pose;
+    `feedback_used` says whether pushes, regrasps or hand-overs corrected themselves from the
+    object's observed pose;
     `uncalibrated_error_m` is how far the tool would have missed its planned positions (the
     largest miss while touching the object) had the plan been made in true coordinates instead
     of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
