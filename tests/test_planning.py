@@ -217,7 +217,8 @@ def _plan_and_replay(scene, calibration, poses, segmentation):
 
 def _assert_reached(result: ReplayResult) -> None:
     """Within 1 mm and 1 degree of the goal: the second carry steers the carton by its observed
-    pose, so the set-down's error does not add to its own (open loop: up to 3 mm, 3 degrees)."""
+    pose, so the set-down's error does not add to its own (open loop: up to 2.8 mm and 3.2
+    degrees)."""
     goal = result.goal_errors[0]
     assert goal.position_error_m <= 0.001 and goal.orientation_error_deg <= 1.0, goal
     assert result.max_slip_m <= 0.002

@@ -27,7 +27,7 @@ _DESCRIPTIONS = {
     ),
     "regrasp_feedback": (
         "",
-        "regrasps and hand-overs steer the carton by its observed pose from the set-down on",
+        "regrasps and hand-overs steer the carton by its observed pose from grasp to release",
     ),
     "sample_hz": ("Hz", "rate at which the carton's replayed path is recorded"),
 }
