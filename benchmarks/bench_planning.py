@@ -15,10 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from workbench.framework.pipeline import Pipeline
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
 from workbench.model import Plan, ReplayResult
-from workbench.pipeline import Pipeline
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"

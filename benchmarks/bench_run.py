@@ -22,7 +22,14 @@ def main() -> None:
         out = Path(folder) / "run"
         started = time.perf_counter()
         subprocess.run(
-            [sys.executable, "-c", "from workbench.cli import main; main()", "run", "--out", out],
+            [
+                sys.executable,
+                "-c",
+                "from workbench.framework.cli import main; main()",
+                "run",
+                "--out",
+                out,
+            ],
             check=True,
             capture_output=True,
         )

@@ -20,9 +20,9 @@ from pathlib import Path
 
 from timing import best_time
 
-from workbench.blobs import ColourMatch, find_blobs, hsv_from_rgb
 from workbench.scene import load_scene
-from workbench.video import VideoFile
+from workbench.vision.blobs import ColourMatch, find_blobs, hsv_from_rgb
+from workbench.vision.video import VideoFile
 from workbench_plugins.kalman_blob import KalmanBlobTracker
 
 

@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 from timing import best_time
 
-from workbench import dlt
-from workbench.io import read_json
-from workbench.truth import load_demo_truth
+from workbench.grading.truth import load_demo_truth
+from workbench.model.io import read_json
+from workbench.vision import dlt
 
 
 def main() -> None:

@@ -34,9 +34,11 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from workbench.errors import DataFileError, WorkbenchError
+from workbench.framework.pipeline import Pipeline, StageChoice
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import STAGES, Progress, no_progress
 from workbench.geometry import transform_points
-from workbench.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
-from workbench.io import read_npz, write_json
 from workbench.model import (
     BundleMember,
     Calibration,
@@ -51,14 +53,12 @@ from workbench.model import (
     TrajectoryBundle,
     load_segmentations,
 )
-from workbench.pipeline import Pipeline, StageChoice
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
+from workbench.model.io import read_npz, write_json
+from workbench.robotics.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
 from workbench.scene import Scene, load_scene
-from workbench.stages import STAGES, Progress, no_progress
 
 if TYPE_CHECKING:
-    from workbench_plugins.hand.events import Carry
+    from workbench.robotics.hand_events import Carry
 
 REPO = Path(__file__).resolve().parent.parent
 SAMPLE_DATA = REPO / "sample_data"
@@ -289,7 +289,7 @@ def hand_demos(view: RunView) -> list[str]:
 
 def true_opening(scene: Scene, demo: str) -> np.ndarray | None:
     """The true gripper opening [frame] (m) of truth/<demo>/gripper.csv; None without it."""
-    from workbench.truth import load_true_gripper
+    from workbench.grading.truth import load_true_gripper
 
     truth = load_true_gripper(scene.root, demo)
     if truth is None:
@@ -349,7 +349,7 @@ def calibration_grids(view: RunView, manager: PluginManager | None = None) -> li
         return []
     if not hasattr(worker, "observe") or not hasattr(worker, "colour_tolerances"):
         return []
-    from workbench.blobs import ColourMatch
+    from workbench.vision.blobs import ColourMatch
 
     colour = ColourMatch.from_rgb(
         view.scene.calibration_marker.color_rgb, **worker.colour_tolerances
@@ -669,7 +669,7 @@ def opening_timeline(
 ) -> Figure:
     """The hand's gripper opening (mm) over the frames, the phases shaded, grasp and release
     marked; the true opening (`truth_opening` [frame], m) drawn thin when given."""
-    from workbench_plugins.hand.events import phases
+    from workbench.robotics.hand_events import phases
 
     figure, axes = plt.subplots(figsize=(6, 2.4))
     frames = gripper.frames
@@ -1065,7 +1065,7 @@ def replay_metric_rows(demo: str, replay: ReplayResult) -> list[dict[str, Any]]:
 
 def metric_rows(view: RunView) -> list[dict[str, Any]]:
     """The run's headline figures, graded against the tolerances (truth/ where it exists)."""
-    from workbench.truth import load_demo_truth, reconstruction_errors, tracking_errors
+    from workbench.grading.truth import load_demo_truth, reconstruction_errors, tracking_errors
 
     rows = []
     if view.calibration is not None:
@@ -1356,8 +1356,8 @@ def hand_bundle_pictures(bundle: TrajectoryBundle) -> list[Picture]:
 
 def opening_pictures(view: RunView, demo: str) -> list[Picture]:
     """The gripper opening the demonstrator's hand gives, with its grasp, release and phases
-    (`workbench_plugins.hand.events`), over the true opening when the scene has it."""
-    from workbench_plugins.hand.events import carries
+    (`workbench.robotics.hand_events`), over the true opening when the scene has it."""
+    from workbench.robotics.hand_events import carries
 
     gripper = gripper_path(
         view.markers[demo], HandGeometry.from_settings(view.scene.settings.get("hand"))

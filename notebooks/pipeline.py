@@ -5,7 +5,7 @@ chosen here, each result drawn.
     marimo run notebooks/pipeline.py -- --scene sample_data/bundle --out runs/mine
     python notebooks/pipeline.py [--scene SCENE_DIR] [--out DIR] [--stages tracker,calibrator]
 
-Every stage runs through `workbench.pipeline.Pipeline.run_stage` into its own run folder
+Every stage runs through `workbench.framework.pipeline.Pipeline.run_stage` into its own run folder
 under DIR/.stages (DIR defaults to runs/notebook-<scene>), named by a key of its plugin, its
 parameters and its inputs: a change re-runs only the stages that depend on it, and a setting
 tried before is not run again. The complete run is copied to DIR/latest.
@@ -27,10 +27,10 @@ with app.setup:
     import figures
 
     from workbench.errors import PlanningError
-    from workbench.pipeline import StageChoice
-    from workbench.plugins import PluginManager
+    from workbench.framework.pipeline import StageChoice
+    from workbench.framework.plugins import PluginManager
+    from workbench.framework.stages import DEFAULT_NAMES, STAGES
     from workbench.scene import load_scene
-    from workbench.stages import DEFAULT_NAMES, STAGES
 
     def stage_picker(manager, stage):
         """A dropdown of every installed implementation of `stage` (entry points)."""

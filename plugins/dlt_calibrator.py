@@ -17,16 +17,16 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from workbench import dlt
-from workbench.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
-from workbench.calibrate import calibrate_cameras, calibration_quality, triangulate
-from workbench.dlt import CalibrationInputError
 from workbench.errors import SceneError
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import Parameter, Progress, StageImplementation
 from workbench.geometry import kabsch, transform_from_rotation_translation, transform_points
-from workbench.hookspecs import hookimpl
 from workbench.model import Calibration, CameraCalibration, RobotCalibration
 from workbench.scene import CalibrationRecording, Scene
-from workbench.stages import Parameter, Progress, StageImplementation
+from workbench.vision import dlt
+from workbench.vision.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
+from workbench.vision.calibrate import calibrate_cameras, calibration_quality, triangulate
+from workbench.vision.dlt import CalibrationInputError
 
 WORKBENCH_HOOK_API = 1
 MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another

@@ -22,7 +22,12 @@ import cv2
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from workbench.blobs import (
+from workbench.errors import WorkbenchError
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import Parameter, Progress, StageImplementation
+from workbench.model import PixelTracks
+from workbench.scene import MarkerSpec
+from workbench.vision.blobs import (
     COLOUR_PARAMETERS,
     Blob,
     Bounds,
@@ -31,12 +36,7 @@ from workbench.blobs import (
     hsv_from_rgb,
     window_bounds,
 )
-from workbench.errors import WorkbenchError
-from workbench.hookspecs import hookimpl
-from workbench.model import PixelTracks
-from workbench.scene import MarkerSpec
-from workbench.stages import Parameter, Progress, StageImplementation
-from workbench.video import VideoSource, prefetched
+from workbench.vision.video import VideoSource, prefetched
 
 WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it

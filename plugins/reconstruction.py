@@ -22,12 +22,12 @@ from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
-from workbench import dlt
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import Parameter, Progress, StageImplementation
 from workbench.geometry import kabsch
-from workbench.hookspecs import hookimpl
 from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
 from workbench.scene import Scene
-from workbench.stages import Parameter, Progress, StageImplementation
+from workbench.vision import dlt
 
 WORKBENCH_HOOK_API = 1
 MIN_POSE_MARKERS = 3  # a pose from pixels needs three markers seen

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from scenes import write_scene
 
-from workbench.pipeline import Pipeline, StageChoice
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
+from workbench.framework.pipeline import Pipeline, StageChoice
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
 
 SAMPLE_DATA = Path(__file__).parents[1] / "sample_data"

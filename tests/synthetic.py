@@ -18,8 +18,8 @@ from cameras import EYES_M, projection_matrix
 from scenes import SETTINGS
 from scipy.spatial.transform import Rotation
 
-from workbench import dlt
 from workbench.geometry import transform_from_rotation_translation, transform_points
+from workbench.vision import dlt
 
 SIZE_PX = (640, 416)
 FOCAL_PX = 520.0

@@ -11,32 +11,32 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import workbench_plugins.bundle as bundle_plugin
-from workbench import hookspecs
+from workbench.framework import hookspecs
+from workbench.framework.plugins import PluginManager
+from workbench.framework.stages import STAGES, no_progress
+from workbench.grading.truth import load_demo_truth
 from workbench.model import Calibration, PosePath, RobotCalibration, TrajectoryBundle
-from workbench.plugins import PluginManager
-from workbench.scene import load_scene
-from workbench.stages import STAGES, no_progress
-from workbench.truth import load_demo_truth
-from workbench_plugins.bundle.align import (
-    align_paths,
-    energy_cost_m2,
-    lost_frames,
-    mean_and_envelope,
-)
-from workbench_plugins.bundle.feasibility import (
+from workbench.robotics.feasibility import (
     TOP_DOWN,
     FeasibilityChecker,
     FeasibilityLimits,
     grasp_yaw_rad,
     top_down_grasps,
 )
-from workbench_plugins.bundle.kinematics import (
+from workbench.robotics.kinematics import (
     GRASP_FRAMES,
     jacobian,
     load_robot,
     manipulability,
     solve_ik,
     tool_pose,
+)
+from workbench.scene import load_scene
+from workbench.trajectory.align import (
+    align_paths,
+    energy_cost_m2,
+    lost_frames,
+    mean_and_envelope,
 )
 
 SCENE = Path(__file__).resolve().parents[1] / "sample_data" / "bundle"

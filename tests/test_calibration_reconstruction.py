@@ -13,14 +13,14 @@ import tomli_w
 from scipy.spatial.transform import Rotation
 from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, true_dlts, write_synthetic_scene
 
-from workbench import dlt
-from workbench.dlt import CalibrationInputError
+from workbench.framework.pipeline import Pipeline
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
 from workbench.geometry import rotation_angle_deg
 from workbench.model import Calibration, MarkerPath, PosePath
-from workbench.pipeline import Pipeline
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
 from workbench.scene import load_scene
+from workbench.vision import dlt
+from workbench.vision.dlt import CalibrationInputError
 from workbench_plugins.reconstruction import (
     enough_pixels,
     pose_covariance,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from workbench.cli import STAGE_COMMANDS, main
+from workbench.framework.cli import STAGE_COMMANDS, main
 
 COMMANDS = ["run", "plugins", "simulate", *STAGE_COMMANDS]
 

@@ -14,14 +14,14 @@ import pytest
 from scenes import SETTINGS, write_scene
 from scipy.spatial.transform import Rotation
 
-from workbench import dlt
 from workbench.errors import SceneError
+from workbench.framework.pipeline import Pipeline
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
 from workbench.geometry import rotation_angle_deg, transform_from_rotation_translation
 from workbench.model import Calibration, MarkerPath, PosePath
-from workbench.pipeline import Pipeline
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
 from workbench.scene import Scene, load_scene
+from workbench.vision import dlt
 
 BENCH_RPY_DEG = (3.0, -2.0, 40.0)
 BENCH_TRANSLATION_M = (0.2, 0.15, 0.05)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from cameras import EYES_M, grid_points, projection_matrix
 
-from workbench import dlt
+from workbench.vision import dlt
 
 PIXEL_SIGMA_PX = 0.3
 

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
+from workbench.grading.truth import gripper_errors, load_demo_truth, load_true_gripper
 from workbench.model import MarkerPath
-from workbench.sim.cell import FINGER_RADIUS_M
-from workbench.sim.paths import ObjectPath, hand_path, object_path
-from workbench.sim.recipe import Step
-from workbench.truth import gripper_errors, load_demo_truth, load_true_gripper
+from workbench.robotics.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
+from workbench.simulation.cell import FINGER_RADIUS_M
+from workbench.simulation.paths import ObjectPath, hand_path, object_path
+from workbench.simulation.recipe import Step
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
 DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bundle", "demo1")]

@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 from workbench.errors import PlanningError
-from workbench.hand import HAND_MARKERS, HandGeometry, gripper_path
+from workbench.framework.plugins import PluginManager
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import no_progress
+from workbench.grading.truth import gripper_errors, load_true_gripper
 from workbench.model import (
     Calibration,
     MarkerPath,
@@ -19,14 +22,11 @@ from workbench.model import (
     TrajectoryBundle,
     load_segmentations,
 )
-from workbench.plugins import PluginManager
-from workbench.runfolder import RunFolder
+from workbench.robotics.hand import HAND_MARKERS, HandGeometry, gripper_path
+from workbench.robotics.hand_events import carries, phases
 from workbench.scene import load_scene
-from workbench.stages import no_progress
-from workbench.truth import gripper_errors, load_true_gripper
-from workbench_plugins.bundle.align import align_paths
+from workbench.trajectory.align import align_paths
 from workbench_plugins.hand.bundle import hand_components
-from workbench_plugins.hand.events import carries, phases
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
 DEMOS = ["demo1", "demo2", "demo3"]

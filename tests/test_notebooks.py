@@ -12,13 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from workbench.cli import main
 from workbench.errors import StageNotInstalledError
-from workbench.io import read_json
-from workbench.pipeline import Pipeline
-from workbench.runfolder import RunFolder
+from workbench.framework.cli import main
+from workbench.framework.pipeline import Pipeline
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import STAGES
+from workbench.model.io import read_json
 from workbench.scene import Scene
-from workbench.stages import STAGES
 
 REPO = Path(__file__).resolve().parent.parent
 NOTEBOOKS = REPO / "notebooks"

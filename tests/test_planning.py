@@ -13,8 +13,9 @@ import pytest
 from paths_synthetic import carry_demonstration
 from scipy.spatial.transform import Rotation
 
-from workbench.cli import main
 from workbench.errors import PlanningError, WorkbenchError
+from workbench.framework.cli import main
+from workbench.framework.plugins import PluginManager
 from workbench.model import (
     Calibration,
     Plan,
@@ -24,12 +25,11 @@ from workbench.model import (
     load_program,
     load_segmentations,
 )
-from workbench.plugins import PluginManager
+from workbench.robotics.arm import Arm, WaypointFailure
+from workbench.robotics.gripper import box_grasps, gripper_from_urdf
+from workbench.robotics.kinematics import load_robot, tool_pose
+from workbench.robotics.settings import Limits
 from workbench.scene import load_scene
-from workbench_plugins.bundle.kinematics import load_robot, tool_pose
-from workbench_plugins.planning.arm import Arm, WaypointFailure
-from workbench_plugins.planning.gripper import box_grasps, gripper_from_urdf
-from workbench_plugins.planning.settings import Limits
 
 CARTON_M = np.array([0.05, 0.06, 0.08])
 TABLE = np.array([0.0, 0.0, 1.0, 0.0])  # the reference robot's base plane: z = 0

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench import hookspecs
 from workbench.errors import StageNotInstalledError, UnknownImplementationError
-from workbench.hookspecs import HOOK_API_VERSION, hookimpl
+from workbench.framework import hookspecs
+from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
+from workbench.framework.plugins import PluginManager, PluginWarning
+from workbench.framework.stages import STAGES, Parameter, StageImplementation
 from workbench.model import PixelTracks
-from workbench.plugins import PluginManager, PluginWarning
-from workbench.stages import STAGES, Parameter, StageImplementation
 
 FIXTURES = Path(__file__).parent / "fixtures" / "plugins"
 ROOT = Path(__file__).parents[1]
@@ -55,7 +55,7 @@ def workbench(site: Path, *arguments: str) -> subprocess.CompletedProcess:
     """Run the workbench command with the fixture plugins installed."""
     env = {**os.environ, "PYTHONPATH": str(site)}
     return subprocess.run(
-        [sys.executable, "-m", "workbench.cli", *arguments],
+        [sys.executable, "-m", "workbench.framework.cli", *arguments],
         env=env,
         capture_output=True,
         text=True,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scenes import CAMERAS, DEMO_FRAMES, SETTINGS, write_frames, write_scene
 
-from workbench.cli import main
 from workbench.errors import SceneError
+from workbench.framework.cli import main
 from workbench.scene import load_scene
 
 

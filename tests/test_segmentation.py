@@ -15,7 +15,8 @@ from paths_synthetic import FPS, SIZE_M, demo_path, grade, minimum_jerk, noisy
 from scipy.spatial.transform import Rotation
 
 import workbench_plugins.segmentation as segmentation_plugin
-from workbench.io import read_json
+from workbench.framework.plugins import PluginManager
+from workbench.grading.truth import load_demo_truth
 from workbench.model import (
     SEGMENT_KINDS,
     PosePath,
@@ -23,8 +24,7 @@ from workbench.model import (
     load_segmentations,
     save_segmentations,
 )
-from workbench.plugins import PluginManager
-from workbench.truth import load_demo_truth
+from workbench.model.io import read_json
 
 NAMES = ("hough-plane", "velocity-breaks")
 SAMPLE_DATA = Path(__file__).parents[1] / "sample_data"

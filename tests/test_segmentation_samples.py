@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from paths_synthetic import grade
 
-from workbench.io import read_json
+from workbench.framework.plugins import PluginManager
+from workbench.grading.truth import load_demo_truth
 from workbench.model import PosePath
-from workbench.plugins import PluginManager
-from workbench.truth import load_demo_truth
+from workbench.model.io import read_json
 
 NAMES = ("hough-plane", "velocity-breaks")
 DEMOS = [

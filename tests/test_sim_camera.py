@@ -6,8 +6,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from workbench.sim.camera import Camera, pixels_from_points, render
-from workbench.sim.recipe import LightingSpec
+from workbench.simulation.camera import Camera, pixels_from_points, render
+from workbench.simulation.recipe import LightingSpec
 
 LIGHTING = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, shadow=False)
 CAMERA = Camera("cam", (1.0, -0.7, 0.9), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 40.0, 640, 416)

@@ -12,10 +12,10 @@ import numpy as np
 import pybullet
 import pytest
 
-from workbench.cli import main
+from workbench.framework.cli import main
 from workbench.scene import load_scene
-from workbench.sim import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
-from workbench.sim.video import read_frames
+from workbench.simulation import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
+from workbench.simulation.video import read_frames
 
 TINY_RECIPE = """
 name = "tiny"

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from workbench.sim.camera import pixels_from_points
-from workbench.sim.video import read_frames
+from workbench.simulation.camera import pixels_from_points
+from workbench.simulation.video import read_frames
 
 SAMPLE_DATA = Path(__file__).resolve().parent.parent / "sample_data"
 SCENES = ["push_pick_push", "regrasp", "dual", "bundle", "push_pick_push_robot_error"]

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from workbench.blobs import ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
 from workbench.scene import MarkerSpec
-from workbench.video import VideoFile, decoder_threads, prefetched
+from workbench.vision.blobs import ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
+from workbench.vision.video import VideoFile, decoder_threads, prefetched
 from workbench_plugins.kalman_blob import (
     CameraFilters,
     KalmanBlobTracker,
@@ -141,7 +141,7 @@ def test_a_marker_never_seen_is_an_error(tmp_path) -> None:
     folder.mkdir()
     for index, image in enumerate(frames[:5]):
         cv2.imwrite(str(folder / f"{index}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    from workbench.video import PngFolder
+    from workbench.vision.video import PngFolder
 
     video = PngFolder.open(folder)
     absent = [*MARKERS, MarkerSpec("purple", (150, 60, 220))]

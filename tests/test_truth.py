@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.truth import reacquisition_delays
+from workbench.grading.truth import reacquisition_delays
 
 
 def test_delay_counts_from_the_frame_the_marker_is_whole_again() -> None:

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from workbench.geometry import rotation_angle_deg
-from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
-from workbench.truth import (
+from workbench.grading.truth import (
     load_demo_truth,
     reconstruction_errors,
     tracking_errors,
     true_robot_transforms,
 )
+from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
 
 SCENES = ["push_pick_push", "regrasp", "dual", "bundle"]  # the scenes without robot error
 

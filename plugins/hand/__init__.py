@@ -3,10 +3,10 @@ and the planner `hand-mimic`. See docs/hand.md."""
 
 from __future__ import annotations
 
-from workbench.hookspecs import hookimpl
-from workbench.stages import StageImplementation
-from workbench_plugins.bundle import PARAMETERS as BUNDLE_PARAMETERS
-from workbench_plugins.planning import PARAMETERS as PLANNING_PARAMETERS
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import StageImplementation
+from workbench.robotics.settings import PARAMETERS as PLANNING_PARAMETERS
+from workbench.trajectory.selection import PARAMETERS as BUNDLE_PARAMETERS
 
 WORKBENCH_HOOK_API = 1
 

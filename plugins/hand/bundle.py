@@ -1,7 +1,7 @@
 """Bundle selector `hand-energy`: the hand trajectory bundle of the second paper.
 
 Each demonstration is one member: its wrist, thumb and index paths and the gripper-equivalent
-they give (`workbench.hand`). Each hand marker forms a bundle of its own across the
+they give (`workbench.robotics.hand`). Each hand marker forms a bundle of its own across the
 demonstrations, but a member is chosen whole, so that the chosen wrist, thumb and index keep
 their spatial relationship. The cost of a member is the sum of its markers' energy costs
 sum_k |x_k - x_(k-1)|^2; the robot must follow its gripper-equivalent poses (validated IK,
@@ -16,27 +16,27 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.hand import (
+from workbench.framework.stages import Progress
+from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, TrajectoryBundle
+from workbench.robotics.hand import (
     HAND_MARKERS,
     GripperPath,
     HandGeometry,
     gripper_path,
     hand_marker_positions,
 )
-from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, TrajectoryBundle
+from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.scene import Scene
-from workbench.stages import Progress
-from workbench_plugins.bundle import EnergySelector, bridged_note, chosen, reason_of
-from workbench_plugins.bundle.align import (
+from workbench.trajectory.align import (
     align_paths,
     energy_cost_m2,
     lost_frames,
     mean_and_envelope,
 )
-from workbench_plugins.hand.tool import fingers_swapped, tool_poses
+from workbench.trajectory.selection import EnergySelector, bridged_note, chosen, reason_of
 
 if TYPE_CHECKING:
-    from workbench_plugins.bundle.feasibility import FeasibilityChecker
+    from workbench.robotics.feasibility import FeasibilityChecker
 
 
 def hand_components(markers: MarkerPath, gripper: GripperPath) -> dict[str, np.ndarray]:
@@ -108,7 +108,7 @@ class HandEnergySelector(EnergySelector):
     ) -> list[BundleMember]:
         """Each demonstration's cost (its hand markers' summed energy) and feasibility (the
         robots following its gripper-equivalent poses)."""
-        from workbench_plugins.bundle.feasibility import FeasibilityChecker  # loads PyBullet
+        from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
 
         members = []
         with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:

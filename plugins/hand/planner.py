@@ -1,8 +1,8 @@
 """Planner `hand-mimic`: the robot's gripper does what the demonstrator's hand did.
 
 For each carry of the object (an unconstrained segment) the gripper follows the hand's
-gripper-equivalent (`workbench.hand`: tool point, approach and closing axes) from the end of
-the hand's last rest before the grasp, closes at the grasp, carries along the hand's path,
+gripper-equivalent (`workbench.robotics.hand`: tool point, approach and closing axes) from the end
+of the hand's last rest before the grasp, closes at the grasp, carries along the hand's path,
 opens at the release and follows the hand's retreat until it rests; its opening is the hand's,
 kept within the gripper's range and wide enough to clear the object while reaching and
 leaving. The demonstrated timing is kept, slowed where it would exceed the carry and turn
@@ -19,14 +19,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import PlanningError
-from workbench.hand import HandGeometry, gripper_path
+from workbench.framework.stages import Progress
 from workbench.model import Calibration, MarkerPath, Plan, PosePath, Segmentation
-from workbench.scene import Scene
-from workbench.stages import Progress
-from workbench_plugins.hand.events import Carry, carries
-from workbench_plugins.hand.tool import fingers_swapped, tool_poses
-from workbench_plugins.planning.arm import Arm, WaypointFailure
-from workbench_plugins.planning.pickpush import (
+from workbench.robotics.arm import Arm, WaypointFailure
+from workbench.robotics.hand import HandGeometry, gripper_path
+from workbench.robotics.hand_events import Carry, carries
+from workbench.robotics.hand_tool import fingers_swapped, tool_poses
+from workbench.robotics.planbuilder import (
     Leg,
     PlanBuilder,
     Samples,
@@ -35,8 +34,9 @@ from workbench_plugins.planning.pickpush import (
     planning_arms,
     table_plane,
 )
-from workbench_plugins.planning.poses import filled_transforms, mean_transform
-from workbench_plugins.planning.settings import Settings
+from workbench.robotics.poses import filled_transforms, mean_transform
+from workbench.robotics.settings import Settings
+from workbench.scene import Scene
 
 
 class HandMimicPlanner:

@@ -6,8 +6,8 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-from workbench.hookspecs import hookimpl
-from workbench.stages import StageImplementation, parameters_of
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import StageImplementation, parameters_of
 from workbench_plugins.replay.settings import ReplaySettings
 
 WORKBENCH_HOOK_API = 1

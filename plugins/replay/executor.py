@@ -1,7 +1,7 @@
 """Executor `pybullet`: replay a plan's joint trajectories in the simulated cell and compare
 the carton's motion with the demonstration.
 
-The cell is the simulator's own (workbench.sim.cell), built from scene.toml's [cell] with any
+The cell is the simulator's own (workbench.simulation.cell), built from scene.toml's [cell] with any
 robot error it models. The carton is moved by contact forces only: the fingers are coupled by
 a gear constraint (PyBullet ignores the URDF's <mimic>) and squeeze it with a bounded force.
 Poses are compared in the reference robot's frame.
@@ -17,7 +17,9 @@ import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import WorkbenchError
+from workbench.framework.stages import Progress
 from workbench.geometry import kabsch, rotation_angle_deg, transform_from_rotation_translation
+from workbench.grading.truth import load_demo_truth
 from workbench.model import (
     GoalError,
     Operation,
@@ -29,8 +31,8 @@ from workbench.model import (
     SegmentDeviation,
 )
 from workbench.scene import Scene
-from workbench.sim.camera import Camera, render
-from workbench.sim.cell import (
+from workbench.simulation.camera import Camera, render
+from workbench.simulation.cell import (
     Cell,
     CellConfig,
     CellRobot,
@@ -38,9 +40,7 @@ from workbench.sim.cell import (
     build_cell,
     matrix_from_pose,
 )
-from workbench.sim.recipe import LightingSpec
-from workbench.stages import Progress
-from workbench.truth import load_demo_truth
+from workbench.simulation.recipe import LightingSpec
 from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240

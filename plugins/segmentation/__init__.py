@@ -3,12 +3,9 @@
 
 from __future__ import annotations
 
-from workbench.hookspecs import hookimpl
-from workbench.stages import StageImplementation
-from workbench_plugins.segmentation.breaks import BREAK_PARAMETERS, VelocityBreaksSegmenter
-from workbench_plugins.segmentation.hough import HoughPlaneSegmenter
-from workbench_plugins.segmentation.motion import MOTION_PARAMETERS
-from workbench_plugins.segmentation.planes import HOUGH_PARAMETERS
+from workbench.framework.hookspecs import hookimpl
+from workbench.framework.stages import StageImplementation
+from workbench.segmentation import breaks, hough
 
 WORKBENCH_HOOK_API = 1
 
@@ -19,14 +16,14 @@ def workbench_segmenters() -> list[StageImplementation]:
     return [
         StageImplementation(
             "hough-plane",
-            HoughPlaneSegmenter,
+            hough.HoughPlaneSegmenter,
             "slides where the box touches a 3D-Hough support plane, rests where it stands still",
-            MOTION_PARAMETERS + HOUGH_PARAMETERS,
+            hough.PARAMETERS,
         ),
         StageImplementation(
             "velocity-breaks",
-            VelocityBreaksSegmenter,
+            breaks.VelocityBreaksSegmenter,
             "primitives between minima of the smoothed speed, each tested against the planes",
-            MOTION_PARAMETERS + HOUGH_PARAMETERS + BREAK_PARAMETERS,
+            breaks.PARAMETERS,
         ),
     ]

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench import dlt
 from workbench.model.codec import Record, array_field
+from workbench.vision import dlt
 
 
 @dataclass(eq=False)

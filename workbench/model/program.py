@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DataFileError
-from workbench.io import read_json, write_json, write_text
+from workbench.model.io import read_json, write_json, write_text
 from workbench.model.plan import Operation, Plan
 
 SCHEMA = "workbench-program/1"

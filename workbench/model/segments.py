@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.io import write_json
 from workbench.model.codec import Record, array_field, decode_file, encode
+from workbench.model.io import write_json
 
 SEGMENT_KINDS = ("rest", "constrained", "unconstrained")
 

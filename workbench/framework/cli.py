@@ -1,0 +1,290 @@
+"""The `workbench` command: run the pipeline, one stage, the simulator, or list plugins."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import workbench
+from workbench.errors import WorkbenchError
+from workbench.framework.pipeline import Pipeline, StageChoice, load_config
+from workbench.framework.plugins import PluginManager, PluginWarning
+from workbench.framework.progress import TerminalProgress
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import STAGES
+from workbench.framework.summary import summary_table
+from workbench.scene import Scene, load_scene
+
+DEFAULT_SCENE = Path("sample_data") / "push_pick_push"
+STAGE_COMMANDS = {
+    "track": "tracker",
+    "calibrate": "calibrator",
+    "reconstruct": "reconstructor",
+    "segment": "segmenter",
+    "bundle": "bundle_selector",
+    "plan": "planner",
+    "replay": "executor",
+}
+SCENE_STAGES = ("tracker", "calibrator")  # stages that start from the scene folder itself
+
+
+def default_scene() -> Path:
+    """The shipped sample scene: in the working folder, or beside the installed sources."""
+    for base in (Path.cwd(), Path(workbench.__file__).resolve().parents[1]):
+        if (base / DEFAULT_SCENE / "scene.toml").is_file():
+            return base / DEFAULT_SCENE
+    raise WorkbenchError(
+        f"no SCENE given and no {DEFAULT_SCENE}/scene.toml found here; "
+        "pass a scene folder, e.g. `workbench run path/to/scene`"
+    )
+
+
+def _add_stage_options(parser: argparse.ArgumentParser, stages: Sequence[str]) -> None:
+    for stage in stages:
+        parser.add_argument(
+            f"--{stage.replace('_', '-')}",
+            dest=stage,
+            metavar="NAME",
+            help=f"the {stage} implementation to use (see `workbench plugins`)",
+        )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="STAGE.PARAM=VALUE",
+        help="set a stage parameter, e.g. --set tracker.gate_sigma=4 (repeatable)",
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="a TOML file with a table per stage: name = ..., [STAGE.parameters]",
+    )
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="workbench",
+        description="Teach robots by showing: demonstrations filmed by two cameras become "
+        "robot programs, replayed in simulation.",
+    )
+    parser.add_argument("--version", action="version", version=f"workbench {workbench.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = commands.add_parser(
+        "run",
+        help="run the whole pipeline on a scene folder",
+        description="Run every stage on SCENE and write the run folder.",
+    )
+    run.add_argument("scene", nargs="?", type=Path, help=f"scene folder (default: {DEFAULT_SCENE})")
+    run.add_argument("--out", type=Path, help="run folder to write (default: runs/<scene name>)")
+    _add_stage_options(run, STAGES)
+
+    commands.add_parser(
+        "plugins",
+        help="list installed plugins and the stages they provide",
+        description="List installed plugins, their versions and implementations.",
+    )
+
+    simulate = commands.add_parser(
+        "simulate",
+        help="render a synthetic scene folder from a recipe",
+        description="Render a scene folder from a recipe TOML file.",
+    )
+    simulate.add_argument("recipe", type=Path, help="recipe file, e.g. sample_data/recipes/*.toml")
+    simulate.add_argument("out", type=Path, help="scene folder to write (must not exist)")
+
+    report = commands.add_parser(
+        "report",
+        help="write a run's report, viewable without network access",
+        description="Export notebooks/report.py for RUN into RUN/report/index.html, with "
+        "marimo's frontend files beside it; view it with "
+        "`python -m http.server --directory RUN/report`.",
+    )
+    report.add_argument("run", type=Path, help="run folder")
+    report.add_argument(
+        "--compare",
+        type=Path,
+        metavar="OTHER_RUN",
+        help="another run of the same scene (another planner, say): the report compares the "
+        "two runs' replays per demonstration",
+    )
+
+    for command, stage in STAGE_COMMANDS.items():
+        if stage in SCENE_STAGES:
+            sub = commands.add_parser(
+                command,
+                help=f"run the {stage} alone on a scene",
+                description=f"Run the {stage} on SCENE, into the run folder.",
+            )
+            sub.add_argument("scene", type=Path, help="scene folder")
+            sub.add_argument("--out", type=Path, required=True, help="run folder to write")
+        else:
+            sub = commands.add_parser(
+                command,
+                help=f"run the {stage} alone on a saved run",
+                description=f"Run the {stage} on the saved outputs of RUN.",
+            )
+            sub.add_argument("run", type=Path, help="run folder holding the earlier stages' output")
+        if stage == "executor":
+            sub.description += " RUN may also be a program.json, replayed on its own."
+            sub.add_argument(
+                "--out-file", type=Path, help="replay result of a program.json (default: beside it)"
+            )
+        _add_stage_options(sub, (stage,))
+    return parser
+
+
+def _stage_choices(arguments: argparse.Namespace, stages: Sequence[str]) -> dict[str, StageChoice]:
+    choices = load_config(arguments.config) if arguments.config else {}
+    for stage in stages:
+        name = getattr(arguments, stage, None)
+        if name:
+            choices.setdefault(stage, StageChoice()).name = name
+    for setting in arguments.set:
+        key, equals, value = setting.partition("=")
+        stage, dot, parameter = key.partition(".")
+        if not (equals and dot and parameter) or stage not in stages:
+            raise WorkbenchError(
+                f"--set expects STAGE.PARAM=VALUE with STAGE one of "
+                f"{', '.join(stages)}; found '{setting}'"
+            )
+        choices.setdefault(stage, StageChoice()).parameters[parameter] = value
+    return choices
+
+
+def _discover() -> PluginManager:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PluginWarning)
+        manager = PluginManager.discover()
+        manager.describe()
+    for problem in manager.problems:
+        print(f"warning: {problem}", file=sys.stderr)
+    return manager
+
+
+def _load_scene(path: Path, manager: PluginManager) -> Scene:
+    return load_scene(path, open_video=manager.open_video)
+
+
+def _command_plugins() -> int:
+    manager = _discover()
+    if not manager.plugins:
+        print("no plugins installed")
+    for plugin in manager.plugins:
+        print(f"{plugin.name} ({plugin.distribution} {plugin.version})")
+        for stage, names in plugin.provides.items():
+            for name in names:
+                description = manager.implementations(stage)[name].description
+                print(f"  {stage:<14} {name:<20} {description}")
+    missing = [stage for stage in STAGES if not manager.implementations(stage)]
+    if missing:
+        print(f"stages with no implementation installed: {', '.join(missing)}")
+    return 0
+
+
+def _command_run(arguments: argparse.Namespace) -> int:
+    manager = _discover()
+    pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress())
+    scene = _load_scene(arguments.scene or default_scene(), manager)
+    out = arguments.out or Path("runs") / scene.name
+    try:
+        summary = pipeline.run(scene, out)
+    except WorkbenchError:
+        if RunFolder(out).read_record().get("stages"):
+            _write_report(out)  # what the stages before the failing one wrote
+        raise
+    _write_report(out)
+    print(f"run of scene '{scene.name}' written to {out}")
+    print(summary_table(summary, RunFolder(out).read_record()))
+    return 0
+
+
+def _write_report(run: Path) -> None:
+    """Write the run's report; a report that cannot be made is a warning, the run stands."""
+    from workbench.report.export import write_report
+
+    try:
+        print(f"report written to {write_report(run)}")
+    except WorkbenchError as error:
+        print(f"warning: no report written: {error}", file=sys.stderr)
+
+
+def _command_report(arguments: argparse.Namespace) -> int:
+    from workbench.report.export import write_report
+
+    page = write_report(arguments.run, arguments.compare)
+    print(f"report written to {page}")
+    print(f"view it: python -m http.server --directory {page.parent} 8000, open localhost:8000")
+    return 0
+
+
+def _command_replay_program(arguments: argparse.Namespace) -> int:
+    """Replay a program.json on its own: the demonstration it grades against is the one in the
+    run folder it was written to."""
+    from workbench.framework.pipeline import replay_program
+
+    manager = _discover()
+    executor = Pipeline(manager, _stage_choices(arguments, ("executor",))).implementation_object(
+        "executor"
+    )
+    out = arguments.out_file or arguments.run.with_name("replay_of_program.json")
+    figures = replay_program(executor, arguments.run, out, manager, TerminalProgress())
+    print(f"replay of {arguments.run} written to {out}: {figures}")
+    return 0
+
+
+def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
+    if stage == "executor" and arguments.run.suffix == ".json":
+        return _command_replay_program(arguments)
+    manager = _discover()
+    pipeline = Pipeline(manager, _stage_choices(arguments, (stage,)), TerminalProgress())
+    if stage in SCENE_STAGES:
+        scene = _load_scene(arguments.scene, manager)
+        run = RunFolder(arguments.out)
+        if run.read_record().get("scene") != str(scene.root):
+            run.start(scene.root)
+    else:
+        run = RunFolder(arguments.run)
+        scene = _load_scene(run.scene_root(), manager)
+    figures = pipeline.run_stage(stage, scene, run)
+    print(f"{stage} written to {run.root}: {figures}")
+    return 0
+
+
+def _command_simulate(arguments: argparse.Namespace) -> int:
+    from workbench.simulation import simulate_scene
+
+    if arguments.out.exists():
+        raise WorkbenchError(f"{arguments.out} already exists; choose a new scene folder")
+    simulate_scene(arguments.recipe, arguments.out, progress=TerminalProgress())
+    print(f"scene written to {arguments.out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `workbench` console script; returns the exit status."""
+    arguments = _build_parser().parse_args(argv)
+    try:
+        if arguments.command == "plugins":
+            return _command_plugins()
+        if arguments.command == "run":
+            return _command_run(arguments)
+        if arguments.command == "simulate":
+            return _command_simulate(arguments)
+        if arguments.command == "report":
+            return _command_report(arguments)
+        return _command_stage(arguments, STAGE_COMMANDS[arguments.command])
+    except WorkbenchError as error:
+        print(f"workbench: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("workbench: interrupted; every file written so far is whole", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The plugin hooks of the workbench (pluggy project name "workbench").
+
+Each registration hook returns the named implementations a plugin provides for one stage;
+the plugin manager collects them all, so several coexist and one is picked by name. A
+plugin module declares the hook API it was written for as `WORKBENCH_HOOK_API = 1`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pluggy
+
+if TYPE_CHECKING:
+    from workbench.framework.stages import StageImplementation
+    from workbench.vision.video import VideoSource
+
+HOOK_API_VERSION = 1
+"""The hook API version this core implements; plugins declaring another are refused."""
+
+hookspec = pluggy.HookspecMarker("workbench")
+hookimpl = pluggy.HookimplMarker("workbench")
+
+
+@hookspec
+def workbench_trackers() -> Iterable[StageImplementation]:
+    """Trackers: factory(**parameters) returns an object with
+    ``track(videos, markers, fps, progress) -> PixelTracks``.
+
+    :param videos: (in ``track``) the recording's VideoSource per camera name.
+    :param markers: MarkerSpec list (name, RGB colour) of the markers to follow.
+    :return: PixelTracks indexed [camera, marker, frame], pixels with the origin at the
+        image's top-left, integer coordinates at pixel centres.
+    """
+
+
+@hookspec
+def workbench_calibrators() -> Iterable[StageImplementation]:
+    """Calibrators: ``calibrate(scene, progress) -> Calibration``.
+
+    Input: each robot's calibration recording (videos, robot.csv positions in metres in that
+    robot's frame). Output: 11 DLT coefficients per camera (pixels, top-left origin) and
+    every robot's 4x4 transform to the reference robot's frame (metres).
+    """
+
+
+@hookspec
+def workbench_reconstructors() -> Iterable[StageImplementation]:
+    """Reconstructors: ``reconstruct(tracks, calibration, scene, progress)``
+    ``-> (MarkerPath, PosePath)``.
+
+    Input: PixelTracks of one demonstration and the Calibration. Output: 3D marker positions
+    with their reprojection residuals (metres, pixels) and the object's pose per frame
+    (metres, quaternions x, y, z, w), in the reference robot's frame.
+    """
+
+
+@hookspec
+def workbench_segmenters() -> Iterable[StageImplementation]:
+    """Segmenters: ``segment(poses, box_size_m, progress) -> Segmentation``.
+
+    Input: a PosePath (metres, seconds, reference robot frame) and the object's box extents
+    (metres, along its x, y, z). Output: the ordered rest, constrained and unconstrained
+    segments (inclusive frame ranges) and the support planes [nx, ny, nz, d], n.x + d = 0.
+    """
+
+
+@hookspec
+def workbench_bundle_selectors() -> Iterable[StageImplementation]:
+    """Bundle selectors: ``select(scene, calibration, poses, progress) -> TrajectoryBundle``.
+
+    Input: the PosePath of every demonstration (reference robot frame, metres). Output: the
+    members aligned by progress, their mean and envelope (metres), each member's cost and
+    feasibility for the robots, and the member chosen (or None when none is feasible).
+    A selector whose ``select`` takes a ``markers`` keyword is also given every
+    demonstration's MarkerPath (object and hand markers), by name.
+    """
+
+
+@hookspec
+def workbench_planners() -> Iterable[StageImplementation]:
+    """Planners: ``plan(scene, calibration, demo, poses, segmentation, progress) -> Plan``.
+
+    Output: operations per robot with gripper poses (metres, each robot's own frame), joint
+    trajectories (radians), gripper openings (metres) and times (seconds). A planner whose
+    ``plan`` takes a ``markers`` keyword is also given the demonstration's MarkerPath.
+    """
+
+
+@hookspec
+def workbench_executors() -> Iterable[StageImplementation]:
+    """Executors: ``execute(scene, plan, poses, segmentation, progress) -> ReplayResult``.
+
+    Output: the replayed object path and its errors against the demonstration (metres,
+    degrees), and the events of the replay.
+    """
+
+
+@hookspec(firstresult=True)
+def workbench_open_video(path: Path) -> VideoSource | None:
+    """Open a camera recording; return None when this plugin cannot read `path`.
+
+    :param path: a video file or a folder of frames.
+    :return: a VideoSource of RGB frames; the first plugin that can open it wins.
+    """

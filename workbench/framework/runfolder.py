@@ -1,0 +1,119 @@
+"""The run folder: where each stage's output lives, and run.json, the record of the run."""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from workbench.errors import DataFileError
+from workbench.model.io import read_json, write_json
+
+RECORDED_PACKAGES = (
+    "numpy",
+    "scipy",
+    "opencv-python-headless",
+    "filterpy",
+    "pybullet",
+    "trimesh",
+    "pluggy",
+    "marimo",
+)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python, the workbench and its main dependencies."""
+    versions = {"python": platform.python_version()}
+    for name in ("teach-workbench", *RECORDED_PACKAGES):
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """Paths of one run's files (see docs/run-format.md) and its run.json record."""
+
+    root: Path
+
+    @property
+    def record_path(self) -> Path:
+        return self.root / "run.json"
+
+    @property
+    def calibration_path(self) -> Path:
+        return self.root / "calibration.json"
+
+    @property
+    def segments_path(self) -> Path:
+        return self.root / "segments.json"
+
+    @property
+    def bundle_path(self) -> Path:
+        return self.root / "bundle.json"
+
+    @property
+    def summary_path(self) -> Path:
+        return self.root / "summary.json"
+
+    def demo_path(self, demo: str, file: str) -> Path:
+        """A per-demonstration file: tracks.npz, markers.csv or poses.csv."""
+        return self.root / demo / file
+
+    def plan_path(self, demo: str) -> Path:
+        return self.root / demo / "plan.json"
+
+    def program_path(self, demo: str) -> Path:
+        return self.root / demo / "program.json"
+
+    def replay_path(self, demo: str) -> Path:
+        return self.root / demo / "replay.json"
+
+    def read_record(self) -> dict[str, Any]:
+        """run.json, or a new record when the run has none yet."""
+        if not self.record_path.exists():
+            return {"stages": {}}
+        return read_json(self.record_path)
+
+    def start(self, scene_root: Path) -> None:
+        """Begin a run of the scene: run.json with the scene, time and package versions."""
+        record = self.read_record()
+        record.update(
+            scene=str(scene_root),
+            started=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            versions=package_versions(),
+        )
+        write_json(self.record_path, record)
+
+    def record_stage(
+        self,
+        stage: str,
+        name: str,
+        parameters: dict[str, Any],
+        seconds: float,
+        figures: dict[str, Any],
+    ) -> None:
+        """Add a finished stage to run.json: which implementation, its parameters, its time."""
+        record = self.read_record()
+        record["stages"][stage] = {
+            "name": name,
+            "parameters": parameters,
+            "seconds": round(seconds, 3),
+            "figures": figures,
+        }
+        write_json(self.record_path, record)
+
+    def scene_root(self) -> Path:
+        """The scene this run was made from, as run.json records it."""
+        record = self.read_record()
+        if "scene" not in record:
+            raise DataFileError(
+                f"{self.record_path}: no scene recorded; run "
+                "`workbench track SCENE --out RUN` or `workbench run` first"
+            )
+        return Path(record["scene"])

@@ -1,0 +1,125 @@
+"""The run report for offline viewing: notebooks/report.py exported to RUN/report/index.html.
+
+`marimo export html` writes a page that loads marimo's frontend (JavaScript, CSS, fonts)
+from a public CDN. The installed marimo package ships the same frontend files: they are
+copied beside the page (hard-linked where the file system allows) and the page's CDN
+addresses rewritten to relative ones, so the report renders without network access. The
+frontend is made of ES modules, which Chromium refuses on file:// pages: serve the folder,
+e.g. `python -m http.server --directory RUN/report`.
+
+marimo runs as a subprocess: the package never imports it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from workbench.errors import WorkbenchError
+from workbench.framework.runfolder import RunFolder
+
+REPORT_FOLDER = "report"
+CDN_ASSETS = re.compile(r"https://cdn\.jsdelivr\.net/npm/@marimo-team/frontend@[^/\"'\s]+/dist/")
+FRONTEND_SKIPPED = ("index.html", "*.md")  # marimo's own page and notes, not needed beside ours
+EXPORT_TIMEOUT_S = 600
+
+
+def notebooks_dir() -> Path:
+    """The notebooks: shipped inside the installed package, or the source tree's notebooks/."""
+    package = Path(__file__).resolve().parent.parent
+    for folder in (package / "notebooks", package.parent / "notebooks"):
+        if (folder / "report.py").is_file():
+            return folder
+    raise WorkbenchError(f"report.py not found in {package / 'notebooks'} or the source tree")
+
+
+def marimo_frontend() -> Path:
+    """The folder of marimo's frontend files in the installed marimo package."""
+    spec = importlib.util.find_spec("marimo")
+    if spec is None or spec.origin is None:
+        raise WorkbenchError("marimo is not installed; `pip install marimo`")
+    static = Path(spec.origin).parent / "_static"
+    if not (static / "assets").is_dir():
+        raise WorkbenchError(f"{static}: marimo's frontend files not found")
+    return static
+
+
+def export_html(run_dir: Path, html: Path, compare: Path | None = None) -> None:
+    """Run report.py on `run_dir` with `marimo export html` (no code shown), writing `html`;
+    with `compare`, the report compares the two runs.
+
+    marimo's session snapshot and bytecode go to a scratch folder (PYTHONPYCACHEPREFIX), not
+    beside the notebook, which may be read-only in an installed package.
+    """
+    notebook = notebooks_dir() / "report.py"
+    arguments = ["--run", str(run_dir.resolve())]
+    if compare is not None:
+        arguments += ["--compare", str(compare.resolve())]
+    with tempfile.TemporaryDirectory(prefix="workbench-report-") as scratch:
+        environment = {**os.environ, "PYTHONPYCACHEPREFIX": scratch}
+        command = [sys.executable, "-m", "marimo", "export", "html", "--no-include-code", "-f"]
+        result = subprocess.run(
+            [*command, str(notebook), "-o", str(html), "--", *arguments],
+            env=environment,
+            capture_output=True,
+            text=True,
+            timeout=EXPORT_TIMEOUT_S,
+        )
+    if result.returncode != 0 or not html.is_file():
+        output = (result.stdout + result.stderr).strip()
+        raise WorkbenchError(f"exporting {notebook} for {run_dir} failed:\n{output[-3000:]}")
+
+
+def _link_or_copy(source: str, target: str) -> None:
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
+
+
+def make_offline(html: Path) -> None:
+    """Copy marimo's frontend beside `html` and point the page's asset addresses at it."""
+    shutil.copytree(
+        marimo_frontend(),
+        html.parent,
+        ignore=shutil.ignore_patterns(*FRONTEND_SKIPPED),
+        copy_function=_link_or_copy,
+        dirs_exist_ok=True,
+    )
+    page = html.read_text(encoding="utf-8")
+    html.write_text(CDN_ASSETS.sub("./", page), encoding="utf-8")
+
+
+def _run_folder(path: Path) -> RunFolder:
+    """The run folder at `path`; raises WorkbenchError when it has no run.json."""
+    run = RunFolder(Path(path))
+    if not run.record_path.is_file():
+        raise WorkbenchError(f"{run.root}: not a run folder (no run.json)")
+    return run
+
+
+def write_report(run_dir: Path, compare: Path | None = None) -> Path:
+    """Write RUN/report/ (index.html and marimo's frontend) for the run; the page's path.
+
+    The report shows whatever stages the run has files for; with `compare` (another run of
+    the scene, another planner say) also a table comparing the two runs' replays. It is built
+    in a temporary folder and renamed when complete, replacing an earlier report.
+    """
+    run = _run_folder(run_dir)
+    other = None if compare is None else _run_folder(compare).root
+    target = run.root / REPORT_FOLDER
+    work = Path(tempfile.mkdtemp(prefix=f".{REPORT_FOLDER}-", dir=run.root))
+    try:
+        export_html(run.root, work / "index.html", other)
+        make_offline(work / "index.html")
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(work, target)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return target / "index.html"

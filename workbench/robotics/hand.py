@@ -1,0 +1,145 @@
+"""The gripper the demonstrator's hand stands for, from the wrist, thumb and index markers.
+
+The hand frame: origin midway between the thumb and index fingertips (the tool point), y from
+the thumb towards the index finger (the closing axis), z up towards the back of the hand, x
+forwards. The gripper-equivalent of a frame is
+
+- the tool point: the fingertips' midpoint;
+- the approach axis: the unit vector from the wrist marker towards the tool point;
+- the closing axis: y;
+- the opening: the distance between the fingertips' surfaces (what a parallel gripper's
+  fingers would span).
+
+Markers sit beside the fingertips, not on them; `HandGeometry` says where (defaults: the
+simulated hand of `workbench.simulation`, docs/simulation.md), so that the tool point and the
+opening come out of the marker positions. A hand marker hidden for at most `max_gap_frames`
+frames is interpolated (and the frame flagged `held`); longer gaps leave the frame without a
+gripper.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from workbench.model import MarkerPath
+
+HAND_MARKERS = ("wrist", "thumb", "index")
+SETTING_NAMES = {
+    "tip_marker_out": "tip_marker_out_m",
+    "tip_marker_up": "tip_marker_up_m",
+    "wrist_marker": "wrist_marker_m",
+    "finger_radius": "finger_radius_m",
+}
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Where the hand markers sit, in the hand frame (m).
+
+    `tip_marker_out_m` and `tip_marker_up_m`: each fingertip marker's centre from its
+    fingertip's centre, outwards along the closing axis and up along z; `wrist_marker_m`: the
+    wrist marker's (x, z); `finger_radius_m`: the fingertips' radius.
+    """
+
+    tip_marker_out_m: float = 0.016
+    tip_marker_up_m: float = 0.012
+    wrist_marker_m: tuple[float, float] = (-0.105, 0.079)
+    finger_radius_m: float = 0.009
+
+    @classmethod
+    def from_settings(cls, hand: Mapping[str, Any] | None) -> HandGeometry:
+        """The geometry a scene.toml [hand] table gives (its optional `geometry` table)."""
+        given = dict((hand or {}).get("geometry", {}))
+        unknown = sorted(set(given) - set(SETTING_NAMES))
+        if unknown:
+            raise ValueError(
+                f"[hand.geometry]: unknown fields {unknown}; expected some of {list(SETTING_NAMES)}"
+            )
+        values = {SETTING_NAMES[key]: value for key, value in given.items()}
+        if "wrist_marker_m" in values:
+            values["wrist_marker_m"] = tuple(values["wrist_marker_m"])
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class GripperPath:
+    """The gripper-equivalent per frame, reference frame: tool point [F, 3], approach and
+    closing axes [F, 3] (unit), opening [F] (m); `valid` where all three markers were known,
+    `held` where one of them was interpolated across a short gap."""
+
+    frames: np.ndarray
+    tool_m: np.ndarray
+    approach: np.ndarray
+    closing: np.ndarray
+    opening_m: np.ndarray
+    valid: np.ndarray
+    held: np.ndarray
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+
+
+def bridged(positions_m: np.ndarray, known: np.ndarray, max_gap_frames: int) -> np.ndarray:
+    """Positions [F, 3] with gaps of at most `max_gap_frames` unknown frames between known
+    ones filled linearly; other unknown frames stay NaN."""
+    filled = np.where(known[:, None], positions_m, np.nan)
+    index = np.flatnonzero(known)
+    for before, after in itertools.pairwise(index):
+        if 1 < after - before <= max_gap_frames + 1:
+            share = np.linspace(0.0, 1.0, after - before + 1)[1:-1, None]
+            filled[before + 1 : after] = (1 - share) * filled[before] + share * filled[after]
+    return filled
+
+
+def gripper_from_hand(
+    wrist_m: np.ndarray, thumb_m: np.ndarray, index_m: np.ndarray, geometry: HandGeometry
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Tool point, approach axis, closing axis and opening from the three marker centres
+    ([F, 3] each)."""
+    closing = _unit(index_m - thumb_m)
+    middle = (thumb_m + index_m) / 2
+    to_wrist = wrist_m - middle
+    to_wrist = _unit(to_wrist - np.sum(to_wrist * closing, axis=1, keepdims=True) * closing)
+    x_wrist, z_wrist = geometry.wrist_marker_m
+    angle = np.arctan2(z_wrist - geometry.tip_marker_up_m, x_wrist)
+    # to_wrist = cos(angle) x + sin(angle) z, and closing x to_wrist = -cos(angle) z + sin x
+    forward = np.cos(angle) * to_wrist + np.sin(angle) * np.cross(closing, to_wrist)
+    up = np.cross(forward, closing)
+    tool = middle - geometry.tip_marker_up_m * up
+    approach = _unit(tool - wrist_m)
+    spread = np.linalg.norm(index_m - thumb_m, axis=1)
+    opening = spread - 2 * (geometry.tip_marker_out_m + geometry.finger_radius_m)
+    return tool, approach, closing, opening
+
+
+def hand_marker_positions(markers: MarkerPath) -> tuple[np.ndarray, np.ndarray]:
+    """Positions [3, F, 3] of the wrist, thumb and index markers of a reconstructed recording
+    and where each is known [3, F] (triangulated, or placed by a pose)."""
+    missing = [name for name in HAND_MARKERS if name not in markers.marker_names]
+    if missing:
+        raise ValueError(f"the recording has no hand markers {missing} (scene.toml [hand])")
+    columns = [markers.marker_names.index(name) for name in HAND_MARKERS]
+    known = (markers.valid[:, columns] | markers.estimated[:, columns]).T
+    return markers.positions_m[:, columns].transpose(1, 0, 2), known
+
+
+def gripper_path(
+    markers: MarkerPath, geometry: HandGeometry, max_gap_frames: int = 5
+) -> GripperPath:
+    """The gripper-equivalent of every frame of a reconstructed recording."""
+    positions, known = hand_marker_positions(markers)
+    wrist, thumb, index = (
+        bridged(path, seen, max_gap_frames) for path, seen in zip(positions, known, strict=True)
+    )
+    with np.errstate(invalid="ignore"):
+        tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)
+    valid = np.all(np.isfinite(tool), axis=1)
+    return GripperPath(
+        markers.frames, tool, approach, closing, opening, valid, valid & ~np.all(known, axis=0)
+    )

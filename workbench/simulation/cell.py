@@ -1,0 +1,507 @@
+"""The simulated robot cell: table, Panda arms with hand markers, the marked carton, a hand.
+
+`build_cell` puts everything into a PyBullet client the caller owns, so the renderer and a
+physics executor use the very same cell. Robot joint angles are always *commanded* angles:
+the cell moves a robot to commanded + joint offsets (its absolute-positioning error) while
+`CellRobot.reported_marker_m` gives the forward kinematics of the commanded angles, as the
+real controller would report them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+from scipy.spatial.transform import Rotation
+
+from workbench.simulation.recipe import (
+    FINGER_RADIUS_M,
+    MARKER_OFFSET_M,
+    MARKER_RADIUS_M,
+    OBJECT_COLOR,
+    OBJECT_MARKER_RADIUS_M,
+    PANDA_HOME_DEG,
+    HandSpec,
+    MarkerSpec,
+    ObjectSpec,
+    Recipe,
+    RobotSpec,
+)
+
+HAND_LINK = "panda_hand"
+IK_ITERATIONS = 200
+IK_RESIDUAL_M = 1e-5
+IK_TOLERANCE_M = 1e-4
+HIDDEN_POSITION_M = (0.0, 0.0, -20.0)
+PUSH_GAP_M = 0.03
+PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])
+PALM_HALF_M = np.array([0.045, 0.035, 0.012])
+
+
+class UnreachableError(ValueError):
+    """Inverse kinematics found no joint angles for a pose."""
+
+
+@dataclass(frozen=True)
+class HandMarkerSpec:
+    """The marker on every robot hand: colour, radius (m), offset from the hand link (m)."""
+
+    color: tuple[int, int, int]
+    radius_m: float
+    offset_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """What the cell is built from: table placement, robots, carton, hand marker, optional hand."""
+
+    table_center_xy_m: tuple[float, float]
+    robots: tuple[RobotSpec, ...]
+    object: ObjectSpec
+    robot_marker: HandMarkerSpec
+    hand: HandSpec | None
+    base_dir: Path
+
+    @classmethod
+    def from_recipe(cls, recipe: Recipe) -> CellConfig:
+        """The cell a recipe describes."""
+        c = recipe.calibration
+        return cls(
+            table_center_xy_m=recipe.table_center_xy_m,
+            robots=recipe.robots,
+            object=recipe.object,
+            robot_marker=HandMarkerSpec(c.marker_color, c.marker_radius_m, c.marker_offset_m),
+            hand=recipe.hand,
+            base_dir=recipe.path.parent,
+        )
+
+    @classmethod
+    def from_scene(cls, scene: Mapping[str, Any], scene_dir: Path) -> CellConfig:
+        """The cell a parsed scene.toml describes (its [cell], [[robots]], [object] sections)."""
+        cell = scene["cell"]
+        marker = scene["calibration"]["marker"]
+        obj = scene["object"]
+        robots = tuple(
+            RobotSpec(
+                name=r["name"],
+                urdf=r["urdf"],
+                base_position_m=tuple(cell["robots"][r["name"]]["base_position"]),
+                base_rpy_deg=tuple(cell["robots"][r["name"]]["base_rpy"]),
+                joint_offsets_deg=tuple(cell["robots"][r["name"]].get("joint_offsets", [0.0] * 7)),
+                home_deg=PANDA_HOME_DEG,
+                grid_center_m=(0.0, 0.0, 0.0),
+                grid_extent_m=(0.0, 0.0, 0.0),
+            )
+            for r in scene["robots"]
+        )
+        return cls(
+            table_center_xy_m=tuple(cell["table"].get("center", [0.5, 0.0])),
+            robots=robots,
+            object=ObjectSpec(
+                size_m=tuple(obj["size"]),
+                mass_kg=obj["mass"],
+                color=tuple(obj.get("color", OBJECT_COLOR)),
+                marker_radius_m=obj.get("marker_radius", OBJECT_MARKER_RADIUS_M),
+                markers=tuple(
+                    MarkerSpec(m["name"], tuple(m["color"]), tuple(m["position"]))
+                    for m in obj["markers"]
+                ),
+                start_xy_m=(0.0, 0.0),
+                start_yaw_deg=0.0,
+            ),
+            robot_marker=HandMarkerSpec(
+                tuple(marker["color"]),
+                marker.get("radius", MARKER_RADIUS_M),
+                tuple(marker.get("offset", MARKER_OFFSET_M)),
+            ),
+            hand=None,
+            base_dir=scene_dir,
+        )
+
+
+def matrix_from_pose(position_m: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+    """4x4 homogeneous transform from a position and a scipy (x, y, z, w) quaternion."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(quat_xyzw).as_matrix()
+    T[:3, 3] = position_m
+    return T
+
+
+def pose_from_matrix(T: np.ndarray) -> tuple[list[float], list[float]]:
+    """Position and (x, y, z, w) quaternion lists of a 4x4 transform, as PyBullet takes them."""
+    return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
+
+
+def T_world_from_base(spec: RobotSpec) -> np.ndarray:
+    """The robot's base transform in the world from its base position and rpy (deg)."""
+    quat = Rotation.from_euler("xyz", spec.base_rpy_deg, degrees=True).as_quat()
+    return matrix_from_pose(np.array(spec.base_position_m), quat)
+
+
+def resolve_urdf(urdf: str, base_dir: Path) -> str:
+    """A URDF path relative to `base_dir` if it exists there, else one inside pybullet_data."""
+    local = base_dir / urdf
+    return str(local) if local.exists() else str(Path(pybullet_data.getDataPath()) / urdf)
+
+
+def _rgba(color: tuple[int, int, int]) -> list[float]:
+    return [c / 255 for c in color] + [1.0]
+
+
+def _joint_indices(body: int, client: int) -> tuple[list[int], list[int], int]:
+    """Revolute arm joints, prismatic finger joints and the hand link of a loaded robot."""
+    arm, fingers, hand = [], [], -1
+    for j in range(p.getNumJoints(body, physicsClientId=client)):
+        info = p.getJointInfo(body, j, physicsClientId=client)
+        if info[2] == p.JOINT_REVOLUTE:
+            arm.append(j)
+        elif info[2] == p.JOINT_PRISMATIC:
+            fingers.append(j)
+        if info[12].decode() == HAND_LINK:
+            hand = j
+    if hand < 0:
+        raise ValueError(f"robot URDF has no link named {HAND_LINK!r}")
+    return arm, fingers, hand
+
+
+class Kinematics:
+    """Forward and inverse kinematics of one robot in its own base frame (private client)."""
+
+    def __init__(self, urdf_path: str) -> None:
+        self.client = p.connect(p.DIRECT)
+        self.body = p.loadURDF(urdf_path, useFixedBase=True, physicsClientId=self.client)
+        self.arm_joints, self.finger_joints, self.hand_link = _joint_indices(self.body, self.client)
+
+    def _reset(self, angles_rad: np.ndarray) -> None:
+        for joint, angle in zip(self.arm_joints, angles_rad, strict=True):
+            p.resetJointState(self.body, joint, float(angle), physicsClientId=self.client)
+
+    def T_robot_from_hand(self, angles_rad: np.ndarray) -> np.ndarray:
+        """Pose of the hand link in the robot base frame for the given joint angles (rad)."""
+        self._reset(angles_rad)
+        state = p.getLinkState(
+            self.body, self.hand_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return matrix_from_pose(np.array(state[4]), np.array(state[5]))
+
+    def angles_for_hand(self, T_robot_from_hand: np.ndarray, seed_rad: np.ndarray) -> np.ndarray:
+        """Joint angles (rad) putting the hand link at a pose, starting from `seed_rad`.
+
+        Repeats PyBullet's IK from its own answer until forward kinematics agrees within
+        0.1 mm; raises UnreachableError when the pose is out of reach.
+        """
+        position, quat = pose_from_matrix(T_robot_from_hand)
+        angles = np.asarray(seed_rad, dtype=float)
+        for _ in range(20):
+            self._reset(angles)
+            solution = p.calculateInverseKinematics(
+                self.body,
+                self.hand_link,
+                position,
+                quat,
+                maxNumIterations=IK_ITERATIONS,
+                residualThreshold=IK_RESIDUAL_M,
+                physicsClientId=self.client,
+            )
+            angles = np.array(solution[: len(self.arm_joints)])
+            miss_m = np.linalg.norm(self.T_robot_from_hand(angles)[:3, 3] - position)
+            if miss_m < IK_TOLERANCE_M:
+                return angles
+        raise UnreachableError(
+            f"IK misses the hand pose at {np.round(position, 3)} by {miss_m:.4f} m"
+        )
+
+    def close(self) -> None:
+        """Disconnect the private client."""
+        p.disconnect(self.client)
+
+
+@dataclass
+class CellRobot:
+    """One robot in the cell: body, true base transform, joint offsets, kinematics, marker."""
+
+    name: str
+    body: int
+    T_world_from_robot: np.ndarray
+    joint_offsets_rad: np.ndarray
+    kinematics: Kinematics
+    marker_body: int
+    marker_offset_m: np.ndarray
+
+    def true_angles(self, commanded_rad: np.ndarray) -> np.ndarray:
+        """The angles the joints actually take for commanded angles: commanded + offsets."""
+        return np.asarray(commanded_rad) + self.joint_offsets_rad
+
+    def reported_marker_m(self, commanded_rad: np.ndarray) -> np.ndarray:
+        """Hand-marker position the robot reports (FK of commanded angles), robot frame, m."""
+        return (self.kinematics.T_robot_from_hand(commanded_rad) @ np.r_[self.marker_offset_m, 1])[
+            :3
+        ]
+
+    def true_marker_m(self, commanded_rad: np.ndarray) -> np.ndarray:
+        """Where the hand marker really is for commanded angles, robot base frame, m."""
+        return self.reported_marker_m(self.true_angles(commanded_rad))
+
+    def angles_for_marker(
+        self, marker_m: np.ndarray, R_robot_from_hand: np.ndarray, seed_rad: np.ndarray
+    ) -> np.ndarray:
+        """Commanded angles (rad) whose reported marker position is `marker_m` (robot frame)."""
+        T = np.eye(4)
+        T[:3, :3] = R_robot_from_hand
+        T[:3, 3] = np.asarray(marker_m) - R_robot_from_hand @ self.marker_offset_m
+        return self.kinematics.angles_for_hand(T, seed_rad)
+
+
+@dataclass
+class HandBodies:
+    """The rendered demonstrator's hand: palm, thumb, index and its marker bodies by name."""
+
+    palm: int
+    thumb: int
+    index: int
+    markers: dict[str, int]
+    palm_half_m: np.ndarray
+    marker_radius_m: float
+    tip_marker_m: tuple[float, float]
+
+
+@dataclass
+class Cell:
+    """Everything built into one PyBullet client."""
+
+    client: int
+    config: CellConfig
+    table: int
+    robots: dict[str, CellRobot]
+    carton: int
+    carton_markers: dict[str, int]
+    hand: HandBodies | None
+
+    def reset_robot(
+        self, name: str, commanded_rad: np.ndarray, gripper_opening_m: float = 0.08
+    ) -> None:
+        """Teleport a robot's joints to commanded angles plus its offsets, fingers to an opening."""
+        robot = self.robots[name]
+        arm = robot.kinematics.arm_joints
+        for joint, angle in zip(arm, robot.true_angles(commanded_rad), strict=True):
+            p.resetJointState(robot.body, joint, float(angle), physicsClientId=self.client)
+        for joint in robot.kinematics.finger_joints:
+            p.resetJointState(robot.body, joint, gripper_opening_m / 2, physicsClientId=self.client)
+
+    def drive_robot(
+        self, name: str, commanded_rad: np.ndarray, gripper_opening_m: float, force_n: float = 100.0
+    ) -> None:
+        """Set position-motor targets: joints to commanded + offsets, fingers to an opening."""
+        robot = self.robots[name]
+        k = robot.kinematics
+        p.setJointMotorControlArray(
+            robot.body,
+            k.arm_joints,
+            p.POSITION_CONTROL,
+            targetPositions=robot.true_angles(commanded_rad).tolist(),
+            physicsClientId=self.client,
+        )
+        p.setJointMotorControlArray(
+            robot.body,
+            k.finger_joints,
+            p.POSITION_CONTROL,
+            targetPositions=[gripper_opening_m / 2] * len(k.finger_joints),
+            forces=[force_n] * len(k.finger_joints),
+            physicsClientId=self.client,
+        )
+
+    def T_world_from_hand(self, name: str) -> np.ndarray:
+        """The hand link's true pose in the world as the cell's joints stand now."""
+        robot = self.robots[name]
+        state = p.getLinkState(
+            robot.body,
+            robot.kinematics.hand_link,
+            computeForwardKinematics=True,
+            physicsClientId=self.client,
+        )
+        return matrix_from_pose(np.array(state[4]), np.array(state[5]))
+
+    def set_carton_pose(self, T_world_from_carton: np.ndarray | None) -> None:
+        """Teleport the carton (None hides it far below the table)."""
+        if T_world_from_carton is None:
+            position, quat = list(HIDDEN_POSITION_M), [0.0, 0.0, 0.0, 1.0]
+        else:
+            position, quat = pose_from_matrix(T_world_from_carton)
+        p.resetBasePositionAndOrientation(self.carton, position, quat, physicsClientId=self.client)
+        p.resetBaseVelocity(self.carton, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+
+    def T_world_from_carton(self) -> np.ndarray:
+        """The carton's current pose in the world."""
+        position, quat = p.getBasePositionAndOrientation(self.carton, physicsClientId=self.client)
+        return matrix_from_pose(np.array(position), np.array(quat))
+
+    def set_hand(self, T_world_from_hand: np.ndarray | None, gap_m: float = PUSH_GAP_M) -> None:
+        """Pose the demonstrator's hand (None hides it); `gap_m` between the fingertip centres."""
+        if self.hand is None:
+            return
+        poses = (
+            {}
+            if T_world_from_hand is None
+            else hand_part_poses(
+                T_world_from_hand,
+                gap_m,
+                self.hand.palm_half_m,
+                self.hand.marker_radius_m,
+                self.hand.tip_marker_m,
+            )
+        )
+        bodies = {"palm": self.hand.palm, "thumb": self.hand.thumb, "index": self.hand.index}
+        bodies |= {f"marker_{name}": body for name, body in self.hand.markers.items()}
+        for part, body in bodies.items():
+            _place(body, poses.get(part), self.client)
+
+    def sync_markers(self) -> None:
+        """Put the robots' hand markers and the carton markers where their parents are now."""
+        for robot in self.robots.values():
+            T = self.T_world_from_hand(robot.name) @ np.r_[robot.marker_offset_m, 1]
+            _place(robot.marker_body, matrix_from_pose(T[:3], np.array([0, 0, 0, 1])), self.client)
+        T_world_from_carton = self.T_world_from_carton()
+        for marker in self.config.object.markers:
+            T = T_world_from_carton @ matrix_from_pose(np.array(marker.position_m), [0, 0, 0, 1])
+            _place(self.carton_markers[marker.name], T, self.client)
+
+    def close(self) -> None:
+        """Close the robots' private kinematics clients (the cell's client is the caller's)."""
+        for robot in self.robots.values():
+            robot.kinematics.close()
+
+
+def _place(body: int, T_world: np.ndarray | None, client: int) -> None:
+    if T_world is None:
+        position, quat = list(HIDDEN_POSITION_M), [0.0, 0.0, 0.0, 1.0]
+    else:
+        position, quat = pose_from_matrix(T_world)
+    p.resetBasePositionAndOrientation(body, position, quat, physicsClientId=client)
+
+
+def _visual_body(client: int, shape: int, **kwargs: Any) -> int:
+    """A static, collision-free body showing one visual shape."""
+    visual = p.createVisualShape(shape, physicsClientId=client, **kwargs)
+    return p.createMultiBody(
+        0, -1, visual, basePosition=list(HIDDEN_POSITION_M), physicsClientId=client
+    )
+
+
+def _sphere(client: int, radius_m: float, color: tuple[int, int, int]) -> int:
+    return _visual_body(client, p.GEOM_SPHERE, radius=radius_m, rgbaColor=_rgba(color))
+
+
+def build_cell(config: CellConfig, client: int) -> Cell:
+    """Load the table, robots (fixed base), carton, markers and hand into `client`."""
+    p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
+    p.setGravity(0, 0, -9.81, physicsClientId=client)
+    cx, cy = config.table_center_xy_m
+    table = p.loadURDF("table/table.urdf", [cx, cy, 0.0], useFixedBase=True, physicsClientId=client)
+    robots = {spec.name: _build_robot(spec, config, client) for spec in config.robots}
+    carton, carton_markers = _build_carton(config.object, client)
+    hand = _build_hand(config.hand, client) if config.hand else None
+    cell = Cell(client, config, table, robots, carton, carton_markers, hand)
+    for spec in config.robots:
+        cell.reset_robot(spec.name, np.radians(spec.home_deg))
+    cell.sync_markers()
+    return cell
+
+
+def _build_robot(spec: RobotSpec, config: CellConfig, client: int) -> CellRobot:
+    urdf = resolve_urdf(spec.urdf, config.base_dir)
+    T = T_world_from_base(spec)
+    position, quat = pose_from_matrix(T)
+    body = p.loadURDF(urdf, position, quat, useFixedBase=True, physicsClientId=client)
+    marker = config.robot_marker
+    return CellRobot(
+        name=spec.name,
+        body=body,
+        T_world_from_robot=T,
+        joint_offsets_rad=np.radians(spec.joint_offsets_deg),
+        kinematics=Kinematics(urdf),
+        marker_body=_sphere(client, marker.radius_m, marker.color),
+        marker_offset_m=np.array(marker.offset_m),
+    )
+
+
+def _build_carton(spec: ObjectSpec, client: int) -> tuple[int, dict[str, int]]:
+    half = [s / 2 for s in spec.size_m]
+    collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)
+    visual = p.createVisualShape(
+        p.GEOM_BOX, halfExtents=half, rgbaColor=_rgba(spec.color), physicsClientId=client
+    )
+    carton = p.createMultiBody(
+        spec.mass_kg, collision, visual, list(HIDDEN_POSITION_M), physicsClientId=client
+    )
+    p.changeDynamics(carton, -1, lateralFriction=0.6, physicsClientId=client)
+    markers = {m.name: _sphere(client, spec.marker_radius_m, m.color) for m in spec.markers}
+    return carton, markers
+
+
+def _build_hand(spec: HandSpec, client: int) -> HandBodies:
+    skin = _rgba(spec.skin_color)
+    palm_half = PALM_HALF_M
+    return HandBodies(
+        palm=_visual_body(client, p.GEOM_BOX, halfExtents=palm_half.tolist(), rgbaColor=skin),
+        thumb=_visual_body(
+            client, p.GEOM_CAPSULE, radius=FINGER_RADIUS_M, length=0.061, rgbaColor=skin
+        ),
+        index=_visual_body(
+            client, p.GEOM_CAPSULE, radius=FINGER_RADIUS_M, length=0.063, rgbaColor=skin
+        ),
+        markers={m.name: _sphere(client, spec.marker_radius_m, m.color) for m in spec.markers},
+        palm_half_m=palm_half,
+        marker_radius_m=spec.marker_radius_m,
+        tip_marker_m=spec.tip_marker_m,
+    )
+
+
+def hand_part_poses(
+    T_world_from_hand: np.ndarray,
+    gap_m: float,
+    palm_half_m: np.ndarray,
+    marker_radius_m: float,
+    tip_marker_m: tuple[float, float],
+) -> dict[str, np.ndarray]:
+    """World poses of palm, fingers and markers of a hand; each fingertip marker sits
+    `tip_marker_m` (out along the closing axis, up) from its fingertip's centre.
+
+    Hand frame: origin midway between the fingertip centres, y from thumb to index, z up
+    towards the palm, x forwards (away from the wrist).
+    """
+    half_gap = gap_m / 2
+    thumb_tip = np.array([0.0, -half_gap, 0.0])
+    index_tip = np.array([0.0, half_gap, 0.0])
+    palm_centre = PALM_CENTRE_M
+    wrist = palm_centre + np.array([0.01 - palm_half_m[0], 0.0, palm_half_m[2] + marker_radius_m])
+    out_m, up_m = tip_marker_m
+    local = {
+        "palm": _translation(palm_centre),
+        "thumb": _capsule(np.array([-0.035, -half_gap - 0.004, 0.05]), thumb_tip),
+        "index": _capsule(np.array([-0.03, half_gap + 0.004, 0.055]), index_tip),
+        "marker_wrist": _translation(wrist),
+        "marker_thumb": _translation(thumb_tip + np.array([0.0, -out_m, up_m])),
+        "marker_index": _translation(index_tip + np.array([0.0, out_m, up_m])),
+    }
+    return {name: T_world_from_hand @ T for name, T in local.items()}
+
+
+def _translation(position_m: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = position_m
+    return T
+
+
+def _capsule(start_m: np.ndarray, end_m: np.ndarray) -> np.ndarray:
+    """Pose of a capsule whose local z axis runs from `start_m` to `end_m` (centred)."""
+    direction = (end_m - start_m) / np.linalg.norm(end_m - start_m)
+    rotation, _ = Rotation.align_vectors([direction], [[0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = rotation.as_matrix()
+    T[:3, 3] = (start_m + end_m) / 2
+    return T

@@ -1,0 +1,420 @@
+"""The simulation recipe: a plain TOML file describing a synthetic scene (docs/simulation.md)."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from workbench.errors import WorkbenchError
+from workbench.scene.fields import TomlFields, join
+
+STOCK_TABLE_HEIGHT_M = 0.625
+STOCK_TABLE_SIZE_M = (1.5, 1.0)
+GRIPPER_MAX_OPENING_M = 0.08
+CODECS = ("mp4v", "MJPG", "png")
+STEP_KINDS = ("rest", "slide", "carry")
+HAND_MARKER_PLACES = ("wrist", "thumb", "index")
+PANDA_HOME_DEG = (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
+MARKER_OFFSET_M = (0.0, 0.0, 0.15)
+MARKER_RADIUS_M = 0.01
+OBJECT_COLOR = (190, 150, 100)
+OBJECT_MARKER_RADIUS_M = 0.007
+FINGER_RADIUS_M = 0.009  # the simulated hand's fingers (capsules)
+
+Vector3 = tuple[float, float, float]
+Color = tuple[int, int, int]
+
+
+class RecipeError(WorkbenchError, ValueError):
+    """A recipe file is missing, malformed or inconsistent: names the file, field, expectation."""
+
+    def __init__(self, file: Path | str, field: str, expected: str) -> None:
+        self.file = Path(file)
+        self.field = field
+        self.expected = expected
+        super().__init__(f"{self.file}: field '{field}': expected {expected}")
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    """Image size (px), frame rate (1/s), codec, MJPG quality (0-100), noise (grey levels)."""
+
+    width_px: int
+    height_px: int
+    fps: float
+    codec: str
+    quality: int
+    noise_sigma: float
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A camera: eye, target, up (world frame, m) and vertical field of view (deg)."""
+
+    name: str
+    eye_m: Vector3
+    target_m: Vector3
+    up: Vector3
+    fov_deg: float
+
+
+@dataclass(frozen=True)
+class LightingSpec:
+    """Directional light towards `direction` (world) with Phong coefficients."""
+
+    direction: Vector3
+    ambient: float
+    diffuse: float
+    specular: float
+    shadow: bool
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot: URDF, base pose in the world, joint zero offsets, home pose, calibration grid."""
+
+    name: str
+    urdf: str
+    base_position_m: Vector3
+    base_rpy_deg: Vector3
+    joint_offsets_deg: tuple[float, ...]
+    home_deg: tuple[float, ...]
+    grid_center_m: Vector3
+    grid_extent_m: Vector3
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    """A coloured sphere marker; `position_m` in the object frame (unused for hand markers)."""
+
+    name: str
+    color: Color
+    position_m: Vector3
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The box carton: extents (m), mass (kg), colour, markers and start pose on the table."""
+
+    size_m: Vector3
+    mass_kg: float
+    color: Color
+    marker_radius_m: float
+    markers: tuple[MarkerSpec, ...]
+    start_xy_m: tuple[float, float]
+    start_yaw_deg: float
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """The demonstrator's hand: its markers (names among wrist, thumb, index), skin colour,
+    where the fingertip markers sit (out along the closing axis and up from each fingertip's
+    centre) and how much wider than the grip the fingers open while reaching and leaving."""
+
+    markers: tuple[MarkerSpec, ...]
+    marker_radius_m: float
+    skin_color: Color
+    tip_marker_m: tuple[float, float]
+    approach_opening_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """Calibration recording: reference robot, hand marker, n x n x n grid, rests and moves."""
+
+    reference_robot: str
+    marker_color: Color
+    marker_radius_m: float
+    marker_offset_m: Vector3
+    grid_n: int
+    rest_frames: int
+    move_s: float
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a demonstration path (world frame; lengths m, angles deg, times s)."""
+
+    kind: str
+    frames: int = 0
+    duration_s: float = 0.0
+    to_xy_m: tuple[float, float] = (0.0, 0.0)
+    turn_deg: float = 0.0
+    rotate_deg: Vector3 = (0.0, 0.0, 0.0)
+    lift_m: float = 0.1
+    via_m: tuple[Vector3, ...] = ()
+    grasp_axis: int = 1
+    grasp_offset_m: float = 0.0
+    grasp_height_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class DemoSpec:
+    """A named demonstration: its path steps, in order."""
+
+    name: str
+    steps: tuple[Step, ...]
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A whole synthetic scene."""
+
+    path: Path
+    name: str
+    seed: int
+    video: VideoSpec
+    lighting: LightingSpec
+    cameras: tuple[CameraSpec, ...]
+    table_center_xy_m: tuple[float, float]
+    robots: tuple[RobotSpec, ...]
+    object: ObjectSpec
+    hand: HandSpec | None
+    calibration: CalibrationSpec
+    demonstrations: tuple[DemoSpec, ...]
+
+
+def load_recipe(path: Path, overrides: Mapping[str, Any] | None = None) -> Recipe:
+    """Read and validate a recipe; `overrides` maps dotted fields (e.g. "video.width") to values."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RecipeError(path, "(file)", "an existing recipe file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise RecipeError(path, "(syntax)", f"valid TOML ({error})") from None
+    for dotted, value in (overrides or {}).items():
+        data = _with_override(data, dotted, value, path)
+    return parse_recipe(data, path)
+
+
+def _with_override(data: dict[str, Any], dotted: str, value: Any, path: Path) -> dict[str, Any]:
+    """A copy of `data` with the field at `dotted` (list items by index) set to `value`."""
+    data = copy.deepcopy(data)
+    keys = dotted.split(".")
+    node: Any = data
+    for key in keys[:-1]:
+        try:
+            node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
+        except (IndexError, ValueError, AttributeError):
+            raise RecipeError(path, dotted, "an override naming an existing field") from None
+    if isinstance(node, list):
+        node[int(keys[-1])] = value
+    else:
+        node[keys[-1]] = value
+    return data
+
+
+def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
+    """Validate parsed TOML `data` (read from `path`, named in errors) into a Recipe."""
+    read = TomlFields(path, RecipeError)
+    robots = tuple(
+        _robot(read, t, f"robots[{i}]") for i, t in enumerate(read.tables(data, "robots", ""))
+    )
+    cameras = tuple(
+        _camera(read, t, f"cameras[{i}]") for i, t in enumerate(read.tables(data, "cameras", ""))
+    )
+    _check_unique(read, [c.name for c in cameras], "cameras", at_least=2)
+    _check_unique(read, [r.name for r in robots], "robots", at_least=1)
+    calibration = _calibration(read, read.table(data, "calibration", ""), robots)
+    obj = _object(read, read.table(data, "object", ""))
+    hand = _hand(read, data["hand"]) if "hand" in data else None
+    hand_markers = hand.markers if hand else ()
+    marker_names = [m.name for m in (*obj.markers, *hand_markers)]
+    _check_unique(read, marker_names, "object.markers and hand.markers", at_least=0)
+    demos = tuple(
+        _demo(read, t, f"demonstrations[{i}]", obj)
+        for i, t in enumerate(read.tables(data, "demonstrations", ""))
+    )
+    _check_unique(read, [d.name for d in demos], "demonstrations", at_least=1)
+    table = read.table(data, "table", "", {})
+    _check_stock_table(read, table)
+    return Recipe(
+        path=path,
+        name=read.string(data, "name", ""),
+        seed=read.integer(data, "seed", "", 0),
+        video=_video(read, read.table(data, "video", "", {})),
+        lighting=_lighting(read, read.table(data, "lighting", "", {})),
+        cameras=cameras,
+        table_center_xy_m=read.vector(table, "center", "table", 2, [0.5, 0.0]),
+        robots=robots,
+        object=obj,
+        hand=hand,
+        calibration=calibration,
+        demonstrations=demos,
+    )
+
+
+def _check_unique(read: TomlFields, names: list[str], field: str, at_least: int) -> None:
+    if len(set(names)) != len(names) or len(names) < at_least:
+        raise read.fail(field, f"at least {at_least} entries with unique names", names)
+
+
+def _check_stock_table(read: TomlFields, table: Mapping[str, Any]) -> None:
+    height = read.number(table, "height", "table", STOCK_TABLE_HEIGHT_M)
+    size = read.vector(table, "size", "table", 2, list(STOCK_TABLE_SIZE_M))
+    if abs(height - STOCK_TABLE_HEIGHT_M) > 1e-9:
+        raise read.fail("table.height", f"{STOCK_TABLE_HEIGHT_M} (pybullet_data table)", height)
+    if max(abs(a - b) for a, b in zip(size, STOCK_TABLE_SIZE_M, strict=True)) > 1e-9:
+        raise read.fail("table.size", f"{list(STOCK_TABLE_SIZE_M)} (pybullet_data table)", size)
+
+
+def _video(read: TomlFields, t: Mapping[str, Any]) -> VideoSpec:
+    return VideoSpec(
+        width_px=read.integer(t, "width", "video", 640, low=16),
+        height_px=read.integer(t, "height", "video", 416, low=16),
+        fps=read.number(t, "fps", "video", 15.0, low=1.0, high=240.0),
+        codec=read.string(t, "codec", "video", "mp4v", CODECS),
+        quality=read.integer(t, "quality", "video", 90, low=1),
+        noise_sigma=read.number(t, "noise_sigma", "video", 2.0, low=0.0, high=50.0),
+    )
+
+
+def _lighting(read: TomlFields, t: Mapping[str, Any]) -> LightingSpec:
+    shadow = read.value(
+        t, "shadow", "lighting", "true or false", lambda v: isinstance(v, bool), True
+    )
+    return LightingSpec(
+        direction=read.vector(t, "direction", "lighting", 3, [0.4, -0.3, 1.0]),
+        ambient=read.number(t, "ambient", "lighting", 0.6, 0.0, 1.0),
+        diffuse=read.number(t, "diffuse", "lighting", 0.45, 0.0, 1.0),
+        specular=read.number(t, "specular", "lighting", 0.1, 0.0, 1.0),
+        shadow=shadow,
+    )
+
+
+def _camera(read: TomlFields, t: Mapping[str, Any], where: str) -> CameraSpec:
+    return CameraSpec(
+        name=read.string(t, "name", where),
+        eye_m=read.vector(t, "eye", where, 3),
+        target_m=read.vector(t, "target", where, 3),
+        up=read.vector(t, "up", where, 3, [0.0, 0.0, 1.0]),
+        fov_deg=read.number(t, "fov_deg", where, 45.0, low=5.0, high=120.0),
+    )
+
+
+def _robot(read: TomlFields, t: Mapping[str, Any], where: str) -> RobotSpec:
+    return RobotSpec(
+        name=read.string(t, "name", where),
+        urdf=read.string(t, "urdf", where, "franka_panda/panda.urdf"),
+        base_position_m=read.vector(t, "base_position", where, 3),
+        base_rpy_deg=read.vector(t, "base_rpy", where, 3, [0.0, 0.0, 0.0]),
+        joint_offsets_deg=read.vector(t, "joint_offsets", where, 7, [0.0] * 7),
+        home_deg=read.vector(t, "home", where, 7, list(PANDA_HOME_DEG)),
+        grid_center_m=read.vector(t, "grid_center", where, 3, [0.5, 0.0, 0.2]),
+        grid_extent_m=read.vector(t, "grid_extent", where, 3, [0.3, 0.3, 0.2]),
+    )
+
+
+def _calibration(
+    read: TomlFields, t: Mapping[str, Any], robots: tuple[RobotSpec, ...]
+) -> CalibrationSpec:
+    reference = read.string(t, "reference_robot", "calibration", robots[0].name)
+    if reference not in [r.name for r in robots]:
+        raise read.fail(
+            "calibration.reference_robot", f"one of {[r.name for r in robots]}", reference
+        )
+    marker = read.table(t, "marker", "calibration", {})
+    return CalibrationSpec(
+        reference_robot=reference,
+        marker_color=read.color(marker, "color", "calibration.marker", [255, 0, 255]),
+        marker_radius_m=read.number(
+            marker, "radius", "calibration.marker", MARKER_RADIUS_M, 0.002, 0.03
+        ),
+        marker_offset_m=read.vector(
+            marker, "offset", "calibration.marker", 3, list(MARKER_OFFSET_M)
+        ),
+        grid_n=read.integer(t, "grid_n", "calibration", 3, low=2),
+        rest_frames=read.integer(t, "rest_frames", "calibration", 5, low=1),
+        move_s=read.number(t, "move_s", "calibration", 0.5, 0.05, 10.0),
+    )
+
+
+def _object(read: TomlFields, t: Mapping[str, Any]) -> ObjectSpec:
+    size = read.vector(t, "size", "object", 3)
+    if min(size) <= 0 or sorted(size)[1] > GRIPPER_MAX_OPENING_M - 0.01:
+        raise read.fail("object.size", "positive extents, two of them <= 0.07 m (gripper opening)")
+    markers = tuple(
+        MarkerSpec(
+            name=read.string(m, "name", f"object.markers[{i}]"),
+            color=read.color(m, "color", f"object.markers[{i}]"),
+            position_m=read.vector(m, "position", f"object.markers[{i}]", 3),
+        )
+        for i, m in enumerate(read.tables(t, "markers", "object"))
+    )
+    _check_unique(read, [m.name for m in markers], "object.markers", at_least=3)
+    start = read.table(t, "start", "object")
+    return ObjectSpec(
+        size_m=size,
+        mass_kg=read.number(t, "mass", "object", 0.2, low=1e-3),
+        color=read.color(t, "color", "object", list(OBJECT_COLOR)),
+        marker_radius_m=read.number(
+            t, "marker_radius", "object", OBJECT_MARKER_RADIUS_M, 0.002, 0.03
+        ),
+        markers=markers,
+        start_xy_m=read.vector(start, "position", "object.start", 2),
+        start_yaw_deg=read.number(start, "yaw", "object.start", 0.0),
+    )
+
+
+def _hand(read: TomlFields, t: Any) -> HandSpec:
+    if not isinstance(t, Mapping):
+        raise read.fail("hand", "a table")
+    markers = tuple(
+        MarkerSpec(
+            name=read.string(m, "name", f"hand.markers[{i}]", choices=HAND_MARKER_PLACES),
+            color=read.color(m, "color", f"hand.markers[{i}]"),
+            position_m=(0.0, 0.0, 0.0),
+        )
+        for i, m in enumerate(read.tables(t, "markers", "hand"))
+    )
+    _check_unique(read, [m.name for m in markers], "hand.markers", at_least=1)
+    radius = read.number(t, "marker_radius", "hand", 0.007, 0.002, 0.03)
+    out, up = read.vector(t, "tip_marker", "hand", 2, [FINGER_RADIUS_M + radius, 0.012])
+    return HandSpec(
+        markers=markers,
+        marker_radius_m=radius,
+        skin_color=read.color(t, "skin_color", "hand", [225, 180, 150]),
+        tip_marker_m=(out, up),
+        approach_opening_m=read.number(t, "approach_opening", "hand", 0.0, 0.0, 0.05),
+    )
+
+
+def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> DemoSpec:
+    steps = tuple(
+        _step(read, s, f"{where}.steps[{i}]", obj)
+        for i, s in enumerate(read.tables(t, "steps", where))
+    )
+    return DemoSpec(name=read.string(t, "name", where), steps=steps)
+
+
+def _step(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> Step:
+    kind = read.string(t, "kind", where, choices=STEP_KINDS)
+    if kind == "rest":
+        return Step(kind=kind, frames=read.integer(t, "frames", where, low=1))
+    common = {
+        "kind": kind,
+        "duration_s": read.number(t, "duration", where, low=0.2, high=60.0),
+        "to_xy_m": read.vector(t, "to", where, 2),
+    }
+    if kind == "slide":
+        return Step(**common, turn_deg=read.number(t, "turn", where, 0.0))
+    axis = read.string(t, "grasp", where, "y", ("x", "y", "z"))
+    if obj.size_m["xyz".index(axis)] > GRIPPER_MAX_OPENING_M - 0.01:
+        raise read.fail(join(where, "grasp"), "an object axis no wider than 0.07 m")
+    via = read.value(
+        t, "via", where, "an array of [x, y, z] points", lambda v: isinstance(v, list), []
+    )
+    return Step(
+        **common,
+        rotate_deg=read.vector(t, "rotate", where, 3, [0.0, 0.0, 0.0]),
+        lift_m=read.number(t, "lift", where, 0.1, low=0.02, high=0.5),
+        via_m=tuple(read.vector({"via": v}, "via", where, 3) for v in via),
+        grasp_axis="xyz".index(axis),
+        grasp_offset_m=read.number(t, "grasp_offset", where, 0.0),
+        grasp_height_m=read.number(t, "grasp_height", where, 0.0),
+    )

@@ -1,0 +1,137 @@
+"""Bundle selector `energy`: the demonstrations of one task aligned by arc length, and the one of
+least energy cost sum_k |x_k - x_(k-1)|^2 among those a robot can follow. See docs/bundle.md."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from workbench.framework.stages import Parameter, Progress
+from workbench.model import BundleMember, Calibration, PosePath, TrajectoryBundle
+from workbench.robotics.limits import FeasibilityLimits
+from workbench.scene import Scene
+from workbench.trajectory.align import (
+    align_paths,
+    energy_cost_m2,
+    lost_frames,
+    mean_and_envelope,
+)
+
+if TYPE_CHECKING:
+    from workbench.robotics.feasibility import PathCheck
+
+
+def reason_of(checks: list[PathCheck]) -> str:
+    """One line: the feasible robot and its least manipulability, or each robot's failure."""
+    last = checks[-1]
+    if last.feasible:
+        return f"robot '{last.robot}', min manipulability {last.min_manipulability:.4f}"
+    return "; ".join(f"robot '{check.robot}': {check.reason}" for check in checks)
+
+
+def bridged_note(lost: int) -> str:
+    """What the reason declares about frames the cost bridged, if any."""
+    return f"; cost bridges {lost} lost frames, ranked after complete members" if lost else ""
+
+
+def chosen(members: list[BundleMember], lost: Mapping[str, int]) -> str | None:
+    """The cheapest feasible member, those with lost frames after complete ones; None when
+    no member is feasible."""
+    feasible = [member for member in members if member.feasible]
+    ranked = sorted(feasible, key=lambda member: (lost[member.demo] > 0, member.cost_m2))
+    return ranked[0].demo if ranked else None
+
+
+class EnergySelector:
+    """The `energy` bundle selector."""
+
+    def __init__(
+        self, sample_count: int, alignment_step_m: float, any_robot: bool, **limits: float
+    ) -> None:
+        self.sample_count = sample_count
+        self.alignment_step_m = alignment_step_m
+        self.any_robot = any_robot
+        self.limits = FeasibilityLimits(**limits)
+
+    def select(
+        self,
+        scene: Scene,
+        calibration: Calibration,
+        poses: Mapping[str, PosePath],
+        progress: Progress,
+    ) -> TrajectoryBundle:
+        """Align the demonstrations, cost each, check each against the robots, pick the best:
+        the cheapest feasible member, those with lost frames (an estimated cost) last."""
+        names = list(poses)
+        samples, resampled = align_paths(
+            [poses[name].positions_m for name in names], self.sample_count, self.alignment_step_m
+        )
+        mean, envelope = mean_and_envelope(resampled)
+        members = []
+        lost = {name: lost_frames(poses[name].positions_m) for name in names}
+        from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
+
+        with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
+            for done, name in enumerate(names):
+                progress("checking bundle members", done, len(names))
+                checks = checker.check(poses[name])
+                reason = reason_of(checks) + bridged_note(lost[name])
+                cost = energy_cost_m2(poses[name].positions_m)
+                members.append(BundleMember(name, cost, checks[-1].feasible, reason))
+        progress("checking bundle members", len(names), len(names))
+        selected = chosen(members, lost)
+        return TrajectoryBundle(members, samples, resampled, mean, envelope, selected)
+
+    def _robots(self, scene: Scene, calibration: Calibration) -> dict[str, tuple[Path, np.ndarray]]:
+        """URDF and T_ref_from_robot of the robots to try: the reference robot first."""
+        others = [name for name in scene.robots if name != scene.reference_robot]
+        names = [scene.reference_robot] + (others if self.any_robot else [])
+        return {
+            name: (scene.robots[name].urdf, calibration.robots[name].T_ref_from_robot)
+            for name in names
+            if name in calibration.robots
+        }
+
+
+_LIMITS = FeasibilityLimits()
+PARAMETERS = (
+    Parameter("sample_count", 100, "", "progress samples of the aligned bundle"),
+    Parameter("alignment_step_m", 0.005, "m", "arc length measured between points this far apart"),
+    Parameter("any_robot", True, "", "try every calibrated robot, not only the reference one"),
+    Parameter(
+        "min_manipulability",
+        _LIMITS.min_manipulability,
+        "",
+        "least Yoshikawa index sqrt(det(J J^T)) allowed along the path",
+    ),
+    Parameter(
+        "position_tolerance_m",
+        _LIMITS.position_tolerance_m,
+        "m",
+        "largest IK position error accepted (checked by FK)",
+    ),
+    Parameter(
+        "angle_tolerance_deg",
+        _LIMITS.angle_tolerance_deg,
+        "deg",
+        "largest IK orientation error accepted (checked by FK)",
+    ),
+    Parameter(
+        "joint_margin_rad",
+        _LIMITS.joint_margin_rad,
+        "rad",
+        "a joint closer than this to a limit hits it",
+    ),
+    Parameter("max_iterations", _LIMITS.max_iterations, "", "IK iterations per pass"),
+    Parameter("residual_m", _LIMITS.residual_m, "m", "IK stops below this residual"),
+    Parameter("step_m", _LIMITS.step_m, "m", "check a grasp each time the object moved this far"),
+    Parameter("step_deg", _LIMITS.step_deg, "deg", "... or turned this far"),
+)
+
+DESCRIPTION = (
+    "least energy sum |x_k - x_(k-1)|^2 among members a robot can follow (IK, limits, "
+    "manipulability)"
+)
