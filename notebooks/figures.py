@@ -54,7 +54,7 @@ from workbench.model import (
     load_segmentations,
 )
 from workbench.model.io import read_npz, write_json
-from workbench.robotics.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
+from workbench.robotics.hand import HAND_MARKERS, GripperPath, gripper_path
 from workbench.scene import Scene, load_scene
 
 if TYPE_CHECKING:
@@ -1359,9 +1359,7 @@ def opening_pictures(view: RunView, demo: str) -> list[Picture]:
     (`workbench.robotics.hand_events`), over the true opening when the scene has it."""
     from workbench.robotics.hand_events import carries
 
-    gripper = gripper_path(
-        view.markers[demo], HandGeometry.from_settings(view.scene.settings.get("hand"))
-    )
+    gripper = gripper_path(view.markers[demo], view.scene.hand.geometry)
     carried = carries(gripper, view.segmentations[demo], view.scene.fps)
     figure = opening_timeline(
         gripper, carried, f"{demo}: gripper opening", true_opening(view.scene, demo)

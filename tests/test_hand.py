@@ -3,7 +3,6 @@ positions, and within the issue's figures on the reconstructed ones."""
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 from workbench.grading.truth import gripper_errors, load_demo_truth, load_true_gripper
 from workbench.model import MarkerPath
 from workbench.robotics.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
+from workbench.scene import load_scene
 from workbench.simulation.cell import FINGER_RADIUS_M
 from workbench.simulation.paths import ObjectPath, hand_path, object_path
 from workbench.simulation.recipe import Step
@@ -22,8 +22,7 @@ DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bu
 
 def _geometry(scene: str) -> HandGeometry:
     """The hand geometry of a shipped scene's scene.toml."""
-    with (SAMPLES / scene / "scene.toml").open("rb") as stream:
-        return HandGeometry.from_settings(tomllib.load(stream).get("hand"))
+    return load_scene(SAMPLES / scene).hand.geometry
 
 
 @pytest.mark.parametrize(("scene", "demo"), DEMOS)
@@ -66,13 +65,6 @@ def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:
     filled = bridged(positions, known, max_gap_frames=5)
     assert np.allclose(filled[3:6], positions[3:6])
     assert np.all(np.isnan(filled[10:17]))
-
-
-def test_hand_geometry_from_scene_settings() -> None:
-    geometry = HandGeometry.from_settings({"geometry": {"tip_marker_up": 0.01}})
-    assert geometry.tip_marker_up_m == 0.01 and geometry.wrist_marker_m == (-0.105, 0.079)
-    with pytest.raises(ValueError, match=r"unknown fields \['palm'\]"):
-        HandGeometry.from_settings({"geometry": {"palm": 1.0}})
 
 
 def test_a_recording_without_hand_markers_is_refused() -> None:

@@ -22,7 +22,7 @@ from workbench.model import (
     TrajectoryBundle,
     load_segmentations,
 )
-from workbench.robotics.hand import HAND_MARKERS, HandGeometry, gripper_path
+from workbench.robotics.hand import HAND_MARKERS, gripper_path
 from workbench.robotics.hand_events import carries, phases
 from workbench.scene import load_scene
 from workbench.trajectory.align import align_paths
@@ -42,7 +42,7 @@ def hand_run(replayed):
 
 def _gripper(scene, run, demo: str):
     markers = MarkerPath.load(run.demo_path(demo, "markers.csv"))
-    return gripper_path(markers, HandGeometry.from_settings(scene.settings.get("hand")))
+    return gripper_path(markers, scene.hand.geometry)
 
 
 @pytest.mark.parametrize("demo", DEMOS)
@@ -125,7 +125,7 @@ def test_a_member_is_chosen_whole_never_its_markers_mixed(hand_run) -> None:
     by their summed cost."""
     scene, run = hand_run
     markers = {demo: MarkerPath.load(run.demo_path(demo, "markers.csv")) for demo in DEMOS}
-    geometry = HandGeometry.from_settings(scene.settings.get("hand"))
+    geometry = scene.hand.geometry
     generator = np.random.default_rng(5)
     wrist, thumb = (markers["demo1"].marker_names.index(name) for name in ("wrist", "thumb"))
     shaky = {"demo1": thumb, "demo2": wrist}  # a jittering marker costs more

@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
+import ast
 import copy
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
+from paths_synthetic import carry_demonstration
 from scenes import CAMERAS, DEMO_FRAMES, SETTINGS, write_frames, write_scene
 
 from workbench.errors import SceneError
 from workbench.framework.cli import main
-from workbench.scene import load_scene
+from workbench.framework.plugins import PluginManager
+from workbench.model import Calibration, RobotCalibration
+from workbench.scene import HandGeometry, load_scene
+
+SAMPLE_DATA = Path(__file__).parents[1] / "sample_data"
 
 
 def test_valid_scene_loads_with_units_and_recordings(scene_dir: Path) -> None:
@@ -47,11 +55,13 @@ def _without(path: str) -> Callable[[dict], None]:
 
 
 def _setting(path: str, value: object) -> Callable[[dict], None]:
+    """Set the setting at a dotted path, adding the tables on the way that are missing."""
+
     def mutate(settings: dict) -> None:
         *parents, last = path.split(".")
         target = settings
         for key in parents:
-            target = target[int(key)] if key.isdigit() else target[key]
+            target = target[int(key)] if key.isdigit() else target.setdefault(key, {})
         target[int(last) if last.isdigit() else last] = value
 
     return mutate
@@ -127,6 +137,29 @@ MALFORMED = [
     ("cell.table.height", -1.0, "cell.table.height", "positive number"),
     ("cell.robots.left.base_position", [0, 0], "cell.robots.left.base_position", "3 numbers"),
     ("hand.markers.0.color", "orange", "hand.markers[0].color", "RGB colour"),
+    ("hand.markers", "wrist", "hand.markers", "an array of at least 1 tables"),
+    ("hand.geometry", {"palm": 1.0}, "hand.geometry", "only fields among"),
+    ("hand.geometry", 0.02, "hand.geometry", "a table"),
+    ("hand.geometry.tip_marker_up", "high", "hand.geometry.tip_marker_up", "a number"),
+    ("hand.geometry.wrist_marker", [-0.1], "hand.geometry.wrist_marker", "2 numbers"),
+    ("hand.geometry.finger_radius", 0, "hand.geometry.finger_radius", "positive number"),
+    ("calibration.marker.radius", -0.01, "calibration.marker.radius", "positive number"),
+    ("calibration.marker.offset", [0, 0], "calibration.marker.offset", "3 numbers"),
+    ("object.color", "brown", "object.color", "RGB colour"),
+    ("object.marker_radius", 0, "object.marker_radius", "positive number"),
+    ("cell", [], "cell", "a table"),
+    ("cell.table", 0.625, "cell.table", "a table"),
+    ("cell.table.height", "high", "cell.table.height", "positive number"),
+    ("cell.table.size", 1.5, "cell.table.size", "2 numbers"),
+    ("cell.table.size", [1.5, 0], "cell.table.size", "positive extents"),
+    ("cell.table.center", [0.5], "cell.table.center", "2 numbers"),
+    ("cell.robots", [], "cell.robots", "a table"),
+    ("cell.robots.left", [0, 0, 0.625], "cell.robots.left", "a table"),
+    ("cell.robots.left.base_rpy", "flat", "cell.robots.left.base_rpy", "3 numbers"),
+    ("cell.robots.left.base_rpy", [0, 0], "cell.robots.left.base_rpy", "3 numbers"),
+    ("cell.robots.left.joint_offsets", [0.1] * 6, "cell.robots.left.joint_offsets", "7 angles"),
+    ("cell.robots.left.joint_offsets", [0, "x"], "cell.robots.left.joint_offsets", "numbers"),
+    ("cell.robots.left.home", [0.0] * 8, "cell.robots.left.home", "one per arm joint"),
 ]
 
 
@@ -139,8 +172,98 @@ def test_malformed_field_is_named(
     root = write_scene(tmp_path / "scene", settings)
     with pytest.raises(SceneError) as raised:
         load_scene(root)
+    assert raised.value.file == root / "scene.toml"
     assert raised.value.field == field
     assert expected in str(raised.value)
+
+
+def test_optional_fields_get_their_documented_defaults(tmp_path: Path) -> None:
+    settings = copy.deepcopy(SETTINGS)
+    del settings["cell"]["robots"]["left"]["base_rpy"]
+    scene = load_scene(write_scene(tmp_path / "scene", settings))
+    placement = scene.cell.robots["left"]
+    assert placement.base_rpy_deg == (0.0, 0.0, 0.0)
+    assert placement.joint_offsets_deg == ()
+    assert placement.home_deg == (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
+    assert scene.cell.table_center_xy_m == (0.5, 0.0)
+    assert scene.calibration_marker.position_m == (0.0, 0.0, 0.15)
+    assert scene.calibration_marker.radius_m == 0.01
+    assert scene.object.color_rgb == (190, 150, 100) and scene.object.marker_radius_m == 0.007
+    assert scene.hand.geometry == HandGeometry()
+
+
+def test_hand_geometry_from_the_scene(tmp_path: Path) -> None:
+    """A [hand.geometry] field overrides its default, the others keep theirs, and an unknown
+    field is refused naming the section."""
+    settings = copy.deepcopy(SETTINGS)
+    settings["hand"]["geometry"] = {"tip_marker_up": 0.01}
+    geometry = load_scene(write_scene(tmp_path / "scene", settings)).hand.geometry
+    assert geometry.tip_marker_up_m == 0.01 and geometry.wrist_marker_m == (-0.105, 0.079)
+    settings["hand"]["geometry"] = {"palm": 1.0}
+    with pytest.raises(SceneError, match=r"hand\.geometry.*found \['palm'\]"):
+        load_scene(write_scene(tmp_path / "other", settings))
+
+
+def test_a_scene_without_hand_has_no_hand_markers(tmp_path: Path) -> None:
+    settings = copy.deepcopy(SETTINGS)
+    del settings["hand"]
+    scene = load_scene(write_scene(tmp_path / "scene", settings))
+    assert scene.hand is None and scene.hand_markers == ()
+
+
+def test_urdf_is_found_in_the_given_model_folders(tmp_path: Path) -> None:
+    models = tmp_path / "models"
+    models.mkdir()
+    settings = copy.deepcopy(SETTINGS)
+    settings["robots"][0]["urdf"] = "arm.urdf"
+    (models / "arm.urdf").write_text(
+        '<robot name="arm">' + "".join(f'<joint name="j{i}" type="revolute"/>' for i in range(7))
+        + "</robot>",
+        encoding="utf-8",
+    )  # fmt: skip
+    root = write_scene(tmp_path / "scene", settings)
+    assert load_scene(root, urdf_folders=[models]).robots["left"].urdf == models / "arm.urdf"
+    with pytest.raises(SceneError) as raised:
+        load_scene(root, urdf_folders=[])
+    assert raised.value.field == "robots[0].urdf"
+    assert "relative to scene.toml" in str(raised.value) and "'arm.urdf'" in str(raised.value)
+    (root / "arm.urdf").write_text((models / "arm.urdf").read_text(), encoding="utf-8")
+    assert load_scene(root, urdf_folders=[]).robots["left"].urdf == (root / "arm.urdf").resolve()
+
+
+def test_a_scene_without_base_rpy_runs_through_the_executor(tmp_path: Path) -> None:
+    """`base_rpy` is optional (a KeyError in the executor once): the shipped push_pick_push
+    without it replays a carry planned by `pick-push`, its robot at the documented default."""
+    shipped = SAMPLE_DATA / "push_pick_push"
+    settings = tomllib.loads((shipped / "scene.toml").read_text(encoding="utf-8"))
+    del settings["cell"]["robots"]["left"]["base_rpy"]
+    root = tmp_path / "scene"
+    root.mkdir()
+    (root / "scene.toml").write_text(tomli_w.dumps(settings), encoding="utf-8")
+    for folder in ("calibration", "demonstrations"):
+        (root / folder).symlink_to(shipped / folder)
+    scene = load_scene(root)
+    assert scene.cell.robots["left"].base_rpy_deg == (0.0, 0.0, 0.0)
+    poses, segmentation = carry_demonstration((0.45, -0.1), (0.5, 0.1), turn_deg=0.0)
+    calibration = Calibration("left", {}, {"left": RobotCalibration(np.eye(4))}, {})
+    plugins = PluginManager.discover()
+    planner = plugins.get("planner", "pick-push").create()
+    plan = planner.plan(scene, calibration, "synthetic", poses, segmentation, lambda *_: None)
+    executor = plugins.get("executor", "pybullet").create()
+    result = executor.execute(scene, plan, poses, segmentation, lambda *_: None)
+    goal = result.goal_errors[0]
+    assert goal.position_error_m <= 0.005 and goal.orientation_error_deg <= 2.0, goal
+
+
+def test_the_scene_package_imports_no_simulator() -> None:
+    """The loader is given the model folders; it imports neither the simulator nor its data."""
+    package = Path(__file__).parents[1] / "workbench" / "scene"
+    for path in package.glob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        names = [alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                 for alias in node.names]  # fmt: skip
+        names += [node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
+        assert not [n for n in names if n and n.startswith(("pybullet", "workbench.simulation"))]
 
 
 def _replace(relative: str, text: str) -> Callable[[Path], None]:

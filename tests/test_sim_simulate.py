@@ -236,12 +236,12 @@ def test_cell_moves_with_offsets_and_reports_commanded_kinematics(tmp_path: Path
         pybullet.disconnect(client)
 
 
-def test_cell_from_scene_toml_is_the_rendered_cell(tiny_scene: Path) -> None:
-    scene = tomllib.loads((tiny_scene / "scene.toml").read_text())
+def test_cell_from_the_loaded_scene_is_the_rendered_cell(tiny_scene: Path) -> None:
+    scene = load_scene(tiny_scene)
     robots = json.loads((tiny_scene / "truth/robots.json").read_text())["robots"]
     client = pybullet.connect(pybullet.DIRECT)
     try:
-        cell = build_cell(CellConfig.from_scene(scene, tiny_scene), client)
+        cell = build_cell(CellConfig.from_scene(scene), client)
         T = cell.robots["left"].T_world_from_robot
         assert np.allclose(T, robots["left"]["T_world_from_robot"], atol=1e-7)
         assert sorted(cell.carton_markers) == ["blue", "green", "red"]

@@ -21,7 +21,6 @@ from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, Tra
 from workbench.robotics.hand import (
     HAND_MARKERS,
     GripperPath,
-    HandGeometry,
     gripper_path,
     hand_marker_positions,
 )
@@ -67,7 +66,7 @@ class HandEnergySelector(EnergySelector):
                 "hand-energy bundles the demonstrator's hand: the scene needs [hand] markers "
                 f"{list(HAND_MARKERS)} and the demonstrations' reconstructed markers"
             )
-        geometry = HandGeometry.from_settings(scene.settings.get("hand"))
+        geometry = scene.hand.geometry
         names = list(markers)
         grippers = {name: gripper_path(markers[name], geometry) for name in names}
         components = {name: hand_components(markers[name], grippers[name]) for name in names}

@@ -22,7 +22,7 @@ from workbench.errors import PlanningError
 from workbench.framework.stages import Progress
 from workbench.model import Calibration, MarkerPath, Plan, PosePath, Segmentation
 from workbench.robotics.arm import Arm, WaypointFailure
-from workbench.robotics.hand import HandGeometry, gripper_path
+from workbench.robotics.hand import gripper_path
 from workbench.robotics.hand_events import Carry, carries
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.robotics.planbuilder import (
@@ -61,7 +61,7 @@ class HandMimicPlanner:
                 "hand-mimic follows the demonstrator's hand: the scene needs [hand] markers "
                 "wrist, thumb and index, and the planner the demonstration's markers"
             )
-        gripper = gripper_path(markers, HandGeometry.from_settings(scene.settings.get("hand")))
+        gripper = gripper_path(markers, scene.hand.geometry)
         if np.count_nonzero(gripper.valid) < 2:
             raise PlanningError(f"{demo}: the hand's three markers are never all reconstructed")
         objects = filled_transforms(poses)

@@ -1,10 +1,11 @@
 """Executor `pybullet`: replay a plan's joint trajectories in the simulated cell and compare
 the carton's motion with the demonstration.
 
-The cell is the simulator's own (workbench.simulation.cell), built from scene.toml's [cell] with any
-robot error it models. The carton is moved by contact forces only: the fingers are coupled by
-a gear constraint (PyBullet ignores the URDF's <mimic>) and squeeze it with a bounded force.
-Poses are compared in the reference robot's frame.
+The cell is the simulator's own (workbench.simulation.cell), built from the scene's validated
+specs (its [cell], robots, object and calibration marker) with any robot error it models. The
+carton is moved by contact forces only: the fingers are coupled by a gear constraint (PyBullet
+ignores the URDF's <mimic>) and squeeze it with a bounded force. Poses are compared in the
+reference robot's frame.
 """
 
 from __future__ import annotations
@@ -203,7 +204,7 @@ class PyBulletExecutor:
             )
         client = p.connect(p.DIRECT)
         try:
-            cell = build_cell(CellConfig.from_scene(scene.settings, scene.root), client)
+            cell = build_cell(CellConfig.from_scene(scene), client)
             try:
                 replay = Replay(cell, plan, scene, poses, self.settings)
                 replay.run(progress)

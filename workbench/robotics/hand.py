@@ -20,50 +20,14 @@ gripper.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from workbench.model import MarkerPath
+from workbench.scene.specs import HandGeometry
 
 HAND_MARKERS = ("wrist", "thumb", "index")
-SETTING_NAMES = {
-    "tip_marker_out": "tip_marker_out_m",
-    "tip_marker_up": "tip_marker_up_m",
-    "wrist_marker": "wrist_marker_m",
-    "finger_radius": "finger_radius_m",
-}
-
-
-@dataclass(frozen=True)
-class HandGeometry:
-    """Where the hand markers sit, in the hand frame (m).
-
-    `tip_marker_out_m` and `tip_marker_up_m`: each fingertip marker's centre from its
-    fingertip's centre, outwards along the closing axis and up along z; `wrist_marker_m`: the
-    wrist marker's (x, z); `finger_radius_m`: the fingertips' radius.
-    """
-
-    tip_marker_out_m: float = 0.016
-    tip_marker_up_m: float = 0.012
-    wrist_marker_m: tuple[float, float] = (-0.105, 0.079)
-    finger_radius_m: float = 0.009
-
-    @classmethod
-    def from_settings(cls, hand: Mapping[str, Any] | None) -> HandGeometry:
-        """The geometry a scene.toml [hand] table gives (its optional `geometry` table)."""
-        given = dict((hand or {}).get("geometry", {}))
-        unknown = sorted(set(given) - set(SETTING_NAMES))
-        if unknown:
-            raise ValueError(
-                f"[hand.geometry]: unknown fields {unknown}; expected some of {list(SETTING_NAMES)}"
-            )
-        values = {SETTING_NAMES[key]: value for key, value in given.items()}
-        if "wrist_marker_m" in values:
-            values["wrist_marker_m"] = tuple(values["wrist_marker_m"])
-        return cls(**values)
 
 
 @dataclass(frozen=True)

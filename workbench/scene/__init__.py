@@ -3,25 +3,33 @@
 from workbench.scene.load import (
     ROBOT_CSV_HEADER,
     CalibrationRecording,
-    CellSpec,
-    MarkerSpec,
-    ObjectSpec,
     Recording,
-    RobotPlacement,
     RobotPoints,
-    RobotSpec,
     Scene,
     VideoOpener,
     load_scene,
+)
+from workbench.scene.specs import (
+    CellSpec,
+    HandGeometry,
+    HandSpec,
+    MarkerSpec,
+    ObjectSpec,
+    RobotMarkerSpec,
+    RobotPlacement,
+    RobotSpec,
 )
 
 __all__ = [
     "ROBOT_CSV_HEADER",
     "CalibrationRecording",
     "CellSpec",
+    "HandGeometry",
+    "HandSpec",
     "MarkerSpec",
     "ObjectSpec",
     "Recording",
+    "RobotMarkerSpec",
     "RobotPlacement",
     "RobotPoints",
     "RobotSpec",

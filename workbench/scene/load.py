@@ -8,68 +8,38 @@ The optional `truth/` folder of synthetic scenes is never read here.
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet_data
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError, SceneError
 from workbench.geometry import transform_from_rotation_translation
 from workbench.model.io import read_csv
 from workbench.scene.fields import TomlFields
+from workbench.scene.sections import (
+    read_calibration_marker,
+    read_cell,
+    read_hand,
+    read_object,
+    read_robots,
+)
+from workbench.scene.specs import (
+    CellSpec,
+    HandSpec,
+    MarkerSpec,
+    ObjectSpec,
+    RobotMarkerSpec,
+    RobotSpec,
+)
+from workbench.urdf import urdf_folders as default_urdf_folders
 from workbench.vision.video import VideoSource, find_camera_video, open_video_file_or_folder
 
 ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
 VideoOpener = Callable[[Path], "VideoSource | None"]
-
-
-@dataclass(frozen=True)
-class MarkerSpec:
-    """A coloured marker; `position_m` is in the object frame (None for hand markers)."""
-
-    name: str
-    color_rgb: tuple[int, int, int]
-    position_m: tuple[float, float, float] | None = None
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """The demonstrated object: a box of `size_m` extents centred on its frame's origin."""
-
-    shape: str
-    size_m: tuple[float, float, float]
-    mass_kg: float
-    markers: tuple[MarkerSpec, ...]
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """A robot of the cell; `urdf` is an absolute path."""
-
-    name: str
-    urdf: Path
-
-
-@dataclass(frozen=True)
-class RobotPlacement:
-    """Where the simulated cell puts a robot (world frame), and its joint zero offsets."""
-
-    base_position_m: tuple[float, float, float]
-    base_rpy_deg: tuple[float, float, float]
-    joint_offsets_deg: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class CellSpec:
-    """The simulated world: only the executor reads it, never perception or planning."""
-
-    table_height_m: float
-    table_size_m: tuple[float, float]
-    robots: dict[str, RobotPlacement]
 
 
 @dataclass(frozen=True)
@@ -101,10 +71,12 @@ class CalibrationRecording(Recording):
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene folder. `settings` is the parsed scene.toml, for added fields.
+    """A validated scene folder: every section of scene.toml a stage uses, as spec objects.
 
-    `T_ref_from_demonstration` (4x4) maps points of the demonstration bench's frame, in which
-    its cameras are calibrated, into the reference robot's frame (identity: the same frame).
+    `settings` is the parsed scene.toml, only for fields a third-party plugin adds (no default
+    stage reads it). `T_ref_from_demonstration` (4x4) maps points of the demonstration bench's
+    frame, in which its cameras are calibrated, into the reference robot's frame (identity: the
+    same frame).
     """
 
     root: Path
@@ -112,9 +84,9 @@ class Scene:
     camera_names: tuple[str, ...]
     fps: float
     reference_robot: str
-    calibration_marker: MarkerSpec
+    calibration_marker: RobotMarkerSpec
     object: ObjectSpec
-    hand_markers: tuple[MarkerSpec, ...]
+    hand: HandSpec | None
     robots: dict[str, RobotSpec]
     cell: CellSpec | None
     calibrations: dict[str, CalibrationRecording]
@@ -128,89 +100,14 @@ class Scene:
         calibrated in a frame of its own (`T_ref_from_demonstration` is not the identity)."""
         return not np.array_equal(self.T_ref_from_demonstration, np.eye(4))
 
+    @property
+    def hand_markers(self) -> tuple[MarkerSpec, ...]:
+        """The markers on the demonstrator's hand (none without `[hand]`)."""
+        return self.hand.markers if self.hand else ()
+
 
 def _scene_error(file: Path, field: str, text: str) -> SceneError:
     return SceneError(file, f"expected {text}", field=field)
-
-
-def _unique_names(fields: TomlFields, items: list[dict], path: str) -> list[str]:
-    names = [fields.string(item, "name", f"{path}[{i}]") for i, item in enumerate(items)]
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise fields.fail(f"{path}", "unique names", f"{repeated} more than once")
-    return names
-
-
-def _read_markers(
-    fields: TomlFields, items: list[dict], path: str, with_position: bool
-) -> tuple[MarkerSpec, ...]:
-    names = _unique_names(fields, items, path)
-    return tuple(
-        MarkerSpec(
-            name=name,
-            color_rgb=fields.color(item, "color", f"{path}[{i}]"),
-            position_m=fields.vector(item, "position", f"{path}[{i}]", 3)
-            if with_position
-            else None,
-        )
-        for i, (name, item) in enumerate(zip(names, items, strict=True))
-    )
-
-
-def _read_object(fields: TomlFields, settings: dict) -> ObjectSpec:
-    table = fields.table(settings, "object")
-    shape = fields.string(table, "shape", "object", choices=("box",))
-    size = fields.vector(table, "size", "object", 3)
-    if min(size) <= 0:
-        raise fields.fail("object.size", "3 positive extents in metres", list(size))
-    markers = _read_markers(
-        fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
-    )
-    return ObjectSpec(shape, size, fields.number(table, "mass", "object", positive=True), markers)
-
-
-def _resolve_urdf(fields: TomlFields, scene_root: Path, urdf: str, path: str) -> Path:
-    for candidate in (scene_root / urdf, Path(pybullet_data.getDataPath()) / urdf):
-        if candidate.is_file():
-            return candidate.resolve()
-    raise fields.fail(path, "a URDF path relative to scene.toml or inside pybullet_data", urdf)
-
-
-def _read_robots(fields: TomlFields, settings: dict, root: Path) -> dict[str, RobotSpec]:
-    items = fields.tables(settings, "robots", "", 1)
-    names = _unique_names(fields, items, "robots")
-    return {
-        name: RobotSpec(
-            name,
-            _resolve_urdf(
-                fields, root, fields.string(item, "urdf", f"robots[{i}]"), f"robots[{i}].urdf"
-            ),
-        )
-        for i, (name, item) in enumerate(zip(names, items, strict=True))
-    }
-
-
-def _read_cell(fields: TomlFields, settings: dict, robots: dict[str, RobotSpec]) -> CellSpec | None:
-    table = fields.table(settings, "cell", default=None)
-    if table is None:
-        return None
-    table_spec = fields.table(table, "table", "cell")
-    placements = fields.table(table, "robots", "cell")
-    return CellSpec(
-        table_height_m=fields.number(table_spec, "height", "cell.table", positive=True),
-        table_size_m=fields.vector(table_spec, "size", "cell.table", 2),
-        robots={name: _read_placement(fields, placements, name) for name in robots},
-    )
-
-
-def _read_placement(fields: TomlFields, placements: dict, name: str) -> RobotPlacement:
-    table = fields.table(placements, name, "cell.robots")
-    path = f"cell.robots.{name}"
-    return RobotPlacement(
-        base_position_m=fields.vector(table, "base_position", path, 3),
-        base_rpy_deg=fields.vector(table, "base_rpy", path, 3, default=(0.0, 0.0, 0.0)),
-        joint_offsets_deg=fields.vector(table, "joint_offsets", path, None, default=()),
-    )
 
 
 def _read_demonstration_frame(fields: TomlFields, settings: dict) -> np.ndarray:
@@ -314,16 +211,54 @@ def _read_settings(file: Path) -> dict[str, Any]:
         raise SceneError(file, f"not valid TOML ({error})") from None
 
 
-def load_scene(root: Path, open_video: VideoOpener = open_video_file_or_folder) -> Scene:
-    """Read and validate the scene folder `root`; raises SceneError on any problem."""
+def load_scene(
+    root: Path,
+    open_video: VideoOpener = open_video_file_or_folder,
+    urdf_folders: Sequence[Path] | None = None,
+) -> Scene:
+    """Read and validate the scene folder `root`; raises SceneError on any problem.
+
+    A robot's URDF is looked up relative to scene.toml, then in each of `urdf_folders`
+    (default: `workbench.urdf.urdf_folders()`, pybullet_data's models).
+    """
     root = Path(root)
     file = root / "scene.toml"
     settings = _read_settings(file)
     fields = TomlFields(file, _scene_error)
     cameras_table = fields.table(settings, "cameras")
-    cameras = tuple(
+    cameras = _read_camera_names(fields, cameras_table)
+    calibration = fields.table(settings, "calibration")
+    folders = default_urdf_folders() if urdf_folders is None else tuple(urdf_folders)
+    robots = read_robots(fields, settings, root, folders)
+    reference = fields.value(
+        calibration,
+        "reference_robot",
+        "calibration",
+        f"one of the robots {sorted(robots)}",
+        lambda v: isinstance(v, str) and v in robots,
+    )
+    return Scene(
+        root=root.resolve(),
+        name=fields.string(settings, "name"),
+        camera_names=cameras,
+        fps=fields.number(cameras_table, "fps", "cameras", positive=True),
+        reference_robot=reference,
+        calibration_marker=read_calibration_marker(fields, calibration),
+        object=read_object(fields, settings),
+        hand=read_hand(fields, settings),
+        robots=robots,
+        cell=read_cell(fields, settings, robots),
+        T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
+        calibrations=_read_calibrations(root, robots, cameras, open_video),
+        demonstrations=_read_demonstrations(root, cameras, open_video),
+        settings=settings,
+    )
+
+
+def _read_camera_names(fields: TomlFields, cameras: dict[str, Any]) -> tuple[str, ...]:
+    return tuple(
         fields.value(
-            cameras_table,
+            cameras,
             "names",
             "cameras",
             "a list of at least 2 distinct camera names",
@@ -334,38 +269,4 @@ def load_scene(root: Path, open_video: VideoOpener = open_video_file_or_folder) 
                 and all(isinstance(name, str) and name for name in v)
             ),
         )
-    )
-    calibration = fields.table(settings, "calibration")
-    robots = _read_robots(fields, settings, root)
-    reference = fields.value(
-        calibration,
-        "reference_robot",
-        "calibration",
-        f"one of the robots {sorted(robots)}",
-        lambda v: isinstance(v, str) and v in robots,
-    )
-    marker = fields.table(calibration, "marker", "calibration")
-    hand = fields.table(settings, "hand", default={})
-    return Scene(
-        root=root.resolve(),
-        name=fields.string(settings, "name"),
-        camera_names=cameras,
-        fps=fields.number(cameras_table, "fps", "cameras", positive=True),
-        reference_robot=reference,
-        calibration_marker=MarkerSpec(
-            "calibration", fields.color(marker, "color", "calibration.marker")
-        ),
-        object=_read_object(fields, settings),
-        hand_markers=_read_markers(
-            fields,
-            fields.tables(hand, "markers", "hand", 1, default=[]),
-            "hand.markers",
-            with_position=False,
-        ),
-        robots=robots,
-        cell=_read_cell(fields, settings, robots),
-        T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
-        calibrations=_read_calibrations(root, robots, cameras, open_video),
-        demonstrations=_read_demonstrations(root, cameras, open_video),
-        settings=settings,
     )

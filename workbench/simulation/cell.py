@@ -9,9 +9,7 @@ real controller would report them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,19 +17,17 @@ import pybullet as p
 import pybullet_data
 from scipy.spatial.transform import Rotation
 
-from workbench.simulation.recipe import (
-    FINGER_RADIUS_M,
-    MARKER_OFFSET_M,
-    MARKER_RADIUS_M,
-    OBJECT_COLOR,
-    OBJECT_MARKER_RADIUS_M,
-    PANDA_HOME_DEG,
+from workbench.scene import (
+    CellSpec,
+    HandGeometry,
     HandSpec,
-    MarkerSpec,
     ObjectSpec,
-    Recipe,
+    RobotMarkerSpec,
+    RobotPlacement,
     RobotSpec,
+    Scene,
 )
+from workbench.simulation.recipe import FINGER_RADIUS_M, PALM_CENTRE_M, PALM_HALF_M, Recipe
 
 HAND_LINK = "panda_hand"
 IK_ITERATIONS = 200
@@ -39,8 +35,6 @@ IK_RESIDUAL_M = 1e-5
 IK_TOLERANCE_M = 1e-4
 HIDDEN_POSITION_M = (0.0, 0.0, -20.0)
 PUSH_GAP_M = 0.03
-PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])
-PALM_HALF_M = np.array([0.045, 0.035, 0.012])
 
 
 class UnreachableError(ValueError):
@@ -48,79 +42,31 @@ class UnreachableError(ValueError):
 
 
 @dataclass(frozen=True)
-class HandMarkerSpec:
-    """The marker on every robot hand: colour, radius (m), offset from the hand link (m)."""
-
-    color: tuple[int, int, int]
-    radius_m: float
-    offset_m: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
 class CellConfig:
-    """What the cell is built from: table placement, robots, carton, hand marker, optional hand."""
+    """What the cell is built from, all validated specs: the table and robot placements, the
+    robots, the carton, the robots' hand marker and the demonstrator's hand (None: no hand)."""
 
-    table_center_xy_m: tuple[float, float]
+    cell: CellSpec
     robots: tuple[RobotSpec, ...]
     object: ObjectSpec
-    robot_marker: HandMarkerSpec
+    robot_marker: RobotMarkerSpec
     hand: HandSpec | None
-    base_dir: Path
 
     @classmethod
     def from_recipe(cls, recipe: Recipe) -> CellConfig:
         """The cell a recipe describes."""
-        c = recipe.calibration
         return cls(
-            table_center_xy_m=recipe.table_center_xy_m,
-            robots=recipe.robots,
-            object=recipe.object,
-            robot_marker=HandMarkerSpec(c.marker_color, c.marker_radius_m, c.marker_offset_m),
-            hand=recipe.hand,
-            base_dir=recipe.path.parent,
+            recipe.cell, recipe.robots, recipe.object, recipe.calibration.marker, recipe.hand
         )
 
     @classmethod
-    def from_scene(cls, scene: Mapping[str, Any], scene_dir: Path) -> CellConfig:
-        """The cell a parsed scene.toml describes (its [cell], [[robots]], [object] sections)."""
-        cell = scene["cell"]
-        marker = scene["calibration"]["marker"]
-        obj = scene["object"]
-        robots = tuple(
-            RobotSpec(
-                name=r["name"],
-                urdf=r["urdf"],
-                base_position_m=tuple(cell["robots"][r["name"]]["base_position"]),
-                base_rpy_deg=tuple(cell["robots"][r["name"]]["base_rpy"]),
-                joint_offsets_deg=tuple(cell["robots"][r["name"]].get("joint_offsets", [0.0] * 7)),
-                home_deg=PANDA_HOME_DEG,
-                grid_center_m=(0.0, 0.0, 0.0),
-                grid_extent_m=(0.0, 0.0, 0.0),
-            )
-            for r in scene["robots"]
-        )
+    def from_scene(cls, scene: Scene) -> CellConfig:
+        """The cell of a loaded scene (its `[cell]`, robots, object and calibration marker);
+        without a hand, which only the renderer shows. The scene must have a `[cell]`."""
+        if scene.cell is None:
+            raise ValueError(f"{scene.root / 'scene.toml'}: no [cell] section")
         return cls(
-            table_center_xy_m=tuple(cell["table"].get("center", [0.5, 0.0])),
-            robots=robots,
-            object=ObjectSpec(
-                size_m=tuple(obj["size"]),
-                mass_kg=obj["mass"],
-                color=tuple(obj.get("color", OBJECT_COLOR)),
-                marker_radius_m=obj.get("marker_radius", OBJECT_MARKER_RADIUS_M),
-                markers=tuple(
-                    MarkerSpec(m["name"], tuple(m["color"]), tuple(m["position"]))
-                    for m in obj["markers"]
-                ),
-                start_xy_m=(0.0, 0.0),
-                start_yaw_deg=0.0,
-            ),
-            robot_marker=HandMarkerSpec(
-                tuple(marker["color"]),
-                marker.get("radius", MARKER_RADIUS_M),
-                tuple(marker.get("offset", MARKER_OFFSET_M)),
-            ),
-            hand=None,
-            base_dir=scene_dir,
+            scene.cell, tuple(scene.robots.values()), scene.object, scene.calibration_marker, None
         )
 
 
@@ -137,16 +83,10 @@ def pose_from_matrix(T: np.ndarray) -> tuple[list[float], list[float]]:
     return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
 
 
-def T_world_from_base(spec: RobotSpec) -> np.ndarray:
+def T_world_from_base(placement: RobotPlacement) -> np.ndarray:
     """The robot's base transform in the world from its base position and rpy (deg)."""
-    quat = Rotation.from_euler("xyz", spec.base_rpy_deg, degrees=True).as_quat()
-    return matrix_from_pose(np.array(spec.base_position_m), quat)
-
-
-def resolve_urdf(urdf: str, base_dir: Path) -> str:
-    """A URDF path relative to `base_dir` if it exists there, else one inside pybullet_data."""
-    local = base_dir / urdf
-    return str(local) if local.exists() else str(Path(pybullet_data.getDataPath()) / urdf)
+    quat = Rotation.from_euler("xyz", placement.base_rpy_deg, degrees=True).as_quat()
+    return matrix_from_pose(np.array(placement.base_position_m), quat)
 
 
 def _rgba(color: tuple[int, int, int]) -> list[float]:
@@ -265,9 +205,7 @@ class HandBodies:
     thumb: int
     index: int
     markers: dict[str, int]
-    palm_half_m: np.ndarray
-    marker_radius_m: float
-    tip_marker_m: tuple[float, float]
+    geometry: HandGeometry
 
 
 @dataclass
@@ -347,13 +285,7 @@ class Cell:
         poses = (
             {}
             if T_world_from_hand is None
-            else hand_part_poses(
-                T_world_from_hand,
-                gap_m,
-                self.hand.palm_half_m,
-                self.hand.marker_radius_m,
-                self.hand.tip_marker_m,
-            )
+            else hand_part_poses(T_world_from_hand, gap_m, self.hand.geometry)
         )
         bodies = {"palm": self.hand.palm, "thumb": self.hand.thumb, "index": self.hand.index}
         bodies |= {f"marker_{name}": body for name, body in self.hand.markers.items()}
@@ -400,32 +332,38 @@ def build_cell(config: CellConfig, client: int) -> Cell:
     """Load the table, robots (fixed base), carton, markers and hand into `client`."""
     p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
     p.setGravity(0, 0, -9.81, physicsClientId=client)
-    cx, cy = config.table_center_xy_m
+    cx, cy = config.cell.table_center_xy_m
     table = p.loadURDF("table/table.urdf", [cx, cy, 0.0], useFixedBase=True, physicsClientId=client)
-    robots = {spec.name: _build_robot(spec, config, client) for spec in config.robots}
+    placements = config.cell.robots
+    robots = {
+        spec.name: _build_robot(spec, placements[spec.name], config.robot_marker, client)
+        for spec in config.robots
+    }
     carton, carton_markers = _build_carton(config.object, client)
     hand = _build_hand(config.hand, client) if config.hand else None
     cell = Cell(client, config, table, robots, carton, carton_markers, hand)
     for spec in config.robots:
-        cell.reset_robot(spec.name, np.radians(spec.home_deg))
+        cell.reset_robot(spec.name, np.radians(placements[spec.name].home_deg))
     cell.sync_markers()
     return cell
 
 
-def _build_robot(spec: RobotSpec, config: CellConfig, client: int) -> CellRobot:
-    urdf = resolve_urdf(spec.urdf, config.base_dir)
-    T = T_world_from_base(spec)
+def _build_robot(
+    spec: RobotSpec, placement: RobotPlacement, marker: RobotMarkerSpec, client: int
+) -> CellRobot:
+    T = T_world_from_base(placement)
     position, quat = pose_from_matrix(T)
-    body = p.loadURDF(urdf, position, quat, useFixedBase=True, physicsClientId=client)
-    marker = config.robot_marker
+    body = p.loadURDF(str(spec.urdf), position, quat, useFixedBase=True, physicsClientId=client)
+    kinematics = Kinematics(str(spec.urdf))
+    offsets_deg = placement.joint_offsets_deg or (0.0,) * len(kinematics.arm_joints)
     return CellRobot(
         name=spec.name,
         body=body,
         T_world_from_robot=T,
-        joint_offsets_rad=np.radians(spec.joint_offsets_deg),
-        kinematics=Kinematics(urdf),
-        marker_body=_sphere(client, marker.radius_m, marker.color),
-        marker_offset_m=np.array(marker.offset_m),
+        joint_offsets_rad=np.radians(offsets_deg),
+        kinematics=kinematics,
+        marker_body=_sphere(client, marker.radius_m, marker.color_rgb),
+        marker_offset_m=np.array(marker.position_m),
     )
 
 
@@ -433,43 +371,36 @@ def _build_carton(spec: ObjectSpec, client: int) -> tuple[int, dict[str, int]]:
     half = [s / 2 for s in spec.size_m]
     collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)
     visual = p.createVisualShape(
-        p.GEOM_BOX, halfExtents=half, rgbaColor=_rgba(spec.color), physicsClientId=client
+        p.GEOM_BOX, halfExtents=half, rgbaColor=_rgba(spec.color_rgb), physicsClientId=client
     )
     carton = p.createMultiBody(
         spec.mass_kg, collision, visual, list(HIDDEN_POSITION_M), physicsClientId=client
     )
     p.changeDynamics(carton, -1, lateralFriction=0.6, physicsClientId=client)
-    markers = {m.name: _sphere(client, spec.marker_radius_m, m.color) for m in spec.markers}
+    markers = {m.name: _sphere(client, spec.marker_radius_m, m.color_rgb) for m in spec.markers}
     return carton, markers
 
 
 def _build_hand(spec: HandSpec, client: int) -> HandBodies:
-    skin = _rgba(spec.skin_color)
-    palm_half = PALM_HALF_M
+    skin = _rgba(spec.skin_color_rgb)
     return HandBodies(
-        palm=_visual_body(client, p.GEOM_BOX, halfExtents=palm_half.tolist(), rgbaColor=skin),
+        palm=_visual_body(client, p.GEOM_BOX, halfExtents=PALM_HALF_M.tolist(), rgbaColor=skin),
         thumb=_visual_body(
             client, p.GEOM_CAPSULE, radius=FINGER_RADIUS_M, length=0.061, rgbaColor=skin
         ),
         index=_visual_body(
             client, p.GEOM_CAPSULE, radius=FINGER_RADIUS_M, length=0.063, rgbaColor=skin
         ),
-        markers={m.name: _sphere(client, spec.marker_radius_m, m.color) for m in spec.markers},
-        palm_half_m=palm_half,
-        marker_radius_m=spec.marker_radius_m,
-        tip_marker_m=spec.tip_marker_m,
+        markers={m.name: _sphere(client, spec.marker_radius_m, m.color_rgb) for m in spec.markers},
+        geometry=spec.geometry,
     )
 
 
 def hand_part_poses(
-    T_world_from_hand: np.ndarray,
-    gap_m: float,
-    palm_half_m: np.ndarray,
-    marker_radius_m: float,
-    tip_marker_m: tuple[float, float],
+    T_world_from_hand: np.ndarray, gap_m: float, geometry: HandGeometry
 ) -> dict[str, np.ndarray]:
-    """World poses of palm, fingers and markers of a hand; each fingertip marker sits
-    `tip_marker_m` (out along the closing axis, up) from its fingertip's centre.
+    """World poses of palm, fingers and markers of a hand, the markers where `geometry` puts
+    them (each fingertip marker out along the closing axis and up from its fingertip's centre).
 
     Hand frame: origin midway between the fingertip centres, y from thumb to index, z up
     towards the palm, x forwards (away from the wrist).
@@ -477,11 +408,10 @@ def hand_part_poses(
     half_gap = gap_m / 2
     thumb_tip = np.array([0.0, -half_gap, 0.0])
     index_tip = np.array([0.0, half_gap, 0.0])
-    palm_centre = PALM_CENTRE_M
-    wrist = palm_centre + np.array([0.01 - palm_half_m[0], 0.0, palm_half_m[2] + marker_radius_m])
-    out_m, up_m = tip_marker_m
+    wrist = np.array([geometry.wrist_marker_m[0], 0.0, geometry.wrist_marker_m[1]])
+    out_m, up_m = geometry.tip_marker_out_m, geometry.tip_marker_up_m
     local = {
-        "palm": _translation(palm_centre),
+        "palm": _translation(PALM_CENTRE_M),
         "thumb": _capsule(np.array([-0.035, -half_gap - 0.004, 0.05]), thumb_tip),
         "index": _capsule(np.array([-0.03, half_gap + 0.004, 0.055]), index_tip),
         "marker_wrist": _translation(wrist),

@@ -9,8 +9,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workbench.errors import WorkbenchError
 from workbench.scene.fields import TomlFields, join
+from workbench.scene.specs import (
+    PANDA_HOME_DEG,
+    CellSpec,
+    HandGeometry,
+    HandSpec,
+    MarkerSpec,
+    ObjectSpec,
+    RobotMarkerSpec,
+    RobotPlacement,
+    RobotSpec,
+)
+from workbench.urdf import find_urdf, urdf_folders
 
 STOCK_TABLE_HEIGHT_M = 0.625
 STOCK_TABLE_SIZE_M = (1.5, 1.0)
@@ -18,12 +32,9 @@ GRIPPER_MAX_OPENING_M = 0.08
 CODECS = ("mp4v", "MJPG", "png")
 STEP_KINDS = ("rest", "slide", "carry")
 HAND_MARKER_PLACES = ("wrist", "thumb", "index")
-PANDA_HOME_DEG = (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
-MARKER_OFFSET_M = (0.0, 0.0, 0.15)
-MARKER_RADIUS_M = 0.01
-OBJECT_COLOR = (190, 150, 100)
-OBJECT_MARKER_RADIUS_M = 0.007
 FINGER_RADIUS_M = 0.009  # the simulated hand's fingers (capsules)
+PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])  # the simulated hand's palm (a box), hand frame
+PALM_HALF_M = np.array([0.045, 0.035, 0.012])
 
 Vector3 = tuple[float, float, float]
 Color = tuple[int, int, int]
@@ -74,65 +85,32 @@ class LightingSpec:
 
 
 @dataclass(frozen=True)
-class RobotSpec:
-    """A robot: URDF, base pose in the world, joint zero offsets, home pose, calibration grid."""
+class GridSpec:
+    """A robot's calibration grid: centre and extents in its base frame (m)."""
 
-    name: str
-    urdf: str
-    base_position_m: Vector3
-    base_rpy_deg: Vector3
-    joint_offsets_deg: tuple[float, ...]
-    home_deg: tuple[float, ...]
-    grid_center_m: Vector3
-    grid_extent_m: Vector3
+    center_m: Vector3
+    extent_m: Vector3
 
 
 @dataclass(frozen=True)
-class MarkerSpec:
-    """A coloured sphere marker; `position_m` in the object frame (unused for hand markers)."""
+class ObjectStart:
+    """Where the carton starts, resting on its z face: table x, y (m) and yaw (deg)."""
 
-    name: str
-    color: Color
-    position_m: Vector3
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """The box carton: extents (m), mass (kg), colour, markers and start pose on the table."""
-
-    size_m: Vector3
-    mass_kg: float
-    color: Color
-    marker_radius_m: float
-    markers: tuple[MarkerSpec, ...]
-    start_xy_m: tuple[float, float]
-    start_yaw_deg: float
-
-
-@dataclass(frozen=True)
-class HandSpec:
-    """The demonstrator's hand: its markers (names among wrist, thumb, index), skin colour,
-    where the fingertip markers sit (out along the closing axis and up from each fingertip's
-    centre) and how much wider than the grip the fingers open while reaching and leaving."""
-
-    markers: tuple[MarkerSpec, ...]
-    marker_radius_m: float
-    skin_color: Color
-    tip_marker_m: tuple[float, float]
-    approach_opening_m: float = 0.0
+    xy_m: tuple[float, float]
+    yaw_deg: float
 
 
 @dataclass(frozen=True)
 class CalibrationSpec:
-    """Calibration recording: reference robot, hand marker, n x n x n grid, rests and moves."""
+    """Calibration recording: reference robot, hand marker, n x n x n grid of each robot, rests
+    and moves."""
 
     reference_robot: str
-    marker_color: Color
-    marker_radius_m: float
-    marker_offset_m: Vector3
+    marker: RobotMarkerSpec
     grid_n: int
     rest_frames: int
     move_s: float
+    grids: dict[str, GridSpec]
 
 
 @dataclass(frozen=True)
@@ -170,9 +148,10 @@ class Recipe:
     video: VideoSpec
     lighting: LightingSpec
     cameras: tuple[CameraSpec, ...]
-    table_center_xy_m: tuple[float, float]
+    cell: CellSpec
     robots: tuple[RobotSpec, ...]
     object: ObjectSpec
+    object_start: ObjectStart
     hand: HandSpec | None
     calibration: CalibrationSpec
     demonstrations: tuple[DemoSpec, ...]
@@ -212,16 +191,19 @@ def _with_override(data: dict[str, Any], dotted: str, value: Any, path: Path) ->
 def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
     """Validate parsed TOML `data` (read from `path`, named in errors) into a Recipe."""
     read = TomlFields(path, RecipeError)
-    robots = tuple(
-        _robot(read, t, f"robots[{i}]") for i, t in enumerate(read.tables(data, "robots", ""))
-    )
+    robots = [
+        _robot(read, t, f"robots[{i}]", path.parent)
+        for i, t in enumerate(read.tables(data, "robots", ""))
+    ]
     cameras = tuple(
         _camera(read, t, f"cameras[{i}]") for i, t in enumerate(read.tables(data, "cameras", ""))
     )
     _check_unique(read, [c.name for c in cameras], "cameras", at_least=2)
-    _check_unique(read, [r.name for r in robots], "robots", at_least=1)
-    calibration = _calibration(read, read.table(data, "calibration", ""), robots)
-    obj = _object(read, read.table(data, "object", ""))
+    _check_unique(read, [spec.name for spec, _, _ in robots], "robots", at_least=1)
+    calibration = _calibration(
+        read, read.table(data, "calibration", ""), {spec.name: grid for spec, _, grid in robots}
+    )
+    obj, start = _object(read, read.table(data, "object", ""))
     hand = _hand(read, data["hand"]) if "hand" in data else None
     hand_markers = hand.markers if hand else ()
     marker_names = [m.name for m in (*obj.markers, *hand_markers)]
@@ -240,9 +222,15 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
         video=_video(read, read.table(data, "video", "", {})),
         lighting=_lighting(read, read.table(data, "lighting", "", {})),
         cameras=cameras,
-        table_center_xy_m=read.vector(table, "center", "table", 2, [0.5, 0.0]),
-        robots=robots,
+        cell=CellSpec(
+            STOCK_TABLE_HEIGHT_M,
+            STOCK_TABLE_SIZE_M,
+            {spec.name: placement for spec, placement, _ in robots},
+            read.vector(table, "center", "table", 2, [0.5, 0.0]),
+        ),
+        robots=tuple(spec for spec, _, _ in robots),
         object=obj,
+        object_start=start,
         hand=hand,
         calibration=calibration,
         demonstrations=demos,
@@ -297,67 +285,81 @@ def _camera(read: TomlFields, t: Mapping[str, Any], where: str) -> CameraSpec:
     )
 
 
-def _robot(read: TomlFields, t: Mapping[str, Any], where: str) -> RobotSpec:
-    return RobotSpec(
-        name=read.string(t, "name", where),
-        urdf=read.string(t, "urdf", where, "franka_panda/panda.urdf"),
+def _robot(
+    read: TomlFields, t: Mapping[str, Any], where: str, folder: Path
+) -> tuple[RobotSpec, RobotPlacement, GridSpec]:
+    name = read.string(t, "name", where)
+    given = read.string(t, "urdf", where, "franka_panda/panda.urdf")
+    urdf = find_urdf(given, folder, urdf_folders())
+    if urdf is None:
+        expected = "a URDF path relative to the recipe or inside pybullet_data"
+        raise read.fail(join(where, "urdf"), expected, given)
+    placement = RobotPlacement(
         base_position_m=read.vector(t, "base_position", where, 3),
         base_rpy_deg=read.vector(t, "base_rpy", where, 3, [0.0, 0.0, 0.0]),
         joint_offsets_deg=read.vector(t, "joint_offsets", where, 7, [0.0] * 7),
         home_deg=read.vector(t, "home", where, 7, list(PANDA_HOME_DEG)),
-        grid_center_m=read.vector(t, "grid_center", where, 3, [0.5, 0.0, 0.2]),
-        grid_extent_m=read.vector(t, "grid_extent", where, 3, [0.3, 0.3, 0.2]),
     )
+    grid = GridSpec(
+        center_m=read.vector(t, "grid_center", where, 3, [0.5, 0.0, 0.2]),
+        extent_m=read.vector(t, "grid_extent", where, 3, [0.3, 0.3, 0.2]),
+    )
+    return RobotSpec(name, urdf, given), placement, grid
 
 
 def _calibration(
-    read: TomlFields, t: Mapping[str, Any], robots: tuple[RobotSpec, ...]
+    read: TomlFields, t: Mapping[str, Any], grids: dict[str, GridSpec]
 ) -> CalibrationSpec:
-    reference = read.string(t, "reference_robot", "calibration", robots[0].name)
-    if reference not in [r.name for r in robots]:
-        raise read.fail(
-            "calibration.reference_robot", f"one of {[r.name for r in robots]}", reference
-        )
+    reference = read.string(t, "reference_robot", "calibration", next(iter(grids)))
+    if reference not in grids:
+        raise read.fail("calibration.reference_robot", f"one of {list(grids)}", reference)
     marker = read.table(t, "marker", "calibration", {})
+    default = RobotMarkerSpec("calibration", (255, 0, 255), (0.0, 0.0, 0.15))
     return CalibrationSpec(
         reference_robot=reference,
-        marker_color=read.color(marker, "color", "calibration.marker", [255, 0, 255]),
-        marker_radius_m=read.number(
-            marker, "radius", "calibration.marker", MARKER_RADIUS_M, 0.002, 0.03
-        ),
-        marker_offset_m=read.vector(
-            marker, "offset", "calibration.marker", 3, list(MARKER_OFFSET_M)
+        marker=RobotMarkerSpec(
+            "calibration",
+            read.color(marker, "color", "calibration.marker", list(default.color_rgb)),
+            read.vector(marker, "offset", "calibration.marker", 3, list(default.position_m)),
+            radius_m=read.number(
+                marker, "radius", "calibration.marker", default.radius_m, 0.002, 0.03
+            ),
         ),
         grid_n=read.integer(t, "grid_n", "calibration", 3, low=2),
         rest_frames=read.integer(t, "rest_frames", "calibration", 5, low=1),
         move_s=read.number(t, "move_s", "calibration", 0.5, 0.05, 10.0),
+        grids=grids,
     )
 
 
-def _object(read: TomlFields, t: Mapping[str, Any]) -> ObjectSpec:
+def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[ObjectSpec, ObjectStart]:
     size = read.vector(t, "size", "object", 3)
     if min(size) <= 0 or sorted(size)[1] > GRIPPER_MAX_OPENING_M - 0.01:
         raise read.fail("object.size", "positive extents, two of them <= 0.07 m (gripper opening)")
     markers = tuple(
         MarkerSpec(
             name=read.string(m, "name", f"object.markers[{i}]"),
-            color=read.color(m, "color", f"object.markers[{i}]"),
+            color_rgb=read.color(m, "color", f"object.markers[{i}]"),
             position_m=read.vector(m, "position", f"object.markers[{i}]", 3),
         )
         for i, m in enumerate(read.tables(t, "markers", "object"))
     )
     _check_unique(read, [m.name for m in markers], "object.markers", at_least=3)
     start = read.table(t, "start", "object")
-    return ObjectSpec(
+    default = ObjectSpec("box", size, 0.2, markers)
+    obj = ObjectSpec(
+        shape="box",
         size_m=size,
-        mass_kg=read.number(t, "mass", "object", 0.2, low=1e-3),
-        color=read.color(t, "color", "object", list(OBJECT_COLOR)),
-        marker_radius_m=read.number(
-            t, "marker_radius", "object", OBJECT_MARKER_RADIUS_M, 0.002, 0.03
-        ),
+        mass_kg=read.number(t, "mass", "object", default.mass_kg, low=1e-3),
         markers=markers,
-        start_xy_m=read.vector(start, "position", "object.start", 2),
-        start_yaw_deg=read.number(start, "yaw", "object.start", 0.0),
+        color_rgb=read.color(t, "color", "object", list(default.color_rgb)),
+        marker_radius_m=read.number(
+            t, "marker_radius", "object", default.marker_radius_m, 0.002, 0.03
+        ),
+    )
+    return obj, ObjectStart(
+        xy_m=read.vector(start, "position", "object.start", 2),
+        yaw_deg=read.number(start, "yaw", "object.start", 0.0),
     )
 
 
@@ -367,8 +369,7 @@ def _hand(read: TomlFields, t: Any) -> HandSpec:
     markers = tuple(
         MarkerSpec(
             name=read.string(m, "name", f"hand.markers[{i}]", choices=HAND_MARKER_PLACES),
-            color=read.color(m, "color", f"hand.markers[{i}]"),
-            position_m=(0.0, 0.0, 0.0),
+            color_rgb=read.color(m, "color", f"hand.markers[{i}]"),
         )
         for i, m in enumerate(read.tables(t, "markers", "hand"))
     )
@@ -377,11 +378,18 @@ def _hand(read: TomlFields, t: Any) -> HandSpec:
     out, up = read.vector(t, "tip_marker", "hand", 2, [FINGER_RADIUS_M + radius, 0.012])
     return HandSpec(
         markers=markers,
+        geometry=HandGeometry(out, up, wrist_marker_m(radius), FINGER_RADIUS_M),
         marker_radius_m=radius,
-        skin_color=read.color(t, "skin_color", "hand", [225, 180, 150]),
-        tip_marker_m=(out, up),
+        skin_color_rgb=read.color(t, "skin_color", "hand", [225, 180, 150]),
         approach_opening_m=read.number(t, "approach_opening", "hand", 0.0, 0.0, 0.05),
     )
+
+
+def wrist_marker_m(marker_radius_m: float) -> tuple[float, float]:
+    """The simulated hand's wrist marker, (forward, up) from the fingertips' midpoint: resting
+    on the back of the palm, 1 cm in front of its rear edge."""
+    wrist = PALM_CENTRE_M + np.array([0.01 - PALM_HALF_M[0], 0.0, PALM_HALF_M[2] + marker_radius_m])
+    return float(wrist[0]), float(wrist[2])
 
 
 def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> DemoSpec:

@@ -17,7 +17,6 @@ from workbench.simulation.camera import Camera
 from workbench.simulation.cell import (
     FINGER_RADIUS_M,
     HIDDEN_POSITION_M,
-    PALM_HALF_M,
     Cell,
     CellConfig,
     UnreachableError,
@@ -118,13 +117,14 @@ def _render_scene(recipe: Recipe, cell: Cell, folder: Path, progress: Progress) 
 
 
 def _calibration_plan(recipe: Recipe, cell: Cell, index: int) -> tuple[np.ndarray, np.ndarray]:
-    spec = recipe.robots[index]
+    name = recipe.robots[index].name
     c = recipe.calibration
-    points = grid_points_m(np.array(spec.grid_center_m), np.array(spec.grid_extent_m), c.grid_n)
+    grid = c.grids[name]
+    points = grid_points_m(np.array(grid.center_m), np.array(grid.extent_m), c.grid_n)
     try:
         return calibration_trajectory(
-            cell.robots[spec.name],
-            np.radians(spec.home_deg),
+            cell.robots[name],
+            np.radians(recipe.cell.robots[name].home_deg),
             points,
             R_ROBOT_FROM_HAND_DOWN,
             c.rest_frames,
@@ -142,8 +142,8 @@ def _demo_plan(recipe: Recipe, index: int) -> ObjectPath:
     try:
         return object_path(
             demo.steps,
-            o.start_xy_m,
-            o.start_yaw_deg,
+            recipe.object_start.xy_m,
+            recipe.object_start.yaw_deg,
             o.size_m,
             STOCK_TABLE_HEIGHT_M,
             recipe.video.fps,
@@ -153,8 +153,8 @@ def _demo_plan(recipe: Recipe, index: int) -> ObjectPath:
 
 
 def _at_home(recipe: Recipe, cell: Cell) -> None:
-    for spec in recipe.robots:
-        cell.reset_robot(spec.name, np.radians(spec.home_deg))
+    for name, placement in recipe.cell.robots.items():
+        cell.reset_robot(name, np.radians(placement.home_deg))
 
 
 def _film_calibration(
@@ -179,7 +179,7 @@ def _film_calibration(
         cell.reset_robot(name, angles[frame], gripper_opening_m=CALIBRATION_GRIPPER_OPENING_M)
         cell.sync_markers()
 
-    marker = TrackedMarker("marker", robot.marker_body, recipe.calibration.marker_radius_m)
+    marker = TrackedMarker("marker", robot.marker_body, recipe.calibration.marker.radius_m)
     rows, _ = record(
         cell.client,
         cameras,
@@ -266,9 +266,7 @@ def _write_gripper_truth(
     hand_poses, gaps_m = hand_path(path, recipe.video.fps, recipe.hand.approach_opening_m)
     hand = recipe.hand
     wrists = [
-        hand_part_poses(T, gap, PALM_HALF_M, hand.marker_radius_m, hand.tip_marker_m)[
-            "marker_wrist"
-        ][:3, 3]
+        hand_part_poses(T, gap, hand.geometry)["marker_wrist"][:3, 3]
         for T, gap in zip(hand_poses, gaps_m, strict=True)
     ]
     truth.write_gripper_csv(out, hand_poses, wrists, gaps_m - 2 * FINGER_RADIUS_M, T_ref_from_world)

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.model.io import write_csv, write_json, write_text
 from workbench.simulation.camera import PIXEL_CONVENTION, Camera
-from workbench.simulation.cell import FINGER_RADIUS_M, HAND_LINK, PALM_HALF_M, hand_part_poses
+from workbench.simulation.cell import HAND_LINK
 from workbench.simulation.recipe import STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M, Recipe
 from workbench.simulation.record import Visibility
 
@@ -54,14 +54,12 @@ def _toml_table(name: str, fields: Mapping[str, Any]) -> str:
 
 def _hand_geometry(recipe: Recipe) -> dict[str, Any]:
     """The [hand.geometry] of workbench.robotics.hand: where the simulated hand's markers sit."""
-    hand = recipe.hand
-    parts = hand_part_poses(np.eye(4), 0.0, PALM_HALF_M, hand.marker_radius_m, hand.tip_marker_m)
-    wrist = parts["marker_wrist"][:3, 3]
+    geometry = recipe.hand.geometry
     return {
-        "tip_marker_out": hand.tip_marker_m[0],
-        "tip_marker_up": hand.tip_marker_m[1],
-        "wrist_marker": _round([wrist[0], wrist[2]]),
-        "finger_radius": FINGER_RADIUS_M,
+        "tip_marker_out": geometry.tip_marker_out_m,
+        "tip_marker_up": geometry.tip_marker_up_m,
+        "wrist_marker": _round(geometry.wrist_marker_m),
+        "finger_radius": geometry.finger_radius_m,
     }
 
 
@@ -79,9 +77,9 @@ def scene_toml(recipe: Recipe) -> str:
             {
                 "reference_robot": c.reference_robot,
                 "marker": {
-                    "color": list(c.marker_color),
-                    "radius": c.marker_radius_m,
-                    "offset": list(c.marker_offset_m),
+                    "color": list(c.marker.color_rgb),
+                    "radius": c.marker.radius_m,
+                    "offset": list(c.marker.position_m),
                     "link": HAND_LINK,
                 },
             },
@@ -92,33 +90,34 @@ def scene_toml(recipe: Recipe) -> str:
                 "shape": "box",
                 "size": list(o.size_m),
                 "mass": o.mass_kg,
-                "color": list(o.color),
+                "color": list(o.color_rgb),
                 "marker_radius": o.marker_radius_m,
                 "markers": [
-                    {"name": m.name, "color": list(m.color), "position": list(m.position_m)}
+                    {"name": m.name, "color": list(m.color_rgb), "position": list(m.position_m)}
                     for m in o.markers
                 ],
             },
         ),
     ]
     if recipe.hand is not None:
-        markers = [{"name": m.name, "color": list(m.color)} for m in recipe.hand.markers]
+        markers = [{"name": m.name, "color": list(m.color_rgb)} for m in recipe.hand.markers]
         parts.append(_toml_table("hand", {"markers": markers, "geometry": _hand_geometry(recipe)}))
     parts += [
-        "[[robots]]\n" + _toml_table("", {"name": r.name, "urdf": r.urdf}) for r in recipe.robots
+        "[[robots]]\n" + _toml_table("", {"name": r.name, "urdf": r.urdf_name})
+        for r in recipe.robots
     ]
     cell: dict[str, Any] = {
         "table": {
             "height": STOCK_TABLE_HEIGHT_M,
             "size": list(STOCK_TABLE_SIZE_M),
-            "center": list(recipe.table_center_xy_m),
+            "center": list(recipe.cell.table_center_xy_m),
         }
     }
-    for r in recipe.robots:
-        cell[f"robots.{r.name}"] = {
-            "base_position": list(r.base_position_m),
-            "base_rpy": list(r.base_rpy_deg),
-            "joint_offsets": list(r.joint_offsets_deg),
+    for name, placement in recipe.cell.robots.items():
+        cell[f"robots.{name}"] = {
+            "base_position": list(placement.base_position_m),
+            "base_rpy": list(placement.base_rpy_deg),
+            "joint_offsets": list(placement.joint_offsets_deg),
         }
     parts.append(_toml_table("cell", cell))
     return "\n".join(parts)
@@ -158,11 +157,11 @@ def write_robots_json(
     T_ref_from_world = np.linalg.inv(T_world_from_robots[recipe.calibration.reference_robot])
     robots = {
         r.name: {
-            "urdf": r.urdf,
+            "urdf": r.urdf_name,
             "T_world_from_robot": _matrix(T_world_from_robots[r.name]),
             "T_ref_from_robot": _matrix(T_ref_from_world @ T_world_from_robots[r.name]),
-            "joint_offsets_deg": list(r.joint_offsets_deg),
-            "marker_offset_m": list(recipe.calibration.marker_offset_m),
+            "joint_offsets_deg": list(recipe.cell.robots[r.name].joint_offsets_deg),
+            "marker_offset_m": list(recipe.calibration.marker.position_m),
             "marker_link": HAND_LINK,
         }
         for r in recipe.robots

@@ -1,0 +1,193 @@
+"""scene.toml's sections read into spec objects (`workbench.scene.specs`), every field checked.
+
+Each reader raises the file's error naming the field and what was expected; optional fields
+get their documented defaults (docs/scene-format.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from workbench.scene.fields import MISSING, TomlFields
+from workbench.scene.specs import (
+    CellSpec,
+    HandGeometry,
+    HandSpec,
+    MarkerSpec,
+    ObjectSpec,
+    RobotMarkerSpec,
+    RobotPlacement,
+    RobotSpec,
+)
+from workbench.urdf import arm_joint_count, find_urdf
+
+GEOMETRY_FIELDS = {
+    "tip_marker_out": "tip_marker_out_m",
+    "tip_marker_up": "tip_marker_up_m",
+    "wrist_marker": "wrist_marker_m",
+    "finger_radius": "finger_radius_m",
+}
+
+
+def unique_names(fields: TomlFields, items: list[dict], path: str) -> list[str]:
+    """The `name` of each table of an array, refused when one repeats."""
+    names = [fields.string(item, "name", f"{path}[{i}]") for i, item in enumerate(items)]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise fields.fail(path, "unique names", f"{repeated} more than once")
+    return names
+
+
+def read_markers(
+    fields: TomlFields, items: list[dict], path: str, with_position: bool
+) -> tuple[MarkerSpec, ...]:
+    """An array of markers: name and colour, and the position when `with_position`."""
+    names = unique_names(fields, items, path)
+    return tuple(
+        MarkerSpec(
+            name=name,
+            color_rgb=fields.color(item, "color", f"{path}[{i}]"),
+            position_m=fields.vector(item, "position", f"{path}[{i}]", 3)
+            if with_position
+            else None,
+        )
+        for i, (name, item) in enumerate(zip(names, items, strict=True))
+    )
+
+
+def read_calibration_marker(fields: TomlFields, calibration: Mapping[str, Any]) -> RobotMarkerSpec:
+    """`[calibration] marker`: colour, and the optional offset in the hand link and radius."""
+    marker = fields.table(calibration, "marker", "calibration")
+    where = "calibration.marker"
+    default = RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15))
+    return RobotMarkerSpec(
+        "calibration",
+        fields.color(marker, "color", where),
+        fields.vector(marker, "offset", where, 3, default=default.position_m),
+        radius_m=fields.number(marker, "radius", where, default.radius_m, positive=True),
+    )
+
+
+def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> ObjectSpec:
+    """`[object]`: the box, its mass, markers and the optional colour and marker radius."""
+    table = fields.table(settings, "object")
+    shape = fields.string(table, "shape", "object", choices=("box",))
+    size = fields.vector(table, "size", "object", 3)
+    if min(size) <= 0:
+        raise fields.fail("object.size", "3 positive extents in metres", list(size))
+    markers = read_markers(
+        fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
+    )
+    default = ObjectSpec(shape, size, 1.0, markers)
+    return ObjectSpec(
+        shape,
+        size,
+        fields.number(table, "mass", "object", positive=True),
+        markers,
+        color_rgb=fields.color(table, "color", "object", default.color_rgb),
+        marker_radius_m=fields.number(
+            table, "marker_radius", "object", default.marker_radius_m, positive=True
+        ),
+    )
+
+
+def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> HandSpec | None:
+    """The optional `[hand]`: its markers and `[hand.geometry]` (None without the section)."""
+    table = fields.table(settings, "hand", default=None)
+    if table is None:
+        return None
+    markers = read_markers(
+        fields, fields.tables(table, "markers", "hand", 1), "hand.markers", with_position=False
+    )
+    return HandSpec(markers, _read_geometry(fields, fields.table(table, "geometry", "hand", {})))
+
+
+def _read_geometry(fields: TomlFields, table: Mapping[str, Any]) -> HandGeometry:
+    unknown = sorted(set(table) - set(GEOMETRY_FIELDS))
+    if unknown:
+        raise fields.fail("hand.geometry", f"only fields among {list(GEOMETRY_FIELDS)}", unknown)
+    default, where = HandGeometry(), "hand.geometry"
+    return HandGeometry(
+        tip_marker_out_m=fields.number(table, "tip_marker_out", where, default.tip_marker_out_m),
+        tip_marker_up_m=fields.number(table, "tip_marker_up", where, default.tip_marker_up_m),
+        wrist_marker_m=fields.vector(table, "wrist_marker", where, 2, default.wrist_marker_m),
+        finger_radius_m=fields.number(
+            table, "finger_radius", where, default.finger_radius_m, positive=True
+        ),
+    )
+
+
+def read_robots(
+    fields: TomlFields, settings: Mapping[str, Any], root: Path, folders: Sequence[Path]
+) -> dict[str, RobotSpec]:
+    """`[[robots]]`: at least one, unique names, each URDF found beside scene.toml or in one
+    of the model `folders`."""
+    items = fields.tables(settings, "robots", "", 1)
+    names = unique_names(fields, items, "robots")
+    robots = {}
+    for i, (name, item) in enumerate(zip(names, items, strict=True)):
+        given = fields.string(item, "urdf", f"robots[{i}]")
+        urdf = find_urdf(given, root, folders)
+        if urdf is None:
+            places = ", ".join(str(folder) for folder in folders)
+            expected = f"a URDF path relative to {fields.file.name} or inside {places or '-'}"
+            raise fields.fail(f"robots[{i}].urdf", expected, given)
+        robots[name] = RobotSpec(name, urdf, given)
+    return robots
+
+
+def read_cell(
+    fields: TomlFields, settings: Mapping[str, Any], robots: Mapping[str, RobotSpec]
+) -> CellSpec | None:
+    """The optional `[cell]`: the table and a placement for every robot."""
+    table = fields.table(settings, "cell", default=None)
+    if table is None:
+        return None
+    top = fields.table(table, "table", "cell")
+    placements = fields.table(table, "robots", "cell")
+    return CellSpec(
+        table_height_m=fields.number(top, "height", "cell.table", positive=True),
+        table_size_m=_positive_pair(fields, top, "size"),
+        robots={name: _read_placement(fields, placements, robot) for name, robot in robots.items()},
+        table_center_xy_m=fields.vector(top, "center", "cell.table", 2, (0.5, 0.0)),
+    )
+
+
+def _positive_pair(fields: TomlFields, table: Mapping[str, Any], key: str) -> tuple[float, float]:
+    size = fields.vector(table, key, "cell.table", 2)
+    if min(size) <= 0:
+        raise fields.fail(f"cell.table.{key}", "2 positive extents in metres", list(size))
+    return size
+
+
+def _read_placement(
+    fields: TomlFields, placements: Mapping[str, Any], robot: RobotSpec
+) -> RobotPlacement:
+    table = fields.table(placements, robot.name, "cell.robots")
+    where = f"cell.robots.{robot.name}"
+    default = RobotPlacement((0.0, 0.0, 0.0))
+    return RobotPlacement(
+        base_position_m=fields.vector(table, "base_position", where, 3),
+        base_rpy_deg=fields.vector(table, "base_rpy", where, 3, default.base_rpy_deg),
+        joint_offsets_deg=_joint_vector(fields, table, where, "joint_offsets", robot, ()),
+        home_deg=_joint_vector(fields, table, where, "home", robot, default.home_deg),
+    )
+
+
+def _joint_vector(
+    fields: TomlFields,
+    table: Mapping[str, Any],
+    where: str,
+    key: str,
+    robot: RobotSpec,
+    default: tuple[float, ...],
+) -> tuple[float, ...]:
+    """Angles (deg), one per arm joint of the robot's URDF; `default` when absent."""
+    angles = fields.vector(table, key, where, None, default)
+    count = arm_joint_count(robot.urdf)
+    if angles and count is not None and len(angles) != count:
+        expected = f"{count} angles (deg), one per arm joint of {robot.urdf_name}"
+        raise fields.fail(f"{where}.{key}", expected, list(angles) if key in table else MISSING)
+    return angles

@@ -1,0 +1,110 @@
+"""The spec types of a cell and what is shown in it: one per concept, shared by the scene loader
+(scene.toml, `workbench.scene.load`) and the simulator (recipes, `workbench.simulation`).
+
+Every spec is validated where it is read; the defaults here are the documented defaults of the
+optional fields (docs/scene-format.md), which are the simulated cell's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+Vector3 = tuple[float, float, float]
+Color = tuple[int, int, int]
+
+PANDA_HOME_DEG = (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
+"""The joint angles a Franka Panda rests at out of the way, deg."""
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    """A coloured sphere marker; `position_m` is its centre in its carrier's frame (the object
+    frame for the object's markers; None for the markers on the demonstrator's hand)."""
+
+    name: str
+    color_rgb: Color
+    position_m: Vector3 | None = None
+
+
+@dataclass(frozen=True)
+class RobotMarkerSpec(MarkerSpec):
+    """The calibration marker every robot's hand carries: `position_m` is its centre in the
+    hand link's frame (0.15 m along its z axis by default), `radius_m` its radius."""
+
+    radius_m: float = 0.01
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The demonstrated object: a box of `size_m` extents centred on its frame's origin, its
+    colour and the radius of its markers."""
+
+    shape: str
+    size_m: Vector3
+    mass_kg: float
+    markers: tuple[MarkerSpec, ...]
+    color_rgb: Color = (190, 150, 100)
+    marker_radius_m: float = 0.007
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Where the hand markers sit, in the hand frame (m).
+
+    `tip_marker_out_m` and `tip_marker_up_m`: each fingertip marker's centre from its
+    fingertip's centre, outwards along the closing axis and up along z; `wrist_marker_m`: the
+    wrist marker's (x, z); `finger_radius_m`: the fingertips' radius. The defaults are the
+    simulated hand's.
+    """
+
+    tip_marker_out_m: float = 0.016
+    tip_marker_up_m: float = 0.012
+    wrist_marker_m: tuple[float, float] = (-0.105, 0.079)
+    finger_radius_m: float = 0.009
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """The demonstrator's hand: its markers (names among wrist, thumb, index), where they sit,
+    their radius, and for the simulated hand its skin colour and how much wider than the grip
+    its fingers open while reaching and leaving (m)."""
+
+    markers: tuple[MarkerSpec, ...]
+    geometry: HandGeometry = field(default_factory=HandGeometry)
+    marker_radius_m: float = 0.007
+    skin_color_rgb: Color = (225, 180, 150)
+    approach_opening_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot of the cell: `urdf` is the model's absolute path, `urdf_name` the name the file
+    gave (relative to it or to a model folder)."""
+
+    name: str
+    urdf: Path
+    urdf_name: str
+
+
+@dataclass(frozen=True)
+class RobotPlacement:
+    """Where the simulated cell puts a robot (world frame), its joint zero offsets (deg; none:
+    no offsets) and the joint angles it rests at when the plan does not move it (deg)."""
+
+    base_position_m: Vector3
+    base_rpy_deg: Vector3 = (0.0, 0.0, 0.0)
+    joint_offsets_deg: tuple[float, ...] = ()
+    home_deg: tuple[float, ...] = PANDA_HOME_DEG
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """The simulated world: the table (top height, size, centre in the world's x, y) and each
+    robot's placement. Only the executor and the simulator read it, never perception or
+    planning."""
+
+    table_height_m: float
+    table_size_m: tuple[float, float]
+    robots: dict[str, RobotPlacement]
+    table_center_xy_m: tuple[float, float] = (0.5, 0.0)
