@@ -12,6 +12,7 @@ from typing import Any
 
 from workbench.scene.fields import MISSING, TomlFields
 from workbench.scene.specs import (
+    TABLE_CENTER_XY_M,
     CellSpec,
     HandGeometry,
     HandSpec,
@@ -149,16 +150,16 @@ def read_cell(
     placements = fields.table(table, "robots", "cell")
     return CellSpec(
         table_height_m=fields.number(top, "height", "cell.table", positive=True),
-        table_size_m=_positive_pair(fields, top, "size"),
+        table_size_m=_table_size(fields, top),
         robots={name: _read_placement(fields, placements, robot) for name, robot in robots.items()},
-        table_center_xy_m=fields.vector(top, "center", "cell.table", 2, (0.5, 0.0)),
+        table_center_xy_m=fields.vector(top, "center", "cell.table", 2, TABLE_CENTER_XY_M),
     )
 
 
-def _positive_pair(fields: TomlFields, table: Mapping[str, Any], key: str) -> tuple[float, float]:
-    size = fields.vector(table, key, "cell.table", 2)
+def _table_size(fields: TomlFields, table: Mapping[str, Any]) -> tuple[float, float]:
+    size = fields.vector(table, "size", "cell.table", 2)
     if min(size) <= 0:
-        raise fields.fail(f"cell.table.{key}", "2 positive extents in metres", list(size))
+        raise fields.fail("cell.table.size", "2 positive extents in metres", list(size))
     return size
 
 

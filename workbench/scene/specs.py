@@ -15,6 +15,8 @@ Color = tuple[int, int, int]
 
 PANDA_HOME_DEG = (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
 """The joint angles a Franka Panda rests at out of the way, deg."""
+TABLE_CENTER_XY_M = (0.5, 0.0)
+"""Where the simulated cell's table stands (world x, y; m) unless a scene or recipe says."""
 
 
 @dataclass(frozen=True)
@@ -107,4 +109,4 @@ class CellSpec:
     table_height_m: float
     table_size_m: tuple[float, float]
     robots: dict[str, RobotPlacement]
-    table_center_xy_m: tuple[float, float] = (0.5, 0.0)
+    table_center_xy_m: tuple[float, float] = TABLE_CENTER_XY_M

@@ -15,6 +15,7 @@ from workbench.errors import WorkbenchError
 from workbench.scene.fields import TomlFields, join
 from workbench.scene.specs import (
     PANDA_HOME_DEG,
+    TABLE_CENTER_XY_M,
     CellSpec,
     HandGeometry,
     HandSpec,
@@ -226,7 +227,7 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
             STOCK_TABLE_HEIGHT_M,
             STOCK_TABLE_SIZE_M,
             {spec.name: placement for spec, placement, _ in robots},
-            read.vector(table, "center", "table", 2, [0.5, 0.0]),
+            read.vector(table, "center", "table", 2, TABLE_CENTER_XY_M),
         ),
         robots=tuple(spec for spec, _, _ in robots),
         object=obj,
