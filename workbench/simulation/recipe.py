@@ -24,6 +24,7 @@ from workbench.scene.specs import (
     RobotMarkerSpec,
     RobotPlacement,
     RobotSpec,
+    Vector3,
 )
 from workbench.urdf import find_urdf, urdf_folders
 
@@ -36,9 +37,6 @@ HAND_MARKER_PLACES = ("wrist", "thumb", "index")
 FINGER_RADIUS_M = 0.009  # the simulated hand's fingers (capsules)
 PALM_CENTRE_M = np.array([-0.07, 0.0, 0.06])  # the simulated hand's palm (a box), hand frame
 PALM_HALF_M = np.array([0.045, 0.035, 0.012])
-
-Vector3 = tuple[float, float, float]
-Color = tuple[int, int, int]
 
 
 class RecipeError(WorkbenchError, ValueError):
