@@ -233,10 +233,12 @@ def test_urdf_is_found_in_the_given_model_folders(tmp_path: Path) -> None:
 
 def test_a_scene_without_base_rpy_runs_through_the_executor(tmp_path: Path) -> None:
     """`base_rpy` is optional (a KeyError in the executor once): the shipped push_pick_push
-    without it replays a carry planned by `pick-push`, its robot at the documented default."""
+    without it (nor `joint_offsets`) replays a carry planned by `pick-push`, its robot at the
+    documented defaults."""
     shipped = SAMPLE_DATA / "push_pick_push"
     settings = tomllib.loads((shipped / "scene.toml").read_text(encoding="utf-8"))
     del settings["cell"]["robots"]["left"]["base_rpy"]
+    del settings["cell"]["robots"]["left"]["joint_offsets"]
     root = tmp_path / "scene"
     root.mkdir()
     (root / "scene.toml").write_text(tomli_w.dumps(settings), encoding="utf-8")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import json
 import tomllib
@@ -12,6 +13,7 @@ import numpy as np
 import pybullet
 import pytest
 
+from workbench.errors import SceneError
 from workbench.framework.cli import main
 from workbench.scene import load_scene
 from workbench.simulation import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
@@ -248,3 +250,14 @@ def test_cell_from_the_loaded_scene_is_the_rendered_cell(tiny_scene: Path) -> No
         cell.close()
     finally:
         pybullet.disconnect(client)
+
+
+def test_cell_refuses_a_scene_without_the_stock_table(tiny_scene: Path) -> None:
+    scene = load_scene(tiny_scene)
+    tall = dataclasses.replace(scene.cell, table_height_m=0.7)
+    with pytest.raises(SceneError) as raised:
+        CellConfig.from_scene(dataclasses.replace(scene, cell=tall))
+    assert raised.value.file == tiny_scene.resolve() / "scene.toml"
+    assert raised.value.field == "cell.table" and "height 0.625" in str(raised.value)
+    with pytest.raises(SceneError, match=r"\[cell\]"):
+        CellConfig.from_scene(dataclasses.replace(scene, cell=None))

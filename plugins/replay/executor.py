@@ -17,7 +17,6 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from workbench.errors import WorkbenchError
 from workbench.framework.stages import Progress
 from workbench.geometry import kabsch, rotation_angle_deg, transform_from_rotation_translation
 from workbench.grading.truth import load_demo_truth
@@ -197,14 +196,10 @@ class PyBulletExecutor:
         progress: Progress,
     ) -> ReplayResult:
         """Replay `plan` from the demonstration's first pose; grade against its goal."""
-        if scene.cell is None:
-            raise WorkbenchError(
-                f"{scene.root / 'scene.toml'}: the executor needs a [cell] section "
-                "(table and robot placements of the simulated cell)"
-            )
+        config = CellConfig.from_scene(scene)
         client = p.connect(p.DIRECT)
         try:
-            cell = build_cell(CellConfig.from_scene(scene), client)
+            cell = build_cell(config, client)
             try:
                 replay = Replay(cell, plan, scene, poses, self.settings)
                 replay.run(progress)

@@ -17,6 +17,7 @@ import pybullet as p
 import pybullet_data
 from scipy.spatial.transform import Rotation
 
+from workbench.errors import SceneError
 from workbench.scene import (
     CellSpec,
     HandGeometry,
@@ -27,7 +28,14 @@ from workbench.scene import (
     RobotSpec,
     Scene,
 )
-from workbench.simulation.recipe import FINGER_RADIUS_M, PALM_CENTRE_M, PALM_HALF_M, Recipe
+from workbench.simulation.recipe import (
+    FINGER_RADIUS_M,
+    PALM_CENTRE_M,
+    PALM_HALF_M,
+    STOCK_TABLE_HEIGHT_M,
+    STOCK_TABLE_SIZE_M,
+    Recipe,
+)
 
 HAND_LINK = "panda_hand"
 IK_ITERATIONS = 200
@@ -62,9 +70,23 @@ class CellConfig:
     @classmethod
     def from_scene(cls, scene: Scene) -> CellConfig:
         """The cell of a loaded scene (its `[cell]`, robots, object and calibration marker);
-        without a hand, which only the renderer shows. The scene must have a `[cell]`."""
+        without a hand, which only the renderer shows. Raises SceneError without a `[cell]`
+        or when its table is not the stock table the cell stands on."""
+        file = scene.root / "scene.toml"
         if scene.cell is None:
-            raise ValueError(f"{scene.root / 'scene.toml'}: no [cell] section")
+            expected = "a [cell] section (table and robot placements of the simulated cell)"
+            raise SceneError(file, f"expected {expected}", field="cell")
+        stock = (STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M)
+        if not np.allclose(scene.cell.table_height_m, stock[0]) or not np.allclose(
+            scene.cell.table_size_m, stock[1]
+        ):
+            raise SceneError(
+                file,
+                f"expected the simulated cell's table (pybullet_data's, height {stock[0]}, "
+                f"size {list(stock[1])}), found height {scene.cell.table_height_m}, "
+                f"size {list(scene.cell.table_size_m)}",
+                field="cell.table",
+            )
         return cls(
             scene.cell, tuple(scene.robots.values()), scene.object, scene.calibration_marker, None
         )
