@@ -47,7 +47,7 @@ def measure(name: str, folder: Path) -> dict[str, float]:
         for demo in scene.demonstrations
     )
     operations = sum(
-        len(Plan.load_json(run.plan_path(demo)).operations) for demo in scene.demonstrations
+        len(Plan.load(run.plan_path(demo)).operations) for demo in scene.demonstrations
     )
     return {
         "planning_s_per_demo": planning_s,

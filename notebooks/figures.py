@@ -50,8 +50,8 @@ from workbench.model import (
     ReplayResult,
     Segment,
     Segmentation,
+    Segmentations,
     TrajectoryBundle,
-    load_segmentations,
 )
 from workbench.model.io import read_npz, write_json
 from workbench.robotics.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
@@ -241,7 +241,7 @@ def load_run(root: Path) -> RunView:
         problem = str(error)
     view = RunView(run.root, record, scene, problem)
     if run.calibration_path.exists():
-        view.calibration = Calibration.load_json(run.calibration_path)
+        view.calibration = Calibration.load(run.calibration_path)
     for folder in sorted(path for path in run.root.iterdir() if path.is_dir()):
         demo = folder.name
         if (folder / "tracks.npz").exists():
@@ -251,12 +251,12 @@ def load_run(root: Path) -> RunView:
         if (folder / "poses.csv").exists():
             view.poses[demo] = PosePath.load(folder / "poses.csv")
         if run.plan_path(demo).exists():
-            view.plans[demo] = Plan.load_json(run.plan_path(demo))
+            view.plans[demo] = Plan.load(run.plan_path(demo))
         _load_replay(view, run, demo)
     if run.segments_path.exists():
-        view.segmentations = load_segmentations(run.segments_path)
+        view.segmentations = Segmentations.load(run.segments_path).demos
     if run.bundle_path.exists():
-        view.bundle = TrajectoryBundle.load_json(run.bundle_path)
+        view.bundle = TrajectoryBundle.load(run.bundle_path)
     return view
 
 

@@ -262,8 +262,8 @@ def test_bundle_scene_selects_the_cheapest_feasible_member(scene, truth_poses, t
     assert np.all(bundle.envelope_m < 0.15)
     starts = [path.positions_m[0] for path in truth_poses.values()]
     np.testing.assert_allclose(bundle.member_positions_m[:, 0], starts)
-    bundle.save_json(tmp_path / "bundle.json")
-    loaded = TrajectoryBundle.load_json(tmp_path / "bundle.json")
+    bundle.save(tmp_path / "bundle.json")
+    loaded = TrajectoryBundle.load(tmp_path / "bundle.json")
     assert (
         loaded.selected == bundle.selected and loaded.members[0].reason == bundle.members[0].reason
     )

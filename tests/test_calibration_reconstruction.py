@@ -63,7 +63,7 @@ def run_stages(root: Path, out: Path, *stages: str) -> RunFolder:
 
 def test_cameras_are_calibrated_from_the_robot_grid(single, tmp_path: Path) -> None:
     run = run_stages(single.root, tmp_path / "run", "calibrator")
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     probe = np.array([[0.4, 0.05, 0.1], [0.5, -0.1, 0.3], [0.35, 0.1, 0.05]])
     for index, camera in enumerate(("cam0", "cam1")):
         assert calibration.cameras[camera].reprojection_rms_px < 0.25
@@ -78,7 +78,7 @@ def test_cameras_are_calibrated_from_the_robot_grid(single, tmp_path: Path) -> N
 
 def test_second_robot_frame_comes_out_of_its_grid(dual, tmp_path: Path) -> None:
     run = run_stages(dual.root, tmp_path / "run", "calibrator")
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     found = calibration.robots["right"].T_ref_from_robot
     assert np.linalg.norm(found[:3, 3] - T_REF_FROM_RIGHT[:3, 3]) < 1.5e-3
     assert rotation_angle_deg(found[:3, :3], T_REF_FROM_RIGHT[:3, :3]) < 0.15
@@ -147,7 +147,7 @@ def test_a_grid_point_hidden_from_a_camera_is_dropped(single, tmp_path: Path) ->
     shutil.copytree(single.root, root)
     for frame in (3, 4):  # both rest frames of the second grid point
         _blank_marker(root / "calibration" / "left" / "cam1" / f"{frame:04d}.png")
-    calibration = Calibration.load_json(
+    calibration = Calibration.load(
         run_stages(root, tmp_path / "run", "calibrator").calibration_path
     )
     assert calibration.quality["left.grid_points"] == 26

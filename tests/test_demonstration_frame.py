@@ -185,14 +185,14 @@ def bench_runs(
     T_ab = transform_from_rotation_translation(
         Rotation.from_euler("xyz", BENCH_RPY_DEG, degrees=True).as_matrix(), BENCH_TRANSLATION_M
     )
-    calibration = _bench_calibration(Calibration.load_json(identity.calibration_path), T_ab)
+    calibration = _bench_calibration(Calibration.load(identity.calibration_path), T_ab)
     runs = {"identity": (scene, identity)}
     for name, section in (("bench", BENCH_SECTION), ("unmapped", "")):
         base = tmp_path_factory.mktemp(f"demonstration-{name}")
         bench = _bench_scene(scene.root, base / "scene", section)
         folder = RunFolder(base / "run")
         folder.start(bench.root)
-        calibration.save_json(folder.calibration_path)
+        calibration.save(folder.calibration_path)
         for demo in bench.demonstrations:
             tracks = folder.demo_path(demo, "tracks.npz")
             tracks.parent.mkdir()

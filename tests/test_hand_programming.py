@@ -19,8 +19,8 @@ from workbench.model import (
     MarkerPath,
     PosePath,
     ReplayResult,
+    Segmentations,
     TrajectoryBundle,
-    load_segmentations,
 )
 from workbench.robotics.hand import HAND_MARKERS, HandGeometry, gripper_path
 from workbench.robotics.hand_events import carries, phases
@@ -48,7 +48,7 @@ def _gripper(scene, run, demo: str):
 @pytest.mark.parametrize("demo", DEMOS)
 def test_grasp_and_release_are_found_within_two_frames(hand_run, demo: str) -> None:
     scene, run = hand_run
-    segmentation = load_segmentations(run.segments_path)[demo]
+    segmentation = Segmentations.load(run.segments_path)[demo]
     [carry] = carries(_gripper(scene, run, demo), segmentation, scene.fps)
     true = load_true_gripper(SAMPLES / "bundle", demo)
     opening = true.opening_m
@@ -65,7 +65,7 @@ def test_grasp_and_release_are_found_within_two_frames(hand_run, demo: str) -> N
 def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, demo) -> None:
     scene, run = hand_run
     gripper = _gripper(scene, run, demo)
-    [carry] = carries(gripper, load_segmentations(run.segments_path)[demo], scene.fps)
+    [carry] = carries(gripper, Segmentations.load(run.segments_path)[demo], scene.fps)
     true = load_true_gripper(SAMPLES / "bundle", demo)
     acting = np.arange(carry.approach_start, carry.retreat_end + 1)
     seen = acting[gripper.valid[acting]]
@@ -90,13 +90,13 @@ def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> 
 def _select(scene, run, markers: dict[str, MarkerPath]) -> TrajectoryBundle:
     selector = PluginManager.discover().get("bundle_selector", "hand-energy").create()
     poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in markers}
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     return selector.select(scene, calibration, poses, no_progress, markers=markers)
 
 
 def test_the_hand_bundle_chooses_the_cheapest_feasible_member(hand_run) -> None:
     _, run = hand_run
-    bundle = TrajectoryBundle.load_json(run.bundle_path)
+    bundle = TrajectoryBundle.load(run.bundle_path)
     feasible = [member for member in bundle.members if member.feasible]
     assert feasible and bundle.selected == min(feasible, key=lambda m: m.cost_m2).demo
     assert bundle.components == list(HAND_MARKERS)
@@ -164,7 +164,7 @@ def test_a_carry_without_the_hands_opening_grasps_when_the_object_starts_moving(
     and hand-mimic refuses to guess the grip."""
     scene = load_scene(SAMPLES / "push_pick_push")
     run = RunFolder(run_dir)
-    segmentation = load_segmentations(run.segments_path)["demo"]
+    segmentation = Segmentations.load(run.segments_path)["demo"]
     found = carries(_gripper(scene, run, "demo"), segmentation, scene.fps)
     carried = [i for i, s in enumerate(segmentation.segments) if s.kind == "unconstrained"]
     assert [carry.segment for carry in found] == carried
@@ -175,6 +175,6 @@ def test_a_carry_without_the_hands_opening_grasps_when_the_object_starts_moving(
     planner = PluginManager.discover().get("planner", "hand-mimic").create()
     poses = PosePath.load(run.demo_path("demo", "poses.csv"))
     markers = MarkerPath.load(run.demo_path("demo", "markers.csv"))
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     with pytest.raises(PlanningError, match=r"segment 3 \(unconstrained\): the hand's thumb"):
         planner.plan(scene, calibration, "demo", poses, segmentation, no_progress, markers=markers)

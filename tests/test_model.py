@@ -26,10 +26,9 @@ from workbench.model import (
     RobotCalibration,
     Segment,
     Segmentation,
+    Segmentations,
     SegmentDeviation,
     TrajectoryBundle,
-    load_segmentations,
-    save_segmentations,
 )
 
 FLOATS = st.floats(allow_infinity=False, width=64)  # NaN included: it marks missing values
@@ -225,16 +224,16 @@ def test_pose_path_round_trip(tmp_path_factory, poses: PosePath) -> None:
 @given(calibrations())
 def test_calibration_round_trip(tmp_path_factory, calibration: Calibration) -> None:
     path = tmp_path_factory.mktemp("calibration") / "calibration.json"
-    calibration.save_json(path)
-    assert Calibration.load_json(path) == calibration
+    calibration.save(path)
+    assert Calibration.load(path) == calibration
 
 
 @ROUND_TRIPS
 @given(segmentations())
 def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentation]) -> None:
     path = tmp_path_factory.mktemp("segments") / "segments.json"
-    save_segmentations(path, found)
-    loaded = load_segmentations(path)
+    Segmentations(found).save(path)
+    loaded = Segmentations.load(path)
     assert loaded.keys() == found.keys()
     assert all(loaded[demo] == found[demo] for demo in found)
 
@@ -243,16 +242,16 @@ def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentatio
 @given(bundles())
 def test_bundle_round_trip(tmp_path_factory, bundle: TrajectoryBundle) -> None:
     path = tmp_path_factory.mktemp("bundle") / "bundle.json"
-    bundle.save_json(path)
-    assert TrajectoryBundle.load_json(path) == bundle
+    bundle.save(path)
+    assert TrajectoryBundle.load(path) == bundle
 
 
 @ROUND_TRIPS
 @given(plans())
 def test_plan_round_trip(tmp_path_factory, plan: Plan) -> None:
     path = tmp_path_factory.mktemp("plan") / "plan.json"
-    plan.save_json(path)
-    assert Plan.load_json(path) == plan
+    plan.save(path)
+    assert Plan.load(path) == plan
 
 
 @ROUND_TRIPS
@@ -293,7 +292,7 @@ def test_malformed_files_name_the_file(tmp_path: Path) -> None:
     calibration = tmp_path / "calibration.json"
     calibration.write_text('{"reference_robot": "left"}')
     with pytest.raises(DataFileError, match="missing field 'cameras'"):
-        Calibration.load_json(calibration)
+        Calibration.load(calibration)
     with pytest.raises(DataFileError, match="file not found"):
         PixelTracks.load(tmp_path / "absent.npz")
 

@@ -20,10 +20,10 @@ from workbench.model import (
     Calibration,
     Plan,
     PosePath,
+    Program,
     ReplayResult,
     RobotCalibration,
-    load_program,
-    load_segmentations,
+    Segmentations,
 )
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
@@ -112,8 +112,8 @@ def test_a_path_out_of_reach_fails_naming_segment_robot_check_and_waypoint(repla
         poses.valid,
     )
     planner = PluginManager.discover().get("planner", "pick-push").create()
-    calibration = Calibration.load_json(run.calibration_path)
-    segmentation = load_segmentations(run.segments_path)["demo"]
+    calibration = Calibration.load(run.calibration_path)
+    segmentation = Segmentations.load(run.segments_path)["demo"]
     with pytest.raises(PlanningError) as failed:
         planner.plan(scene, calibration, "demo", far, segmentation, lambda *_: None)
     message = str(failed.value)
@@ -137,8 +137,8 @@ def test_replay_reaches_the_demonstrated_goal(replayed, name: str, demo: str) ->
 
 def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
     _, run = replayed("push_pick_push")
-    plan = Plan.load_json(run.plan_path("demo"))
-    segments = load_segmentations(run.segments_path)["demo"].segments
+    plan = Plan.load(run.plan_path("demo"))
+    segments = Segmentations.load(run.segments_path)["demo"].segments
     moving = [
         (op.kind, segments[op.segment].kind) for op in plan.operations if op.kind != "transit"
     ]
@@ -152,7 +152,7 @@ def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
 
 def test_dual_uses_both_robots_in_their_calibrated_frames(replayed) -> None:
     _, run = replayed("dual")
-    plan = Plan.load_json(run.plan_path("demo"))
+    plan = Plan.load(run.plan_path("demo"))
     working = {op.robot for op in plan.operations if op.kind != "transit"}
     assert working == {"left", "right"}
 
@@ -168,10 +168,10 @@ def test_robot_error_is_cancelled_by_calibrating_in_the_robots_frame(replayed) -
 def test_program_file_replays_to_the_same_result(replayed, tmp_path: Path) -> None:
     _, run = replayed("push_pick_push")
     program = run.program_path("demo")
-    scene_root, demo, plan = load_program(program)
-    saved = Plan.load_json(run.plan_path("demo"))
-    assert demo == "demo" and scene_root.name == "push_pick_push"
-    for loaded, original in zip(plan.operations, saved.operations, strict=True):
+    written = Program.load(program)
+    saved = Plan.load(run.plan_path("demo"))
+    assert written.demo == "demo" and written.scene_root.name == "push_pick_push"
+    for loaded, original in zip(written.plan.operations, saved.operations, strict=True):
         assert loaded.phases == original.phases
         assert np.array_equal(loaded.joint_positions_rad, original.joint_positions_rad)
     assert program.with_suffix(".txt").read_text().count("\n") == len(saved.operations) + 1
@@ -194,9 +194,9 @@ def test_executor_needs_the_cell_section(replayed, tmp_path: Path) -> None:
         (tmp_path / "scene" / folder).symlink_to(scene.root / folder)
     bare = load_scene(tmp_path / "scene")
     executor = PluginManager.discover().get("executor", "pybullet").create()
-    plan = Plan.load_json(run.plan_path("demo"))
+    plan = Plan.load(run.plan_path("demo"))
     poses = PosePath.load(run.demo_path("demo", "poses.csv"))
-    segmentation = load_segmentations(run.segments_path)["demo"]
+    segmentation = Segmentations.load(run.segments_path)["demo"]
     with pytest.raises(WorkbenchError, match=r"\[cell\]"):
         executor.execute(bare, plan, poses, segmentation, lambda *_: None)
     assert json.loads(run.record_path.read_text())["stages"]["executor"]["name"] == "pybullet"

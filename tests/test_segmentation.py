@@ -21,8 +21,7 @@ from workbench.model import (
     SEGMENT_KINDS,
     PosePath,
     Segmentation,
-    load_segmentations,
-    save_segmentations,
+    Segmentations,
 )
 from workbench.model.io import read_json
 
@@ -275,8 +274,8 @@ def test_segments_round_trip_through_segments_json(
 ) -> None:
     demo = demo_path()
     found = segment(manager, name, demo.poses)
-    save_segmentations(tmp_path / "segments.json", {"demo": found})
-    loaded = load_segmentations(tmp_path / "segments.json")["demo"]
+    Segmentations({"demo": found}).save(tmp_path / "segments.json")
+    loaded = Segmentations.load(tmp_path / "segments.json")["demo"]
     assert [(s.kind, s.start, s.end) for s in loaded.segments] == [
         (s.kind, s.start, s.end) for s in found.segments
     ]

@@ -25,7 +25,7 @@ def processed(request, reconstructed):
 
 def test_calibration_meets_its_figures(processed) -> None:
     scene, run = processed
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     for camera in scene.camera_names:
         assert calibration.cameras[camera].reprojection_rms_px <= 0.5
     assert calibration.quality["leave_one_out_rms_mm"] <= 2.0
@@ -33,7 +33,7 @@ def test_calibration_meets_its_figures(processed) -> None:
 
 def test_robot_transforms_match_truth(processed) -> None:
     scene, run = processed
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     for robot, truth in true_robot_transforms(scene.root).items():
         found = calibration.robots[robot].T_ref_from_robot
         assert np.linalg.norm(found[:3, 3] - truth[:3, 3]) <= 2e-3, robot

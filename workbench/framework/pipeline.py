@@ -27,11 +27,9 @@ from workbench.model import (
     PixelTracks,
     Plan,
     PosePath,
+    Program,
     ReplayResult,
-    load_program,
-    load_segmentations,
-    save_program,
-    save_segmentations,
+    Segmentations,
 )
 from workbench.model.io import write_json
 from workbench.scene import Scene, load_scene
@@ -83,12 +81,12 @@ def _track(tracker: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fi
 
 def _calibrate(calibrator: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
     calibration = calibrator.calibrate(scene, progress)
-    calibration.save_json(run.calibration_path)
+    calibration.save(run.calibration_path)
     return dict(calibration.quality)
 
 
 def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     figures = {}
     for demo in scene.demonstrations:
         tracks = PixelTracks.load(run.demo_path(demo, "tracks.npz"))
@@ -109,7 +107,7 @@ def _segment(segmenter: Any, scene: Scene, run: RunFolder, progress: Progress) -
         )
         for demo in scene.demonstrations
     }
-    save_segmentations(run.segments_path, segmentations)
+    Segmentations(segmentations).save(run.segments_path)
     return {
         demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
     }
@@ -126,14 +124,14 @@ def _markers(run: RunFolder, demo: str) -> MarkerPath:
 
 
 def _select(selector: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
+    calibration = Calibration.load(run.calibration_path)
     poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in scene.demonstrations}
     markers = _accepted(
         selector.select,
         markers=lambda: {demo: _markers(run, demo) for demo in scene.demonstrations},
     )
     bundle = selector.select(scene, calibration, poses, progress, **markers)
-    bundle.save_json(run.bundle_path)
+    bundle.save(run.bundle_path)
     return {
         "selected": bundle.selected,
         "members": {
@@ -144,8 +142,8 @@ def _select(selector: Any, scene: Scene, run: RunFolder, progress: Progress) -> 
 
 
 def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
-    segmentations = load_segmentations(run.segments_path)
+    calibration = Calibration.load(run.calibration_path)
+    segmentations = Segmentations.load(run.segments_path)
     figures = {}
     for demo in scene.demonstrations:
         poses = PosePath.load(run.demo_path(demo, "poses.csv"))
@@ -153,8 +151,8 @@ def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fig
         plan = planner.plan(
             scene, calibration, demo, poses, segmentations[demo], progress, **markers
         )
-        plan.save_json(run.plan_path(demo))
-        save_program(run.program_path(demo), plan, scene.root, demo)
+        plan.save(run.plan_path(demo))
+        Program(scene.root, demo, plan).save(run.program_path(demo))
         figures[demo] = {
             "operations": [f"{op.kind} ({op.robot})" for op in plan.operations],
             "duration_s": round(float(plan.operations[-1].times_s[-1]), 2),
@@ -167,7 +165,7 @@ def _execute(executor: Any, scene: Scene, run: RunFolder, progress: Progress) ->
         demo: _replay(
             executor,
             scene,
-            Plan.load_json(run.plan_path(demo)),
+            Plan.load(run.plan_path(demo)),
             run,
             demo,
             run.replay_path(demo),
@@ -182,9 +180,10 @@ def replay_program(
 ) -> Figures:
     """Replay a program.json, graded against the demonstration of the run folder holding it
     (RUN/<demo>/program.json); write the result to `out`."""
-    scene_root, demo, plan = load_program(program)
-    scene = load_scene(scene_root, open_video=manager.open_video)
-    return _replay(executor, scene, plan, RunFolder(program.parent.parent), demo, out, progress)
+    saved = Program.load(program)
+    scene = load_scene(saved.scene_root, open_video=manager.open_video)
+    run = RunFolder(program.parent.parent)
+    return _replay(executor, scene, saved.plan, run, saved.demo, out, progress)
 
 
 def _replay(
@@ -199,7 +198,7 @@ def _replay(
     """Replay one demonstration's plan, graded against the run's poses and segments; save the
     result to `out`."""
     poses = PosePath.load(run.demo_path(demo, "poses.csv"))
-    segmentation = load_segmentations(run.segments_path)[demo]
+    segmentation = Segmentations.load(run.segments_path)[demo]
     result = executor.execute(scene, plan, poses, segmentation, progress)
     result.save(out)
     return replay_figures(result)

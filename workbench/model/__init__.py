@@ -1,20 +1,16 @@
-"""The data model: typed records with explicit units, each saved to a documented file."""
+"""The data model: typed records with explicit units, each saved to a documented file.
 
+Every record that is a file has `save(path)` and `load(path)`.
+"""
+
+from workbench.model.bundle import BundleMember, TrajectoryBundle
 from workbench.model.calibration import Calibration, CameraCalibration, RobotCalibration
 from workbench.model.codec import Record
 from workbench.model.paths import MarkerPath, PosePath
 from workbench.model.plan import Operation, Plan
-from workbench.model.program import load_program, save_program
+from workbench.model.program import Program
 from workbench.model.replay import GoalError, ReplayEvent, ReplayResult, SegmentDeviation
-from workbench.model.segments import (
-    SEGMENT_KINDS,
-    BundleMember,
-    Segment,
-    Segmentation,
-    TrajectoryBundle,
-    load_segmentations,
-    save_segmentations,
-)
+from workbench.model.segments import SEGMENT_KINDS, Segment, Segmentation, Segmentations
 from workbench.model.tracks import PixelTracks
 
 __all__ = [
@@ -28,6 +24,7 @@ __all__ = [
     "PixelTracks",
     "Plan",
     "PosePath",
+    "Program",
     "Record",
     "ReplayEvent",
     "ReplayResult",
@@ -35,9 +32,6 @@ __all__ = [
     "Segment",
     "SegmentDeviation",
     "Segmentation",
+    "Segmentations",
     "TrajectoryBundle",
-    "load_program",
-    "load_segmentations",
-    "save_program",
-    "save_segmentations",
 ]

@@ -70,13 +70,13 @@ class Record:
 
     __hash__ = None  # type: ignore[assignment]
 
-    def save_json(self, path: Path) -> None:
+    def save(self, path: Path) -> None:
         """Write this record to `path` as JSON, atomically."""
         write_json(path, encode(self))
 
     @classmethod
-    def load_json(cls, path: Path) -> Self:
-        """Read a record of this type from a JSON file written by `save_json`."""
+    def load(cls, path: Path) -> Self:
+        """Read a record of this type from a JSON file written by `save`."""
         return decode_file(cls, path)
 
 

@@ -3,6 +3,7 @@ human-readable listing. Schema in docs/run-format.md ("program.json")."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,26 +31,52 @@ def _waypoints(op: Operation) -> list[dict[str, Any]]:
     ]
 
 
-def program_of(plan: Plan, scene_root: Path, demo: str) -> dict[str, Any]:
-    """The program of a plan: per operation, the robot, kind and timed waypoints."""
-    return {
-        "schema": SCHEMA,
-        "units": UNITS,
-        "scene": str(Path(scene_root).resolve()),
-        "demo": demo,
-        "reference_robot": plan.reference_robot,
-        "robots": plan.robots,
-        "operations": [
-            {
-                "robot": op.robot,
-                "kind": op.kind,
-                "segment": op.segment,
-                "description": op.description,
-                "waypoints": _waypoints(op),
-            }
-            for op in plan.operations
-        ],
-    }
+@dataclass
+class Program:
+    """A plan bound to the scene folder and demonstration it was made from (program.json)."""
+
+    scene_root: Path
+    demo: str
+    plan: Plan
+
+    def data(self) -> dict[str, Any]:
+        """The program as JSON data: per operation, the robot, kind and timed waypoints."""
+        return {
+            "schema": SCHEMA,
+            "units": UNITS,
+            "scene": str(Path(self.scene_root).resolve()),
+            "demo": self.demo,
+            "reference_robot": self.plan.reference_robot,
+            "robots": self.plan.robots,
+            "operations": [
+                {
+                    "robot": op.robot,
+                    "kind": op.kind,
+                    "segment": op.segment,
+                    "description": op.description,
+                    "waypoints": _waypoints(op),
+                }
+                for op in self.plan.operations
+            ],
+        }
+
+    def save(self, path: Path) -> None:
+        """Write program.json and, beside it, the listing program.txt."""
+        write_json(path, self.data())
+        write_text(path.with_suffix(".txt"), listing(self.plan))
+
+    @classmethod
+    def load(cls, path: Path) -> Program:
+        """Read a program.json written by `save`."""
+        data = read_json(path)
+        if data.get("schema") != SCHEMA:
+            raise DataFileError(f"{path}: expected schema '{SCHEMA}', found {data.get('schema')!r}")
+        try:
+            operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
+            plan = Plan(data["reference_robot"], list(data["robots"]), operations)
+            return cls(Path(data["scene"]), data["demo"], plan)
+        except (KeyError, TypeError, ValueError, IndexError) as error:
+            raise DataFileError(f"{path}: malformed program ({error!r})") from None
 
 
 def listing(plan: Plan) -> str:
@@ -61,25 +88,6 @@ def listing(plan: Plan) -> str:
             f"{op.description} ({len(op.times_s)} waypoints)"
         )
     return "\n".join(lines) + "\n"
-
-
-def save_program(path: Path, plan: Plan, scene_root: Path, demo: str) -> None:
-    """Write program.json and, beside it, the listing program.txt."""
-    write_json(path, program_of(plan, scene_root, demo))
-    write_text(path.with_suffix(".txt"), listing(plan))
-
-
-def load_program(path: Path) -> tuple[Path, str, Plan]:
-    """The scene folder, demonstration and plan of a program.json."""
-    data = read_json(path)
-    if data.get("schema") != SCHEMA:
-        raise DataFileError(f"{path}: expected schema '{SCHEMA}', found {data.get('schema')!r}")
-    try:
-        operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
-        plan = Plan(data["reference_robot"], list(data["robots"]), operations)
-        return Path(data["scene"]), data["demo"], plan
-    except (KeyError, TypeError, ValueError, IndexError) as error:
-        raise DataFileError(f"{path}: malformed program ({error!r})") from None
 
 
 def _operation(entry: dict[str, Any], demo: str) -> Operation:

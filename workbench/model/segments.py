@@ -1,9 +1,11 @@
-"""Segments of a demonstrated object path, and trajectory bundles of several demonstrations."""
+"""Segments of a demonstrated object path: rest, constrained and unconstrained motion."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 
@@ -43,58 +45,26 @@ class Segmentation(Record):
     support_planes: np.ndarray = array_field(float, (-1, 4))
 
 
-def save_segmentations(path: Path, segmentations: dict[str, Segmentation]) -> None:
-    """Write segments.json: one Segmentation per demonstration name."""
-    write_json(path, encode(segmentations))
-
-
-def load_segmentations(path: Path) -> dict[str, Segmentation]:
-    """Read segments.json written by `save_segmentations`."""
-    return decode_file(dict[str, Segmentation], path)
-
-
 @dataclass(eq=False)
-class BundleMember(Record):
-    """One demonstration of a bundle: its energy cost and whether the robot can follow it."""
+class Segmentations(Record, Mapping[str, Segmentation]):
+    """The segmentation of every demonstration, by demonstration name (segments.json)."""
 
-    demo: str
-    cost_m2: float
-    feasible: bool
-    reason: str = ""
+    demos: dict[str, Segmentation] = field(default_factory=dict)
 
+    def __getitem__(self, demo: str) -> Segmentation:
+        return self.demos[demo]
 
-@dataclass(eq=False)
-class TrajectoryBundle(Record):
-    """Several demonstrations of one task, aligned by progress along the path.
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.demos)
 
-    `member_positions_m` is [member, sample, xyz] on the common progress samples; `mean_m`
-    and `envelope_m` (the largest distance of any member from the mean) summarise the bundle.
-    `selected` names the chosen member, None when no member is feasible. A bundle of hand
-    trajectories also holds one bundle per hand marker: `components` names them and
-    `component_positions_m` is [component, member, sample, xyz] (each aligned on its own arc
-    length); a member is a demonstration, all its components together.
-    """
+    def __len__(self) -> int:
+        return len(self.demos)
 
-    members: list[BundleMember]
-    progress: np.ndarray = array_field(float, (-1,))
-    member_positions_m: np.ndarray = array_field(float, (-1, -1, 3))
-    mean_m: np.ndarray = array_field(float, (-1, 3))
-    envelope_m: np.ndarray = array_field(float, (-1,))
-    selected: str | None = None
-    components: list[str] = field(default_factory=list)
-    component_positions_m: np.ndarray | None = array_field(float, (-1, -1, -1, 3), optional=True)
+    def save(self, path: Path) -> None:
+        """Write segments.json: one Segmentation per demonstration name."""
+        write_json(path, encode(self.demos))
 
-    def check(self) -> None:
-        names = [member.demo for member in self.members]
-        if not names or len(self.progress) == 0:
-            raise ValueError("TrajectoryBundle: expected at least one member and one sample")
-        if self.selected is not None and self.selected not in names:
-            raise ValueError(f"TrajectoryBundle.selected: '{self.selected}' is not a member")
-        if self.member_positions_m.shape[:2] != (len(names), len(self.progress)):
-            raise ValueError("TrajectoryBundle.member_positions_m: expected members x samples")
-        shape = (len(self.components), len(names), len(self.progress))
-        found = None if self.component_positions_m is None else self.component_positions_m.shape
-        if self.components and (found is None or found[:3] != shape):
-            raise ValueError(
-                "TrajectoryBundle.component_positions_m: expected components x members x samples"
-            )
+    @classmethod
+    def load(cls, path: Path) -> Self:
+        """Read segments.json written by `save`."""
+        return cls(decode_file(dict[str, Segmentation], path))
