@@ -57,7 +57,7 @@ def _(grids, view):
 
 @app.cell
 def _(view):
-    _warnings = "\n".join(f"- {text}" for text in view.calibration.warnings) or "none"
+    _warnings = "\n".join(f"- {text}" for text in view.calibration.quality.warnings) or "none"
     mo.vstack(
         [
             mo.md("## Calibration quality"),

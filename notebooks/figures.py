@@ -56,6 +56,7 @@ from workbench.model import (
 from workbench.model.io import read_npz, write_json
 from workbench.robotics.hand import HAND_MARKERS, GripperPath, HandGeometry, gripper_path
 from workbench.scene import Scene, load_scene
+from workbench.vision.calibrate import pixels_of
 
 if TYPE_CHECKING:
     from workbench.robotics.hand_events import Carry
@@ -361,7 +362,7 @@ def calibration_grids(view: RunView, manager: PluginManager | None = None) -> li
             continue
         points = transform_points(view.calibration.robots[robot].T_ref_from_robot, grid.points_m)
         reprojected = {
-            camera: view.calibration.pixels_from_points(points, camera) for camera in grid.pixels_px
+            camera: pixels_of(view.calibration, camera, points) for camera in grid.pixels_px
         }
         grids.append(GridView(robot, points, dict(grid.pixels_px), reprojected))
     return grids
@@ -871,10 +872,9 @@ def calibration_rows(calibration: Calibration) -> list[dict[str, Any]]:
         {"item": f"robot {name}", "figure": "grid fit RMS (mm)", "value": 1000 * robot.rms_m}
         for name, robot in calibration.robots.items()
     ]
-    rows += [
-        {"item": "quality", "figure": key, "value": value}
-        for key, value in calibration.quality.items()
-    ]
+    quality = calibration.quality
+    figures = {"leave_one_out_rms_mm": quality.leave_one_out_rms_mm, **quality.extras}
+    rows += [{"item": "quality", "figure": key, "value": value} for key, value in figures.items()]
     return [dict(row, value=round(float(row["value"]), 4)) for row in rows]
 
 
@@ -1078,11 +1078,11 @@ def metric_rows(view: RunView) -> list[dict[str, Any]]:
                     "calibration.json",
                 )
             )
-        if "leave_one_out_rms_mm" in view.calibration.quality:
+        if not math.isnan(view.calibration.quality.leave_one_out_rms_mm):
             rows.append(
                 _check(
                     "calibration leave-one-out RMS (mm)",
-                    view.calibration.quality["leave_one_out_rms_mm"],
+                    view.calibration.quality.leave_one_out_rms_mm,
                     TOLERANCES["leave_one_out_rms_mm"],
                     "calibration.json",
                 )

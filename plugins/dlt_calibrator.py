@@ -10,6 +10,7 @@ reported positions), and a joint refinement of all cameras and transforms follow
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -17,12 +18,20 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from workbench.errors import SceneError
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import Parameter, Progress, StageImplementation
+from workbench.api import (
+    Calibration,
+    CalibrationRecording,
+    CameraCalibration,
+    GridObservation,
+    Parameter,
+    Progress,
+    RobotCalibration,
+    Scene,
+    SceneError,
+    StageImplementation,
+    hookimpl,
+)
 from workbench.geometry import kabsch, transform_from_rotation_translation, transform_points
-from workbench.model import Calibration, CameraCalibration, RobotCalibration
-from workbench.scene import CalibrationRecording, Scene
 from workbench.vision import dlt
 from workbench.vision.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
 from workbench.vision.calibrate import calibrate_cameras, calibration_quality, triangulate
@@ -35,13 +44,16 @@ OUTLIER_FLOOR_PX = 1.0  # when it is also more than this far off
 
 
 @dataclass(frozen=True)
-class GridObservation:
-    """A robot's grid: reported positions [G, 3] (its frame, m) and median pixels per camera."""
+class FittedGrid:
+    """The points of a robot's grid the fit uses: reported positions [G', 3] (its frame, m)
+    and median pixels per camera, every one seen; `notes` name the points left out, and
+    `observed` keeps every grid point as seen (saved in calibration.json)."""
 
     robot: str
     points_m: np.ndarray
     pixels_px: dict[str, np.ndarray]
     notes: list[str]
+    observed: GridObservation
 
 
 def grid_points(recording: CalibrationRecording) -> list[np.ndarray]:
@@ -110,12 +122,12 @@ class DltCalibrator:
             cameras, transforms = refine_jointly(cameras, transforms, grids, reference)
         return self._assemble(scene, cameras, transforms, grids)
 
-    def _cameras(self, grid: GridObservation) -> dict[str, CameraCalibration]:
+    def _cameras(self, grid: FittedGrid) -> dict[str, CameraCalibration]:
         return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
 
     def observe(
         self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
-    ) -> GridObservation:
+    ) -> FittedGrid:
         """The median marker pixel of every grid point in every camera.
 
         A rest frame where the marker is hidden, or where its blob has merged with another
@@ -160,11 +172,13 @@ class DltCalibrator:
             f"left out: the marker {' and '.join(reasons[index])}"
             for index in sorted(reasons)
         ]
-        return GridObservation(
+        frames = np.array([rest_frames[group[len(group) // 2]] for group in groups])
+        return FittedGrid(
             recording.name,
             points[usable],
             {camera: found[usable] for camera, found in pixels.items()},
             notes,
+            GridObservation(points, pixels, frames),
         )
 
     def _blobs_at(
@@ -211,39 +225,38 @@ class DltCalibrator:
         scene: Scene,
         cameras: dict[str, CameraCalibration],
         transforms: dict[str, np.ndarray],
-        grids: Mapping[str, GridObservation],
+        grids: Mapping[str, FittedGrid],
     ) -> Calibration:
         reference = grids[scene.reference_robot]
         sizes = {
             name: video.size_px
             for name, video in scene.calibrations[scene.reference_robot].videos.items()
         }
-        figures, warnings = calibration_quality(
+        quality = calibration_quality(
             reference.points_m, reference.pixels_px, cameras, sizes, self.refine
         )
-        quality = {key: value for key, value in figures.items() if not key.endswith(("rms", "max"))}
-        for key in ("grid_rms", "leave_one_out_rms", "leave_one_out_max"):
-            quality[f"{key}_mm"] = 1000.0 * figures[key]
         robots = {}
         for robot, grid in grids.items():
             in_reference = transform_points(transforms[robot], grid.points_m)
             errors = np.linalg.norm(triangulate(cameras, grid.pixels_px) - in_reference, axis=-1)
             rms = float(np.sqrt(np.mean(errors**2)))
             robots[robot] = RobotCalibration(transforms[robot], rms)
-            quality[f"{robot}.grid_rms_mm"] = 1000.0 * rms
-            quality[f"{robot}.grid_points"] = float(len(grid.points_m))
+            quality.extras[f"{robot}.grid_rms_mm"] = 1000.0 * rms
+            quality.extras[f"{robot}.grid_points"] = float(len(grid.points_m))
         notes = [note for grid in grids.values() for note in grid.notes]
-        return Calibration(scene.reference_robot, cameras, robots, quality, notes + warnings)
+        quality.warnings = notes + quality.warnings
+        observed = {robot: grid.observed for robot, grid in grids.items()}
+        return Calibration(scene.reference_robot, cameras, robots, quality, observed)
 
 
-def fit_robot(cameras: Mapping[str, CameraCalibration], grid: GridObservation) -> np.ndarray:
+def fit_robot(cameras: Mapping[str, CameraCalibration], grid: FittedGrid) -> np.ndarray:
     """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one."""
     rotation, translation = kabsch(grid.points_m, triangulate(cameras, grid.pixels_px))
     return transform_from_rotation_translation(rotation, translation)
 
 
 def reprojection_errors(
-    cameras: Mapping[str, CameraCalibration], T_ref_from_robot: np.ndarray, grid: GridObservation
+    cameras: Mapping[str, CameraCalibration], T_ref_from_robot: np.ndarray, grid: FittedGrid
 ) -> np.ndarray:
     """Largest reprojection error (px) over the cameras of each grid point [G]."""
     points = transform_points(T_ref_from_robot, grid.points_m)
@@ -257,9 +270,9 @@ def reprojection_errors(
 
 
 def without_outliers(
-    grid: GridObservation,
-    fit: Callable[[GridObservation], tuple[Mapping[str, CameraCalibration], np.ndarray]],
-) -> GridObservation:
+    grid: FittedGrid,
+    fit: Callable[[FittedGrid], tuple[Mapping[str, CameraCalibration], np.ndarray]],
+) -> FittedGrid:
     """The grid less the points that reproject far worse than the others (a partly hidden
     marker's centroid is off), each with a note. `fit` gives the cameras and the robot's
     transform for a grid; it is redone after each of up to three rounds."""
@@ -275,11 +288,11 @@ def without_outliers(
             "is probably partly hidden"
             for index in np.flatnonzero(bad)
         ]
-        grid = GridObservation(
-            grid.robot,
-            grid.points_m[~bad],
-            {camera: pixels[~bad] for camera, pixels in grid.pixels_px.items()},
-            grid.notes + notes,
+        grid = dataclasses.replace(
+            grid,
+            points_m=grid.points_m[~bad],
+            pixels_px={camera: pixels[~bad] for camera, pixels in grid.pixels_px.items()},
+            notes=grid.notes + notes,
         )
     return grid
 
@@ -287,7 +300,7 @@ def without_outliers(
 def refine_jointly(
     cameras: dict[str, CameraCalibration],
     transforms: dict[str, np.ndarray],
-    grids: Mapping[str, GridObservation],
+    grids: Mapping[str, FittedGrid],
     reference: str,
 ) -> tuple[dict[str, CameraCalibration], dict[str, np.ndarray]]:
     """Refine every camera's DLT and every robot's transform together by reprojection error."""

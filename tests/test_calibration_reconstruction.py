@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 import tomli_w
 from scipy.spatial.transform import Rotation
-from synthetic import BACKGROUND, OBJECT, T_REF_FROM_RIGHT, true_dlts, write_synthetic_scene
+from synthetic import (
+    BACKGROUND,
+    OBJECT,
+    T_REF_FROM_RIGHT,
+    grid_in_robot_frame,
+    true_dlts,
+    write_synthetic_scene,
+)
 
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.plugins import PluginManager
@@ -20,6 +27,7 @@ from workbench.geometry import rotation_angle_deg
 from workbench.model import Calibration, MarkerPath, PosePath
 from workbench.scene import load_scene
 from workbench.vision import dlt
+from workbench.vision.calibrate import pixels_of
 from workbench.vision.dlt import CalibrationInputError
 from workbench_plugins.reconstruction import (
     enough_pixels,
@@ -61,19 +69,36 @@ def run_stages(root: Path, out: Path, *stages: str) -> RunFolder:
     return run
 
 
-def test_cameras_are_calibrated_from_the_robot_grid(single, tmp_path: Path) -> None:
-    run = run_stages(single.root, tmp_path / "run", "calibrator")
-    calibration = Calibration.load(run.calibration_path)
+@pytest.fixture(scope="module")
+def calibrated(single, tmp_path_factory) -> Calibration:
+    """The single-robot scene's saved calibration."""
+    run = run_stages(single.root, tmp_path_factory.mktemp("calibrated") / "run", "calibrator")
+    return Calibration.load(run.calibration_path)
+
+
+def test_cameras_are_calibrated_from_the_robot_grid(single, calibrated: Calibration) -> None:
     probe = np.array([[0.4, 0.05, 0.1], [0.5, -0.1, 0.3], [0.35, 0.1, 0.05]])
     for index, camera in enumerate(("cam0", "cam1")):
-        assert calibration.cameras[camera].reprojection_rms_px < 0.25
-        offset = calibration.pixels_from_points(probe, camera) - dlt.pixels_from_points(
+        assert calibrated.cameras[camera].reprojection_rms_px < 0.25
+        offset = pixels_of(calibrated, camera, probe) - dlt.pixels_from_points(
             single.dlts[index], probe
         )
         assert np.abs(offset).max() < 0.3
-    assert calibration.quality["leave_one_out_rms_mm"] < 1.5
-    assert calibration.quality["grid_rms_mm"] < 1.5
-    np.testing.assert_array_equal(calibration.robots["left"].T_ref_from_robot, np.eye(4))
+    assert calibrated.quality.leave_one_out_rms_mm < 1.5
+    assert calibrated.quality.extras["grid_rms_mm"] < 1.5
+    assert calibrated.quality.reprojection_rms_px == {
+        camera: found.reprojection_rms_px for camera, found in calibrated.cameras.items()
+    }
+    np.testing.assert_array_equal(calibrated.robots["left"].T_ref_from_robot, np.eye(4))
+
+
+def test_the_calibrator_saves_the_grid_it_observed(single, calibrated: Calibration) -> None:
+    grid = calibrated.grids["left"]
+    np.testing.assert_array_equal(grid.points_m, grid_in_robot_frame())
+    np.testing.assert_array_equal(grid.frames, 3 * np.arange(27) + 1)  # two rest frames a point
+    for index, camera in enumerate(("cam0", "cam1")):
+        error = grid.pixels_px[camera] - dlt.pixels_from_points(single.dlts[index], grid.points_m)
+        assert np.abs(error).max() < 0.12  # 0.08 px measured
 
 
 def test_second_robot_frame_comes_out_of_its_grid(dual, tmp_path: Path) -> None:
@@ -83,8 +108,9 @@ def test_second_robot_frame_comes_out_of_its_grid(dual, tmp_path: Path) -> None:
     assert np.linalg.norm(found[:3, 3] - T_REF_FROM_RIGHT[:3, 3]) < 1.5e-3
     assert rotation_angle_deg(found[:3, :3], T_REF_FROM_RIGHT[:3, :3]) < 0.15
     # The other robot's static marker is ignored; points where the two blobs merge are dropped.
-    assert all("merges with another blob" in note for note in calibration.warnings)
-    assert calibration.quality["right.grid_points"] >= 20
+    assert all("merges with another blob" in note for note in calibration.quality.warnings)
+    assert calibration.quality.extras["right.grid_points"] >= 20
+    assert set(calibration.grids) == {"left", "right"}
 
 
 @pytest.fixture(scope="module")
@@ -150,10 +176,13 @@ def test_a_grid_point_hidden_from_a_camera_is_dropped(single, tmp_path: Path) ->
     calibration = Calibration.load(
         run_stages(root, tmp_path / "run", "calibrator").calibration_path
     )
-    assert calibration.quality["left.grid_points"] == 26
+    assert calibration.quality.extras["left.grid_points"] == 26
     assert any(
-        "grid point 1 " in note and "hidden in cam1" in note for note in calibration.warnings
+        "grid point 1 " in note and "hidden in cam1" in note
+        for note in calibration.quality.warnings
     )
+    grid = calibration.grids["left"]
+    assert np.isnan(grid.pixels_px["cam1"][1]).all() and np.isfinite(grid.pixels_px["cam0"]).all()
     assert calibration.cameras["cam1"].reprojection_rms_px < 0.25
 
 

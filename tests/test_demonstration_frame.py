@@ -22,6 +22,7 @@ from workbench.geometry import rotation_angle_deg, transform_from_rotation_trans
 from workbench.model import Calibration, MarkerPath, PosePath
 from workbench.scene import Scene, load_scene
 from workbench.vision import dlt
+from workbench.vision.calibrate import projection_matrix
 
 BENCH_RPY_DEG = (3.0, -2.0, 40.0)
 BENCH_TRANSLATION_M = (0.2, 0.15, 0.05)
@@ -157,7 +158,7 @@ def _bench_calibration(calibration: Calibration, T_ab: np.ndarray) -> Calibratio
     """The cameras of `calibration` (frame a) expressed in frame b: P_b = P_a T_ab. The robot
     transforms stay in frame a: the reconstructor reads only the cameras."""
     cameras = {
-        name: dataclasses.replace(camera, dlt=dlt.dlt_from_matrix(camera.projection_matrix @ T_ab))
+        name: dataclasses.replace(camera, dlt=dlt.dlt_from_matrix(projection_matrix(camera) @ T_ab))
         for name, camera in calibration.cameras.items()
     }
     return dataclasses.replace(calibration, cameras=cameras)

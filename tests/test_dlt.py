@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from cameras import EYES_M, grid_points, projection_matrix
 
-from workbench.vision import dlt
+from workbench.model import Calibration, CameraCalibration, RobotCalibration
+from workbench.vision import calibrate, dlt
 
 PIXEL_SIGMA_PX = 0.3
 
@@ -58,6 +59,32 @@ def test_triangulation_from_any_subset_of_cameras(cameras: np.ndarray) -> None:
     np.testing.assert_allclose(estimate[:10], points[:10], atol=1e-9)
     assert np.isnan(estimate[10:12]).all()
     np.testing.assert_allclose(estimate[12:], points[12:], atol=1e-9)
+
+
+def test_a_calibration_projects_and_triangulates(cameras: np.ndarray) -> None:
+    names = ("cam0", "cam1", "cam2")
+    calibration = Calibration(
+        "left",
+        {name: CameraCalibration(row) for name, row in zip(names, cameras, strict=True)},
+        {"left": RobotCalibration(np.eye(4))},
+    )
+    points = grid_points(4, 0.2).reshape(8, 8, 3)
+    pixels = {name: calibrate.pixels_of(calibration, name, points) for name in names}
+    np.testing.assert_array_equal(pixels["cam1"], project(cameras[1:2], points)[0])
+    seen = {name: np.ones((8, 8), bool) for name in names}
+    seen["cam0"][0] = seen["cam1"][0] = False  # only cam2 sees the first row: no point there
+    estimate = calibrate.points_of(calibration, pixels, seen)
+    assert np.isnan(estimate[0]).all()
+    np.testing.assert_allclose(estimate[1:], points[1:], atol=1e-9)
+    pair = {name: pixels[name] for name in ("cam2", "cam0")}
+    np.testing.assert_allclose(calibrate.points_of(calibration, pair), points, atol=1e-9)
+
+
+def test_projection_matrix_from_dlt() -> None:
+    matrix = calibrate.projection_matrix(CameraCalibration(np.arange(1.0, 12.0)))
+    assert matrix.shape == (3, 4)
+    assert matrix[2, 3] == 1.0
+    assert matrix[1, 0] == 5.0
 
 
 def test_triangulation_is_batched_over_frames_and_markers(cameras: np.ndarray) -> None:

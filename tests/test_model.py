@@ -14,8 +14,10 @@ from workbench.errors import DataFileError
 from workbench.model import (
     BundleMember,
     Calibration,
+    CalibrationQuality,
     CameraCalibration,
     GoalError,
+    GridObservation,
     MarkerPath,
     Operation,
     PixelTracks,
@@ -99,7 +101,25 @@ def calibrations(draw) -> Calibration:
             for name in cameras
         },
         robots={name: RobotCalibration(draw(float_arrays(4, 4)), draw(FLOATS)) for name in robots},
-        quality=draw(st.dictionaries(NAMES, FINITE, max_size=3)),
+        quality=CalibrationQuality(
+            {name: draw(FLOATS) for name in draw(st.sets(st.sampled_from(cameras)))},
+            draw(FLOATS),
+            draw(st.lists(NAMES, max_size=3)),
+            draw(st.dictionaries(NAMES, FLOATS, max_size=3)),
+        ),
+        grids={
+            robot: draw(grid_observations(cameras)) for robot in robots[: draw(st.integers(0, 3))]
+        },
+    )
+
+
+@st.composite
+def grid_observations(draw, cameras: list[str]) -> GridObservation:
+    count = draw(st.integers(0, 5))
+    return GridObservation(
+        draw(float_arrays(count, 3)),
+        {camera: draw(float_arrays(count, 2)) for camera in cameras},
+        np.array(draw(st.lists(st.integers(0, 10_000), min_size=count, max_size=count)), int),
     )
 
 
@@ -295,10 +315,3 @@ def test_malformed_files_name_the_file(tmp_path: Path) -> None:
         Calibration.load(calibration)
     with pytest.raises(DataFileError, match="file not found"):
         PixelTracks.load(tmp_path / "absent.npz")
-
-
-def test_projection_matrix_from_dlt() -> None:
-    camera = CameraCalibration(np.arange(1.0, 12.0))
-    assert camera.projection_matrix.shape == (3, 4)
-    assert camera.projection_matrix[2, 3] == 1.0
-    assert camera.projection_matrix[1, 0] == 5.0

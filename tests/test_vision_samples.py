@@ -28,7 +28,7 @@ def test_calibration_meets_its_figures(processed) -> None:
     calibration = Calibration.load(run.calibration_path)
     for camera in scene.camera_names:
         assert calibration.cameras[camera].reprojection_rms_px <= 0.5
-    assert calibration.quality["leave_one_out_rms_mm"] <= 2.0
+    assert calibration.quality.leave_one_out_rms_mm <= 2.0
 
 
 def test_robot_transforms_match_truth(processed) -> None:

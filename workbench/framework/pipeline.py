@@ -31,6 +31,7 @@ from workbench.model import (
     ReplayResult,
     Segmentations,
 )
+from workbench.model.codec import encode
 from workbench.model.io import write_json
 from workbench.scene import Scene, load_scene
 
@@ -82,7 +83,11 @@ def _track(tracker: Any, scene: Scene, run: RunFolder, progress: Progress) -> Fi
 def _calibrate(calibrator: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
     calibration = calibrator.calibrate(scene, progress)
     calibration.save(run.calibration_path)
-    return dict(calibration.quality)
+    quality = calibration.quality
+    rms = {
+        f"{camera}.reprojection_rms_px": px for camera, px in quality.reprojection_rms_px.items()
+    }
+    return encode({**rms, "leave_one_out_rms_mm": quality.leave_one_out_rms_mm})
 
 
 def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:

@@ -4,7 +4,13 @@ Every record that is a file has `save(path)` and `load(path)`.
 """
 
 from workbench.model.bundle import BundleMember, TrajectoryBundle
-from workbench.model.calibration import Calibration, CameraCalibration, RobotCalibration
+from workbench.model.calibration import (
+    Calibration,
+    CalibrationQuality,
+    CameraCalibration,
+    GridObservation,
+    RobotCalibration,
+)
 from workbench.model.codec import Record
 from workbench.model.paths import MarkerPath, PosePath
 from workbench.model.plan import Operation, Plan
@@ -17,8 +23,10 @@ __all__ = [
     "SEGMENT_KINDS",
     "BundleMember",
     "Calibration",
+    "CalibrationQuality",
     "CameraCalibration",
     "GoalError",
+    "GridObservation",
     "MarkerPath",
     "Operation",
     "PixelTracks",

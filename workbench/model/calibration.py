@@ -1,14 +1,14 @@
-"""Camera and robot calibration: DLT coefficients per camera, transforms between robots."""
+"""Camera and robot calibration: DLT coefficients per camera, transforms between robots, how
+well they fit, and the grids the calibrator observed."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from workbench.model.codec import Record, array_field
-from workbench.vision import dlt
 
 
 @dataclass(eq=False)
@@ -24,11 +24,6 @@ class CameraCalibration(Record):
     reprojection_rms_px: float = float("nan")
     point_count: int = 0
 
-    @property
-    def projection_matrix(self) -> np.ndarray:
-        """The 3x4 projection matrix whose last element is 1."""
-        return dlt.matrix_from_dlt(self.dlt)
-
 
 @dataclass(eq=False)
 class RobotCalibration(Record):
@@ -39,38 +34,85 @@ class RobotCalibration(Record):
 
 
 @dataclass(eq=False)
+class CalibrationQuality(Record):
+    """How good a calibration is, in the same terms for every calibrator.
+
+    `reprojection_rms_px` per camera; `leave_one_out_rms_mm`, the RMS 3D error of each
+    calibration point triangulated by cameras calibrated without it (NaN when the calibrator
+    does not measure it); `warnings` in words (points left out, a flat or small grid);
+    `extras`, the calibrator's own figures by its own names.
+    """
+
+    reprojection_rms_px: dict[str, float] = field(default_factory=dict)
+    leave_one_out_rms_mm: float = float("nan")
+    warnings: list[str] = field(default_factory=list)
+    extras: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(eq=False)
+class GridObservation(Record):
+    """What a calibrator saw of one robot's grid of rest points.
+
+    `points_m` [G, 3] are the positions the robot reported (its own base frame, metres);
+    `pixels_px` per camera [G, 2] the marker's pixel at each, NaN where that camera did not
+    see it; `frames` [G] one rest frame of each grid point in the calibration videos.
+    """
+
+    points_m: np.ndarray = array_field(float, (-1, 3))
+    pixels_px: dict[str, np.ndarray]
+    frames: np.ndarray = array_field(int, (-1,))
+
+    def __post_init__(self) -> None:
+        self.pixels_px = {camera: _pixels(values) for camera, values in self.pixels_px.items()}
+        super().__post_init__()
+
+    def check(self) -> None:
+        count = len(self.points_m)
+        if len(self.frames) != count:
+            raise ValueError(
+                f"GridObservation.frames: expected {count} frames, found {len(self.frames)}"
+            )
+        for camera, pixels in self.pixels_px.items():
+            if pixels.shape != (count, 2):
+                raise ValueError(
+                    f"GridObservation.pixels_px['{camera}']: expected shape ({count}, 2), "
+                    f"found {pixels.shape}"
+                )
+
+
+def _pixels(values: object) -> np.ndarray:
+    """Pixels as a float array; an empty list (as JSON holds no points) as shape (0, 2)."""
+    array = np.asarray(values, float)
+    return array.reshape(0, 2) if array.size == 0 else array
+
+
+@dataclass(eq=False)
 class Calibration(Record):
-    """All cameras and robots of a cell, in the reference robot's frame (metres)."""
+    """All cameras and robots of a cell, in the reference robot's frame (metres).
+
+    `grids` holds each robot's observed grid, by robot name, for a calibrator that has one.
+    """
 
     reference_robot: str
     cameras: dict[str, CameraCalibration]
     robots: dict[str, RobotCalibration]
-    quality: dict[str, float]
-    warnings: list[str] = field(default_factory=list)
+    quality: CalibrationQuality = field(default_factory=CalibrationQuality)
+    grids: dict[str, GridObservation] = field(default_factory=dict)
 
     def check(self) -> None:
         if self.reference_robot not in self.robots:
             raise ValueError(
                 f"Calibration.robots: the reference robot '{self.reference_robot}' is missing"
             )
+        for name, known, found in (
+            ("quality.reprojection_rms_px", self.cameras, self.quality.reprojection_rms_px),
+            ("grids", self.robots, self.grids),
+        ):
+            if unknown := sorted(set(found) - set(known)):
+                raise ValueError(
+                    f"Calibration.{name}: {unknown} not among the calibration's {sorted(known)}"
+                )
 
     def dlts(self, cameras: Sequence[str]) -> np.ndarray:
         """The DLT coefficients [C, 11] of the named cameras."""
         return np.stack([self.cameras[name].dlt for name in cameras])
-
-    def pixels_from_points(self, points_m: np.ndarray, camera: str) -> np.ndarray:
-        """Project points [..., 3] (reference robot frame) into one camera: pixels [..., 2]."""
-        return dlt.pixels_from_points(self.cameras[camera].dlt, points_m)
-
-    def points_from_pixels(
-        self, pixels_px: Mapping[str, np.ndarray], seen: Mapping[str, np.ndarray] | None = None
-    ) -> np.ndarray:
-        """Triangulate pixels [..., 2] of any two or more cameras into points [..., 3].
-
-        `seen` [...] per camera leaves out the pixels a camera did not see; points seen by
-        fewer than two cameras are NaN.
-        """
-        names = list(pixels_px)
-        mask = None if seen is None else np.stack([seen[name] for name in names])
-        stacked = np.stack([pixels_px[name] for name in names])
-        return dlt.points_from_pixels(self.dlts(names), stacked, mask)

@@ -1,9 +1,10 @@
-"""Calibrating cameras from known 3D points, and how good the calibration is.
+"""Calibrating cameras from known 3D points, how good the calibration is, and using it.
 
 Usable as a library: `calibrate_cameras` takes N >= 6 known points (any length unit) and
-their pixels in any number of cameras; `calibration_quality` reports reprojection error,
-3D error on the points and leave-one-out 3D error (in the points' unit), condition numbers,
-and warnings when the points are too few, too flat or too small in the images.
+their pixels in any number of cameras; `calibration_quality` reports, for points in metres,
+reprojection error, leave-one-out 3D error, and as extras the 3D error on the points and
+condition numbers, with warnings when the points are too few, too flat or too small in the
+images. `pixels_of` projects points through a `Calibration`, `points_of` triangulates.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from workbench.model import CameraCalibration
+from workbench.model import Calibration, CalibrationQuality, CameraCalibration
 from workbench.vision import dlt
 from workbench.vision.dlt import CalibrationInputError
 
@@ -61,11 +62,19 @@ def calibrate_cameras(
 
 
 def triangulate(
-    cameras: Mapping[str, CameraCalibration], pixels_px: Mapping[str, np.ndarray]
+    cameras: Mapping[str, CameraCalibration],
+    pixels_px: Mapping[str, np.ndarray],
+    seen: Mapping[str, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """Points [N, 3] from the pixels [N, 2] of the named cameras."""
-    dlts = np.stack([cameras[name].dlt for name in pixels_px])
-    return dlt.points_from_pixels(dlts, np.stack(list(pixels_px.values())))
+    """Points [..., 3] from the pixels [..., 2] of the named cameras (two or more).
+
+    `seen` [...] per camera leaves out the pixels a camera did not see; points seen by
+    fewer than two cameras are NaN.
+    """
+    names = list(pixels_px)
+    mask = None if seen is None else np.stack([seen[name] for name in names])
+    dlts = np.stack([cameras[name].dlt for name in names])
+    return dlt.points_from_pixels(dlts, np.stack([pixels_px[name] for name in names]), mask)
 
 
 def leave_one_out_errors(
@@ -84,42 +93,56 @@ def leave_one_out_errors(
 
 
 def calibration_quality(
-    points: np.ndarray,
+    points_m: np.ndarray,
     pixels_px: Mapping[str, np.ndarray],
     cameras: Mapping[str, CameraCalibration],
     image_sizes_px: Mapping[str, tuple[int, int]] | None = None,
     refine: bool = True,
-) -> tuple[dict[str, float], list[str]]:
-    """Figures (lengths in the points' unit, pixels in px) and warnings of a calibration."""
-    figures: dict[str, float] = {}
+) -> CalibrationQuality:
+    """The quality of cameras calibrated on points [N, 3] (metres) and their pixels.
+
+    Extras: per camera its DLT condition number (`<camera>.condition_number`); the 3D RMS on
+    the points (`grid_rms_mm`), the largest leave-one-out error (`leave_one_out_max_mm`) and
+    the points' thickness over extent (`grid_flatness`).
+    """
+    extras: dict[str, float] = {}
     warnings: list[str] = []
-    for camera, calibration in cameras.items():
-        figures[f"{camera}.reprojection_rms_px"] = calibration.reprojection_rms_px
+    for camera in cameras:
         seen = np.all(np.isfinite(pixels_px[camera]), axis=-1)
-        figures[f"{camera}.condition_number"] = dlt.dlt_condition_number(
-            points[seen], pixels_px[camera][seen]
+        extras[f"{camera}.condition_number"] = dlt.dlt_condition_number(
+            points_m[seen], pixels_px[camera][seen]
         )
         if image_sizes_px is not None:
             _check_image_coverage(camera, pixels_px[camera][seen], image_sizes_px[camera], warnings)
-    errors = np.linalg.norm(triangulate(cameras, pixels_px) - points, axis=-1)
-    figures["grid_rms"] = float(np.sqrt(np.mean(errors**2)))
+    errors = np.linalg.norm(triangulate(cameras, pixels_px) - points_m, axis=-1)
+    extras["grid_rms_mm"] = 1000.0 * _rms(errors)
     loo = (
-        leave_one_out_errors(points, pixels_px, refine) if len(points) > dlt.MIN_POINTS else errors
+        leave_one_out_errors(points_m, pixels_px, refine)
+        if len(points_m) > dlt.MIN_POINTS
+        else errors
     )
-    figures["leave_one_out_rms"] = float(np.sqrt(np.mean(loo**2)))
-    figures["leave_one_out_max"] = float(loo.max())
-    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
-    figures["grid_flatness"] = float(spread[2] / spread[0])
-    if figures["grid_flatness"] < FLAT_GRID_RATIO:
+    extras["leave_one_out_max_mm"] = 1000.0 * float(loo.max())
+    spread = np.linalg.svd(points_m - points_m.mean(axis=0), compute_uv=False)
+    extras["grid_flatness"] = float(spread[2] / spread[0])
+    if extras["grid_flatness"] < FLAT_GRID_RATIO:
         warnings.append(
-            f"the calibration points are flat (thickness/extent {figures['grid_flatness']:.2f} < "
+            f"the calibration points are flat (thickness/extent {extras['grid_flatness']:.2f} < "
             f"{FLAT_GRID_RATIO}): depth along the thin direction is poorly determined"
         )
-    if len(points) < 15:
+    if len(points_m) < 15:
         warnings.append(
-            f"only {len(points)} calibration points; 27 (a 3x3x3 grid) or more is better"
+            f"only {len(points_m)} calibration points; 27 (a 3x3x3 grid) or more is better"
         )
-    return figures, warnings
+    return CalibrationQuality(
+        reprojection_rms_px={name: camera.reprojection_rms_px for name, camera in cameras.items()},
+        leave_one_out_rms_mm=1000.0 * _rms(loo),
+        warnings=warnings,
+        extras=extras,
+    )
+
+
+def _rms(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(errors**2)))
 
 
 def _check_image_coverage(
@@ -132,3 +155,23 @@ def _check_image_coverage(
             f"camera '{camera}': the calibration points cover only {100 * fraction:.1f}% of the "
             f"image; results far from the grid will be less accurate"
         )
+
+
+def projection_matrix(camera: CameraCalibration) -> np.ndarray:
+    """The camera's 3x4 projection matrix, whose last element is 1."""
+    return dlt.matrix_from_dlt(camera.dlt)
+
+
+def pixels_of(calibration: Calibration, camera: str, points_m: np.ndarray) -> np.ndarray:
+    """Project points [..., 3] (reference robot frame) into one camera: pixels [..., 2]."""
+    return dlt.pixels_from_points(calibration.cameras[camera].dlt, points_m)
+
+
+def points_of(
+    calibration: Calibration,
+    pixels_px: Mapping[str, np.ndarray],
+    seen: Mapping[str, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Triangulate pixels [..., 2] of any two or more cameras into points [..., 3] (see
+    `triangulate`)."""
+    return triangulate(calibration.cameras, pixels_px, seen)
