@@ -22,11 +22,15 @@ import cv2
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from workbench.errors import WorkbenchError
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import Parameter, Progress, StageImplementation
-from workbench.model import PixelTracks
-from workbench.scene import MarkerSpec
+from workbench.api import (
+    MarkerSpec,
+    Parameter,
+    PixelTracks,
+    Progress,
+    StageImplementation,
+    WorkbenchError,
+    hookimpl,
+)
 from workbench.vision.blobs import (
     COLOUR_PARAMETERS,
     Blob,

@@ -22,11 +22,18 @@ from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import Parameter, Progress, StageImplementation
+from workbench.api import (
+    Calibration,
+    MarkerPath,
+    Parameter,
+    PixelTracks,
+    PosePath,
+    Progress,
+    Scene,
+    StageImplementation,
+    hookimpl,
+)
 from workbench.geometry import kabsch
-from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
-from workbench.scene import Scene
 from workbench.vision import dlt
 
 WORKBENCH_HOOK_API = 1

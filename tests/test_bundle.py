@@ -64,7 +64,7 @@ def shifted(path: PosePath, offset_m: list[float]) -> PosePath:
 
 
 def calibration() -> Calibration:
-    return Calibration("left", {}, {"left": RobotCalibration(np.eye(4))}, {})
+    return Calibration("left", {}, {"left": RobotCalibration(np.eye(4))})
 
 
 @pytest.fixture(scope="module")

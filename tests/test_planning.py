@@ -204,7 +204,7 @@ def test_executor_needs_the_cell_section(replayed, tmp_path: Path) -> None:
 
 def _calibration(scene, robots: dict[str, np.ndarray]) -> Calibration:
     return Calibration(
-        scene.reference_robot, {}, {name: RobotCalibration(T) for name, T in robots.items()}, {}
+        scene.reference_robot, {}, {name: RobotCalibration(T) for name, T in robots.items()}
     )
 
 
