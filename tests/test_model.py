@@ -23,6 +23,7 @@ from workbench.model import (
     PixelTracks,
     Plan,
     PosePath,
+    Program,
     ReplayEvent,
     ReplayResult,
     RobotCalibration,
@@ -272,6 +273,32 @@ def test_plan_round_trip(tmp_path_factory, plan: Plan) -> None:
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     plan.save(path)
     assert Plan.load(path) == plan
+
+
+def test_program_round_trip(tmp_path: Path) -> None:
+    samples = np.linspace(0.0, 1.0, 3)
+    push = Operation(
+        kind="push",
+        robot="left",
+        demo="demo",
+        segment=2,
+        description="push the carton 0.1 m along x",
+        times_s=samples,
+        positions_m=np.c_[samples, samples / 3, np.full(3, 0.1)],
+        quaternions_xyzw=np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)),
+        joint_positions_rad=np.outer(samples, np.arange(7.0)),
+        gripper_opening_m=np.full(3, 0.04),
+        object_positions_m=np.c_[samples, samples / 7, np.full(3, 0.03)],
+        object_quaternions_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)),
+        phases=["approach", "push", "retreat"],
+    )
+    program = Program(tmp_path.resolve(), "demo", Plan("left", ["left"], [push]))
+    program.save(tmp_path / "program.json")
+    assert Program.load(tmp_path / "program.json") == program
+    assert (tmp_path / "program.txt").read_text().count("\n") == 2  # a header and the push
+    (tmp_path / "program.json").write_text('{"schema": "other/1"}')
+    with pytest.raises(DataFileError, match="expected schema 'workbench-program/1'"):
+        Program.load(tmp_path / "program.json")
 
 
 @ROUND_TRIPS
