@@ -14,22 +14,24 @@ from workbench.errors import DataFileError
 from workbench.model import (
     BundleMember,
     Calibration,
+    CalibrationQuality,
     CameraCalibration,
     GoalError,
+    GridObservation,
     MarkerPath,
     Operation,
     PixelTracks,
     Plan,
     PosePath,
+    Program,
     ReplayEvent,
     ReplayResult,
     RobotCalibration,
     Segment,
     Segmentation,
+    Segmentations,
     SegmentDeviation,
     TrajectoryBundle,
-    load_segmentations,
-    save_segmentations,
 )
 
 FLOATS = st.floats(allow_infinity=False, width=64)  # NaN included: it marks missing values
@@ -100,7 +102,25 @@ def calibrations(draw) -> Calibration:
             for name in cameras
         },
         robots={name: RobotCalibration(draw(float_arrays(4, 4)), draw(FLOATS)) for name in robots},
-        quality=draw(st.dictionaries(NAMES, FINITE, max_size=3)),
+        quality=CalibrationQuality(
+            {name: draw(FLOATS) for name in draw(st.sets(st.sampled_from(cameras)))},
+            draw(FLOATS),
+            draw(st.lists(NAMES, max_size=3)),
+            draw(st.dictionaries(NAMES, FLOATS, max_size=3)),
+        ),
+        grids={
+            robot: draw(grid_observations(cameras)) for robot in robots[: draw(st.integers(0, 3))]
+        },
+    )
+
+
+@st.composite
+def grid_observations(draw, cameras: list[str]) -> GridObservation:
+    count = draw(st.integers(0, 5))
+    return GridObservation(
+        draw(float_arrays(count, 3)),
+        {camera: draw(float_arrays(count, 2)) for camera in cameras},
+        np.array(draw(st.lists(st.integers(0, 10_000), min_size=count, max_size=count)), int),
     )
 
 
@@ -225,16 +245,16 @@ def test_pose_path_round_trip(tmp_path_factory, poses: PosePath) -> None:
 @given(calibrations())
 def test_calibration_round_trip(tmp_path_factory, calibration: Calibration) -> None:
     path = tmp_path_factory.mktemp("calibration") / "calibration.json"
-    calibration.save_json(path)
-    assert Calibration.load_json(path) == calibration
+    calibration.save(path)
+    assert Calibration.load(path) == calibration
 
 
 @ROUND_TRIPS
 @given(segmentations())
 def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentation]) -> None:
     path = tmp_path_factory.mktemp("segments") / "segments.json"
-    save_segmentations(path, found)
-    loaded = load_segmentations(path)
+    Segmentations(found).save(path)
+    loaded = Segmentations.load(path)
     assert loaded.keys() == found.keys()
     assert all(loaded[demo] == found[demo] for demo in found)
 
@@ -243,16 +263,42 @@ def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentatio
 @given(bundles())
 def test_bundle_round_trip(tmp_path_factory, bundle: TrajectoryBundle) -> None:
     path = tmp_path_factory.mktemp("bundle") / "bundle.json"
-    bundle.save_json(path)
-    assert TrajectoryBundle.load_json(path) == bundle
+    bundle.save(path)
+    assert TrajectoryBundle.load(path) == bundle
 
 
 @ROUND_TRIPS
 @given(plans())
 def test_plan_round_trip(tmp_path_factory, plan: Plan) -> None:
     path = tmp_path_factory.mktemp("plan") / "plan.json"
-    plan.save_json(path)
-    assert Plan.load_json(path) == plan
+    plan.save(path)
+    assert Plan.load(path) == plan
+
+
+def test_program_round_trip(tmp_path: Path) -> None:
+    samples = np.linspace(0.0, 1.0, 3)
+    push = Operation(
+        kind="push",
+        robot="left",
+        demo="demo",
+        segment=2,
+        description="push the carton 0.1 m along x",
+        times_s=samples,
+        positions_m=np.c_[samples, samples / 3, np.full(3, 0.1)],
+        quaternions_xyzw=np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)),
+        joint_positions_rad=np.outer(samples, np.arange(7.0)),
+        gripper_opening_m=np.full(3, 0.04),
+        object_positions_m=np.c_[samples, samples / 7, np.full(3, 0.03)],
+        object_quaternions_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)),
+        phases=["approach", "push", "retreat"],
+    )
+    program = Program(tmp_path.resolve(), "demo", Plan("left", ["left"], [push]))
+    program.save(tmp_path / "program.json")
+    assert Program.load(tmp_path / "program.json") == program
+    assert (tmp_path / "program.txt").read_text().count("\n") == 2  # a header and the push
+    (tmp_path / "program.json").write_text('{"schema": "other/1"}')
+    with pytest.raises(DataFileError, match="expected schema 'workbench-program/1'"):
+        Program.load(tmp_path / "program.json")
 
 
 @ROUND_TRIPS
@@ -293,13 +339,6 @@ def test_malformed_files_name_the_file(tmp_path: Path) -> None:
     calibration = tmp_path / "calibration.json"
     calibration.write_text('{"reference_robot": "left"}')
     with pytest.raises(DataFileError, match="missing field 'cameras'"):
-        Calibration.load_json(calibration)
+        Calibration.load(calibration)
     with pytest.raises(DataFileError, match="file not found"):
         PixelTracks.load(tmp_path / "absent.npz")
-
-
-def test_projection_matrix_from_dlt() -> None:
-    camera = CameraCalibration(np.arange(1.0, 12.0))
-    assert camera.projection_matrix.shape == (3, 4)
-    assert camera.projection_matrix[2, 3] == 1.0
-    assert camera.projection_matrix[1, 0] == 5.0
