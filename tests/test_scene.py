@@ -247,7 +247,7 @@ def test_a_scene_without_base_rpy_runs_through_the_executor(tmp_path: Path) -> N
     scene = load_scene(root)
     assert scene.cell.robots["left"].base_rpy_deg == (0.0, 0.0, 0.0)
     poses, segmentation = carry_demonstration((0.45, -0.1), (0.5, 0.1), turn_deg=0.0)
-    calibration = Calibration("left", {}, {"left": RobotCalibration(np.eye(4))}, {})
+    calibration = Calibration("left", {}, {"left": RobotCalibration(np.eye(4))})
     plugins = PluginManager.discover()
     planner = plugins.get("planner", "pick-push").create()
     plan = planner.plan(scene, calibration, "synthetic", poses, segmentation, lambda *_: None)
