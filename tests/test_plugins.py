@@ -17,7 +17,8 @@ from workbench.errors import StageNotInstalledError, UnknownImplementationError
 from workbench.framework import hookspecs
 from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
 from workbench.framework.plugins import PluginManager, PluginWarning
-from workbench.framework.stages import STAGES, Parameter, StageImplementation
+from workbench.framework.stages import Parameter, StageImplementation
+from workbench.framework.table import STAGES
 from workbench.model import PixelTracks
 
 FIXTURES = Path(__file__).parent / "fixtures" / "plugins"

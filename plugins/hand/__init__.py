@@ -27,6 +27,7 @@ def workbench_bundle_selectors() -> list[StageImplementation]:
             "one bundle per hand marker; the demonstration of least summed energy whose "
             "gripper-equivalent a robot can follow, its markers kept together",
             BUNDLE_PARAMETERS,
+            inputs=("markers",),
         )
     ]
 
@@ -47,5 +48,6 @@ def workbench_planners() -> list[StageImplementation]:
             "the gripper follows the hand's gripper-equivalent, closing and opening at the "
             "detected grasp and release",
             PLANNING_PARAMETERS,
+            inputs=("markers",),
         )
     ]

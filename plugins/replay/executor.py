@@ -10,7 +10,6 @@ Poses are compared in the reference robot's frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -19,7 +18,6 @@ from scipy.spatial.transform import Rotation
 from workbench.errors import WorkbenchError
 from workbench.framework.stages import Progress
 from workbench.geometry import kabsch, rotation_angle_deg, transform_from_rotation_translation
-from workbench.grading.truth import load_demo_truth
 from workbench.model import (
     GoalError,
     Operation,
@@ -29,6 +27,7 @@ from workbench.model import (
     ReplayResult,
     Segmentation,
     SegmentDeviation,
+    World,
 )
 from workbench.scene import Scene
 from workbench.simulation.camera import Camera, render
@@ -194,8 +193,10 @@ class PyBulletExecutor:
         poses: PosePath,
         segmentation: Segmentation,
         progress: Progress,
+        world: World | None = None,
     ) -> ReplayResult:
-        """Replay `plan` from the demonstration's first pose; grade against its goal."""
+        """Replay `plan` in `world` (None: the carton at the demonstration's first pose);
+        grade against the demonstration's goal."""
         if scene.cell is None:
             raise WorkbenchError(
                 f"{scene.root / 'scene.toml'}: the executor needs a [cell] section "
@@ -205,7 +206,8 @@ class PyBulletExecutor:
         try:
             cell = build_cell(CellConfig.from_scene(scene.settings, scene.root), client)
             try:
-                replay = Replay(cell, plan, scene, poses, self.settings)
+                start = world or World.starting_at(poses, "reconstruction")
+                replay = Replay(cell, plan, start, self.settings)
                 replay.run(progress)
                 return replay.result(poses, segmentation)
             finally:
@@ -217,14 +219,11 @@ class PyBulletExecutor:
 class Replay:
     """One replay in a built cell: stepping, observing, grading."""
 
-    def __init__(
-        self, cell: Cell, plan: Plan, scene: Scene, poses: PosePath, settings: ReplaySettings
-    ) -> None:
+    def __init__(self, cell: Cell, plan: Plan, world: World, settings: ReplaySettings) -> None:
         self.cell = cell
         self.plan = plan
         self.settings = settings
         self.T_world_from_ref = cell.robots[plan.reference_robot].T_world_from_robot
-        self.truth = _true_poses(scene, plan)
         self.timelines = {
             name: Timeline.of([op for op in plan.operations if op.robot == name])
             for name in plan.robots
@@ -249,11 +248,10 @@ class Replay:
         ]
         couple_fingers(cell, settings)
         p.setTimeStep(1 / PHYSICS_HZ, physicsClientId=cell.client)
-        self._place_carton(poses if self.truth is None else self.truth)
+        self._place_carton(world)
 
-    def _place_carton(self, poses: PosePath) -> None:
-        first = int(np.flatnonzero(poses.valid)[0])
-        T_ref = matrix_from_pose(poses.positions_m[first], poses.quaternions_xyzw[first])
+    def _place_carton(self, world: World) -> None:
+        T_ref = matrix_from_pose(world.start_position_m, world.start_quaternion_xyzw)
         self.cell.set_carton_pose(self.T_world_from_ref @ T_ref)
         for name, timeline in self.timelines.items():
             joints, opening = timeline.at(0.0)
@@ -353,10 +351,7 @@ class Replay:
     def result(self, poses: PosePath, segmentation: Segmentation) -> ReplayResult:
         """Goal errors, path deviations per segment, events and the replayed path."""
         final = self.carton_ref[-1]
-        goals = [("reconstructed", poses)] + (
-            [("truth", self.truth)] if self.truth is not None else []
-        )
-        errors = [_goal_error(name, final, path) for name, path in goals]
+        errors = [_goal_error("reconstructed", final, poses)]
         path = _pose_path(np.array(self.times_s), np.array(self.carton_ref))
         deviations = [
             _deviation(index, segment.kind, poses, segment.start, segment.end, path, self.plan)
@@ -414,14 +409,6 @@ def _hand_points(robot: CellRobot, commanded_rad: np.ndarray) -> tuple[np.ndarra
     )
     reported = np.array([robot.kinematics.T_robot_from_hand(q)[:3, 3] for q in samples])
     return true, reported
-
-
-def _true_poses(scene: Scene, plan: Plan) -> PosePath | None:
-    """The demonstration's true poses when the scene is synthetic (truth/ present)."""
-    demo = plan.operations[0].demo
-    if not (Path(scene.root) / "truth" / demo / "poses.csv").exists():
-        return None
-    return load_demo_truth(scene.root, demo).poses
 
 
 def _goal_error(goal: str, final: np.ndarray, poses: PosePath) -> GoalError:

@@ -14,21 +14,12 @@ from workbench.framework.pipeline import Pipeline, StageChoice, load_config
 from workbench.framework.plugins import PluginManager, PluginWarning
 from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
-from workbench.framework.stages import STAGES
 from workbench.framework.summary import summary_table
+from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
 from workbench.scene import Scene, load_scene
 
 DEFAULT_SCENE = Path("sample_data") / "push_pick_push"
-STAGE_COMMANDS = {
-    "track": "tracker",
-    "calibrate": "calibrator",
-    "reconstruct": "reconstructor",
-    "segment": "segmenter",
-    "bundle": "bundle_selector",
-    "plan": "planner",
-    "replay": "executor",
-}
-SCENE_STAGES = ("tracker", "calibrator")  # stages that start from the scene folder itself
+STAGE_COMMANDS = {entry.command: entry.name for entry in STAGE_TABLE}
 
 
 def default_scene() -> Path:
@@ -113,20 +104,24 @@ def _build_parser() -> argparse.ArgumentParser:
         "two runs' replays per demonstration",
     )
 
-    for command, stage in STAGE_COMMANDS.items():
-        if stage in SCENE_STAGES:
+    for entry in STAGE_TABLE:
+        stage, writes = entry.name, ", ".join(entry.writes)
+        if entry.from_scene:
             sub = commands.add_parser(
-                command,
+                entry.command,
                 help=f"run the {stage} alone on a scene",
-                description=f"Run the {stage} on SCENE, into the run folder.",
+                description=f"Run the {stage} on SCENE, into the run folder (writes {writes}).",
             )
             sub.add_argument("scene", type=Path, help="scene folder")
             sub.add_argument("--out", type=Path, required=True, help="run folder to write")
         else:
+            stale = ", ".join(downstream(stage)) or "none"
             sub = commands.add_parser(
-                command,
+                entry.command,
                 help=f"run the {stage} alone on a saved run",
-                description=f"Run the {stage} on the saved outputs of RUN.",
+                description=f"Run the {stage} on the saved outputs of RUN (reads "
+                f"{', '.join(entry.reads)}; writes {writes}). The outputs of the stages that "
+                f"read them ({stale}), the summary and the report are removed.",
             )
             sub.add_argument("run", type=Path, help="run folder holding the earlier stages' output")
         if stage == "executor":
@@ -166,6 +161,10 @@ def _discover() -> PluginManager:
     return manager
 
 
+def _warn(message: str) -> None:
+    print(f"workbench: {message}", file=sys.stderr)
+
+
 def _load_scene(path: Path, manager: PluginManager) -> Scene:
     return load_scene(path, open_video=manager.open_video)
 
@@ -188,7 +187,7 @@ def _command_plugins() -> int:
 
 def _command_run(arguments: argparse.Namespace) -> int:
     manager = _discover()
-    pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress())
+    pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress(), _warn)
     scene = _load_scene(arguments.scene or default_scene(), manager)
     out = arguments.out or Path("runs") / scene.name
     try:
@@ -241,8 +240,8 @@ def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
     if stage == "executor" and arguments.run.suffix == ".json":
         return _command_replay_program(arguments)
     manager = _discover()
-    pipeline = Pipeline(manager, _stage_choices(arguments, (stage,)), TerminalProgress())
-    if stage in SCENE_STAGES:
+    pipeline = Pipeline(manager, _stage_choices(arguments, (stage,)), TerminalProgress(), _warn)
+    if ENTRIES[stage].from_scene:
         scene = _load_scene(arguments.scene, manager)
         run = RunFolder(arguments.out)
         if run.read_record().get("scene") != str(scene.root):

@@ -1,8 +1,11 @@
-"""The plugin hooks of the workbench (pluggy project name "workbench").
+"""The plugin hooks of the workbench (pluggy project name "workbench"): the contract of every
+stage, stated once, in each hook's docstring.
 
-Each registration hook returns the named implementations a plugin provides for one stage;
-the plugin manager collects them all, so several coexist and one is picked by name. A
-plugin module declares the hook API it was written for as `WORKBENCH_HOOK_API = 1`.
+Each registration hook returns the named implementations (`StageImplementation` records) a
+plugin provides for one stage; the plugin manager collects them all, so several coexist and
+one is picked by name. The stage table (table.py) names each stage's hook. A plugin module
+declares the hook API it was written for as `WORKBENCH_HOOK_API = 1`. Every stage method
+takes `progress`, a callable `progress(label, done, total)` told how far long work has got.
 """
 
 from __future__ import annotations
@@ -74,7 +77,7 @@ def workbench_bundle_selectors() -> Iterable[StageImplementation]:
     Input: the PosePath of every demonstration (reference robot frame, metres). Output: the
     members aligned by progress, their mean and envelope (metres), each member's cost and
     feasibility for the robots, and the member chosen (or None when none is feasible).
-    A selector whose ``select`` takes a ``markers`` keyword is also given every
+    Extra input (declare it in ``StageImplementation.inputs``): ``markers``, every
     demonstration's MarkerPath (object and hand markers), by name.
     """
 
@@ -83,18 +86,24 @@ def workbench_bundle_selectors() -> Iterable[StageImplementation]:
 def workbench_planners() -> Iterable[StageImplementation]:
     """Planners: ``plan(scene, calibration, demo, poses, segmentation, progress) -> Plan``.
 
-    Output: operations per robot with gripper poses (metres, each robot's own frame), joint
-    trajectories (radians), gripper openings (metres) and times (seconds). A planner whose
-    ``plan`` takes a ``markers`` keyword is also given the demonstration's MarkerPath.
+    Called once per demonstration. Output: operations per robot with gripper poses (metres,
+    each robot's own frame), joint trajectories (radians), gripper openings (metres) and times
+    (seconds). Extra inputs (declare them in ``StageImplementation.inputs``): ``markers``, the
+    demonstration's MarkerPath; ``bundle``, the bundle selector's TrajectoryBundle (its
+    ``selected`` the member chosen; None when the run has no bundle).
     """
 
 
 @hookspec
 def workbench_executors() -> Iterable[StageImplementation]:
-    """Executors: ``execute(scene, plan, poses, segmentation, progress) -> ReplayResult``.
+    """Executors: ``execute(scene, plan, poses, segmentation, progress, world=world)``
+    ``-> ReplayResult``.
 
-    Output: the replayed object path and its errors against the demonstration (metres,
-    degrees), and the events of the replay.
+    Input: the plan, the demonstration it was made from (its PosePath and Segmentation) and
+    the World to simulate: where the object truly starts (reference robot frame), from the
+    scene's truth/ or from the reconstruction, as ``world.source`` says. Output: the replayed
+    object path and its errors against the demonstration's goal ("reconstructed"; metres,
+    degrees), and the events of the replay. The pipeline adds the error from the true goal.
     """
 
 

@@ -1,42 +1,29 @@
-"""The pipeline: run the stages in order, each picked by name, each saving its output.
+"""The pipeline: run the stages of the stage table in order, each picked by name, each saving
+its output in the run folder (the work of each is in work.py).
 
-Every stage reads its inputs from the run folder and writes its output there, so the whole
-pipeline and a single stage re-run on a saved run do exactly the same work.
+Re-running one stage removes the outputs of the stages that read its own, directly or through
+another (see `table.downstream`), with the summary and the report: a run folder never mixes
+the outputs of two runs of a stage.
 """
 
 from __future__ import annotations
 
-import inspect
 import time
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from workbench.errors import PluginError, SceneError
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
-from workbench.framework.stages import STAGES, ParameterValue, Progress, no_progress
-from workbench.model import (
-    Calibration,
-    MarkerPath,
-    PixelTracks,
-    Plan,
-    PosePath,
-    ReplayResult,
-    load_program,
-    load_segmentations,
-    save_program,
-    save_segmentations,
-)
+from workbench.framework.stages import ParameterValue, Progress, StageImplementation, no_progress
+from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
+from workbench.framework.work import Figures, StageJob, replay
+from workbench.model import load_program
 from workbench.model.io import write_json
 from workbench.scene import Scene, load_scene
-
-Figures = dict[str, Any]
 
 
 @dataclass
@@ -68,115 +55,6 @@ def load_config(path: Path) -> dict[str, StageChoice]:
     return choices
 
 
-def _track(tracker: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    markers = [*scene.object.markers, *scene.hand_markers]
-    figures = {}
-    for demo, recording in scene.demonstrations.items():
-        tracks = tracker.track(recording.videos, markers, scene.fps, progress)
-        tracks.save(run.demo_path(demo, "tracks.npz"))
-        figures[demo] = {
-            "frames": tracks.frame_count,
-            "visible_fraction": round(float(tracks.visible.mean()), 4),
-        }
-    return figures
-
-
-def _calibrate(calibrator: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = calibrator.calibrate(scene, progress)
-    calibration.save_json(run.calibration_path)
-    return dict(calibration.quality)
-
-
-def _reconstruct(reconstructor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
-    figures = {}
-    for demo in scene.demonstrations:
-        tracks = PixelTracks.load(run.demo_path(demo, "tracks.npz"))
-        markers, poses = reconstructor.reconstruct(tracks, calibration, scene, progress)
-        if scene.demonstrated_at_a_bench:
-            markers = markers.transformed(scene.T_ref_from_demonstration)
-            poses = poses.transformed(scene.T_ref_from_demonstration)
-        markers.save(run.demo_path(demo, "markers.csv"))
-        poses.save(run.demo_path(demo, "poses.csv"))
-        figures[demo] = {"valid_pose_fraction": round(float(np.mean(poses.valid)), 4)}
-    return figures
-
-
-def _segment(segmenter: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    segmentations = {
-        demo: segmenter.segment(
-            PosePath.load(run.demo_path(demo, "poses.csv")), scene.object.size_m, progress
-        )
-        for demo in scene.demonstrations
-    }
-    save_segmentations(run.segments_path, segmentations)
-    return {
-        demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
-    }
-
-
-def _accepted(method: Callable[..., Any], **inputs: Callable[[], Any]) -> dict[str, Any]:
-    """The optional inputs (by keyword, each made on demand) that a stage's method takes."""
-    names = inspect.signature(method).parameters
-    return {name: make() for name, make in inputs.items() if name in names}
-
-
-def _markers(run: RunFolder, demo: str) -> MarkerPath:
-    return MarkerPath.load(run.demo_path(demo, "markers.csv"))
-
-
-def _select(selector: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
-    poses = {demo: PosePath.load(run.demo_path(demo, "poses.csv")) for demo in scene.demonstrations}
-    markers = _accepted(
-        selector.select,
-        markers=lambda: {demo: _markers(run, demo) for demo in scene.demonstrations},
-    )
-    bundle = selector.select(scene, calibration, poses, progress, **markers)
-    bundle.save_json(run.bundle_path)
-    return {
-        "selected": bundle.selected,
-        "members": {
-            member.demo: {"cost_m2": member.cost_m2, "feasible": member.feasible}
-            for member in bundle.members
-        },
-    }
-
-
-def _plan(planner: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    calibration = Calibration.load_json(run.calibration_path)
-    segmentations = load_segmentations(run.segments_path)
-    figures = {}
-    for demo in scene.demonstrations:
-        poses = PosePath.load(run.demo_path(demo, "poses.csv"))
-        markers = _accepted(planner.plan, markers=partial(_markers, run, demo))
-        plan = planner.plan(
-            scene, calibration, demo, poses, segmentations[demo], progress, **markers
-        )
-        plan.save_json(run.plan_path(demo))
-        save_program(run.program_path(demo), plan, scene.root, demo)
-        figures[demo] = {
-            "operations": [f"{op.kind} ({op.robot})" for op in plan.operations],
-            "duration_s": round(float(plan.operations[-1].times_s[-1]), 2),
-        }
-    return figures
-
-
-def _execute(executor: Any, scene: Scene, run: RunFolder, progress: Progress) -> Figures:
-    return {
-        demo: _replay(
-            executor,
-            scene,
-            Plan.load_json(run.plan_path(demo)),
-            run,
-            demo,
-            run.replay_path(demo),
-            progress,
-        )
-        for demo in scene.demonstrations
-    }
-
-
 def replay_program(
     executor: Any, program: Path, out: Path, manager: PluginManager, progress: Progress
 ) -> Figures:
@@ -184,75 +62,39 @@ def replay_program(
     (RUN/<demo>/program.json); write the result to `out`."""
     scene_root, demo, plan = load_program(program)
     scene = load_scene(scene_root, open_video=manager.open_video)
-    return _replay(executor, scene, plan, RunFolder(program.parent.parent), demo, out, progress)
-
-
-def _replay(
-    executor: Any,
-    scene: Scene,
-    plan: Plan,
-    run: RunFolder,
-    demo: str,
-    out: Path,
-    progress: Progress,
-) -> Figures:
-    """Replay one demonstration's plan, graded against the run's poses and segments; save the
-    result to `out`."""
-    poses = PosePath.load(run.demo_path(demo, "poses.csv"))
-    segmentation = load_segmentations(run.segments_path)[demo]
-    result = executor.execute(scene, plan, poses, segmentation, progress)
-    result.save(out)
-    return replay_figures(result)
-
-
-def replay_figures(result: ReplayResult) -> Figures:
-    """The headline figures of a replay: goal errors, path deviations, slip, events."""
-    return {
-        **{
-            f"{error.goal}_goal": {
-                "position_mm": round(error.position_error_m * 1000, 2),
-                "orientation_deg": round(error.orientation_error_deg, 2),
-            }
-            for error in result.goal_errors
-        },
-        "path_deviation_mm": {
-            f"{d.segment} {d.kind}": round(d.mean_m * 1000, 1) for d in result.segment_deviations
-        },
-        "max_slip_mm": round(result.max_slip_m * 1000, 2),
-        "events": [f"{event.kind} ({event.robot})" for event in result.events],
-    }
-
-
-STAGE_WORK: dict[str, Callable[[Any, Scene, RunFolder, Progress], Figures]] = {
-    "tracker": _track,
-    "calibrator": _calibrate,
-    "reconstructor": _reconstruct,
-    "segmenter": _segment,
-    "bundle_selector": _select,
-    "planner": _plan,
-    "executor": _execute,
-}
+    job = StageJob(scene, RunFolder(program.parent.parent), progress)
+    return replay(executor, job, plan, demo, out)
 
 
 class Pipeline:
-    """Runs stages chosen by name; unknown names fail before anything is written."""
+    """Runs stages chosen by name; unknown names fail before anything is written. `notify` is
+    told, in one line, of the stale outputs a stage's re-run removed."""
 
     def __init__(
         self,
         manager: PluginManager,
         choices: Mapping[str, StageChoice] | None = None,
         progress: Progress = no_progress,
+        notify: Callable[[str], None] = lambda message: None,
     ) -> None:
         self.manager = manager
         self.choices = dict(choices or {})
         self.progress = progress
+        self.notify = notify
         for stage, choice in self.choices.items():
             if choice.name is not None:
                 manager.check_name(stage, choice.name)
 
-    def _resolved(self, stage: str) -> tuple[Any, dict[str, Any]]:
+    def _resolved(self, stage: str) -> tuple[StageImplementation, dict[str, Any]]:
         choice = self.choices.get(stage, StageChoice())
         implementation = self.manager.get(stage, choice.name)
+        offered = ENTRIES[stage].extra_inputs
+        unknown = [name for name in implementation.inputs if name not in offered]
+        if unknown:
+            raise PluginError(
+                f"{stage} '{implementation.name}' asks for the inputs {unknown}, which the "
+                f"{stage} stage does not offer; it offers: {', '.join(offered) or 'none'}"
+            )
         try:
             return implementation, implementation.resolve_parameters(choice.parameters)
         except ValueError as error:
@@ -264,22 +106,35 @@ class Pipeline:
         return implementation.factory(**parameters)
 
     def run_stage(self, stage: str, scene: Scene, run: RunFolder) -> Figures:
-        """Run one stage on the run folder's saved inputs and record it in run.json."""
+        """Run one stage on the run folder's saved inputs and record it in run.json, after
+        removing the outputs its new ones make stale."""
         implementation, parameters = self._resolved(stage)
         worker = implementation.factory(**parameters)
+        self._remove_stale(stage, run)
         started = time.perf_counter()
-        figures = STAGE_WORK[stage](worker, scene, run, self.progress)
+        job = StageJob(scene, run, self.progress, implementation.inputs)
+        figures = ENTRIES[stage].work(worker, job)
         run.record_stage(
             stage, implementation.name, parameters, time.perf_counter() - started, figures
         )
         return figures
+
+    def _remove_stale(self, stage: str, run: RunFolder) -> None:
+        stale = downstream(stage)
+        removed = run.remove_outputs({name: ENTRIES[name].writes for name in stale})
+        if removed:
+            listing = ", ".join(str(path.relative_to(run.root)) for path in removed)
+            self.notify(
+                f"{stage} re-run: removed the outputs it makes stale ({listing}); run "
+                f"{', '.join(stale) or 'the report'} again to remake them"
+            )
 
     def run(self, scene: Scene, out_dir: Path) -> Figures:
         """Run every stage in order on `scene`; returns and saves the headline figures."""
         run = RunFolder(Path(out_dir))
         run.start(scene.root)
         summary = {"scene": scene.name}
-        for stage in STAGES:
-            summary[stage] = self.run_stage(stage, scene, run)
+        for entry in STAGE_TABLE:
+            summary[entry.name] = self.run_stage(entry.name, scene, run)
         write_json(run.summary_path, summary)
         return summary

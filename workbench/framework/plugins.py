@@ -19,7 +19,8 @@ import pluggy
 from workbench.errors import StageNotInstalledError, UnknownImplementationError
 from workbench.framework import hookspecs
 from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
-from workbench.framework.stages import DEFAULT_NAMES, STAGES, StageImplementation
+from workbench.framework.stages import StageImplementation
+from workbench.framework.table import DEFAULT_NAMES, STAGE_TABLE, STAGES
 from workbench.vision.video import VideoSource, open_video_file_or_folder
 
 ENTRY_POINT_GROUP = "workbench"
@@ -142,28 +143,28 @@ class PluginManager:
         info = {plugin.name: plugin for plugin in self.plugins}
         for plugin in self.plugins:
             plugin.provides.clear()
-        for stage in STAGES:
-            hook = getattr(self._pluggy.hook, f"workbench_{stage}s")
-            for implementation in hook.get_hookimpls():
+        for entry in STAGE_TABLE:
+            for implementation in getattr(self._pluggy.hook, entry.hook).get_hookimpls():
                 plugin = info[implementation.plugin_name]
-                for record in self._call_registration(plugin, stage, implementation.function):
-                    self._add(collected[stage], plugin, stage, record)
+                records = self._call_registration(plugin, entry.hook, implementation.function)
+                for record in records:
+                    self._add(collected[entry.name], plugin, entry.name, record)
         return collected
 
-    def _call_registration(self, plugin: PluginInfo, stage: str, function) -> list:
+    def _call_registration(self, plugin: PluginInfo, hook: str, function) -> list:
         try:
             records = list(function() or [])
         except Exception as error:
             self._problem(
                 f"plugin '{plugin.name}' from {plugin.distribution} failed in "
-                f"workbench_{stage}s(): {type(error).__name__}: {error}"
+                f"{hook}(): {type(error).__name__}: {error}"
             )
             return []
         wrong = [record for record in records if not isinstance(record, StageImplementation)]
         if wrong:
             self._problem(
                 f"plugin '{plugin.name}' from {plugin.distribution} returned "
-                f"{type(wrong[0]).__name__} from workbench_{stage}s(), expected "
+                f"{type(wrong[0]).__name__} from {hook}(), expected "
                 "StageImplementation records; ignored"
             )
             return []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import importlib.metadata
 import platform
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,34 @@ class RunFolder:
     @property
     def summary_path(self) -> Path:
         return self.root / "summary.json"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.root / "report"
+
+    def files(self, name: str) -> list[Path]:
+        """The existing files called `name` (the stage table's names: "<demo>/x" is one file
+        per demonstration folder)."""
+        demo, _, file = name.rpartition("/")
+        pattern = f"*/{file}" if demo else file
+        return sorted(path for path in self.root.glob(pattern) if path.is_file())
+
+    def remove_outputs(self, stages: dict[str, tuple[str, ...]]) -> list[Path]:
+        """Delete the files these stages wrote (`stages`: stage -> file names), the summary and
+        the report, and drop the stages from run.json; returns what was removed."""
+        removed = [path for names in stages.values() for name in names for path in self.files(name)]
+        removed += [path for path in (self.summary_path, self.report_dir) if path.exists()]
+        for path in removed:
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+        record = self.read_record()
+        if record["stages"].keys() & stages.keys():
+            for stage in stages:
+                record["stages"].pop(stage, None)
+            write_json(self.record_path, record)
+        return removed
 
     def demo_path(self, demo: str, file: str) -> Path:
         """A per-demonstration file: tracks.npz, markers.csv or poses.csv."""

@@ -1,50 +1,17 @@
-"""What a stage implementation is: the record plugins register, and the interface it builds.
+"""What a stage implementation is: the record plugins register, and its parameters.
 
 A plugin registers `StageImplementation` records; `factory(**parameters)` builds an object
-with the stage's method (`Tracker.track`, `Calibrator.calibrate`, ...). Parameters carry
-their default and unit, so the command line, a config file or a notebook can set them.
+with the stage's method (`track`, `calibrate`, ...). The methods' contract is stated once, in
+the hook specifications (workbench/framework/hookspecs.py); the stages themselves are listed
+in the stage table (workbench/framework/table.py). Parameters carry their default and unit,
+so the command line, a config file or a notebook can set them.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
-
-if TYPE_CHECKING:
-    from workbench.model import (
-        Calibration,
-        MarkerPath,
-        PixelTracks,
-        Plan,
-        PosePath,
-        ReplayResult,
-        Segmentation,
-        TrajectoryBundle,
-    )
-    from workbench.scene import MarkerSpec, Scene
-    from workbench.vision.video import VideoSource
-
-STAGES = (
-    "tracker",
-    "calibrator",
-    "reconstructor",
-    "segmenter",
-    "bundle_selector",
-    "planner",
-    "executor",
-)
-"""The stages in pipeline order."""
-
-DEFAULT_NAMES = {
-    "tracker": "kalman-blob",
-    "calibrator": "dlt",
-    "reconstructor": "triangulate-kabsch",
-    "segmenter": "hough-plane",
-    "bundle_selector": "energy",
-    "planner": "pick-push",
-    "executor": "pybullet",
-}
+from typing import Any, Protocol
 
 ParameterValue = bool | int | float | str
 
@@ -102,6 +69,9 @@ class StageImplementation:
     factory: Callable[..., Any]
     description: str
     parameters: tuple[Parameter, ...] = ()
+    inputs: tuple[str, ...] = ()
+    """Extra inputs the stage method takes by keyword, among those its stage offers (the
+    stage table's `extra_inputs`, e.g. "markers"); the pipeline passes exactly these."""
 
     def resolve_parameters(self, given: Mapping[str, ParameterValue]) -> dict[str, Any]:
         """Defaults overridden by `given`; an unknown name raises ValueError listing the valid."""
@@ -118,76 +88,3 @@ class StageImplementation:
     def create(self, given: Mapping[str, ParameterValue] | None = None) -> Any:
         """Build the stage object with the resolved parameters."""
         return self.factory(**self.resolve_parameters(given or {}))
-
-
-class Tracker(Protocol):
-    """Finds every marker in every frame of one recording."""
-
-    def track(
-        self,
-        videos: Mapping[str, VideoSource],
-        markers: Sequence[MarkerSpec],
-        fps: float,
-        progress: Progress,
-    ) -> PixelTracks: ...
-
-
-class Calibrator(Protocol):
-    """Finds the cameras' DLT coefficients and the robots' frames from the robot grids."""
-
-    def calibrate(self, scene: Scene, progress: Progress) -> Calibration: ...
-
-
-class Reconstructor(Protocol):
-    """Turns pixel tracks into 3D marker positions and object poses."""
-
-    def reconstruct(
-        self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
-    ) -> tuple[MarkerPath, PosePath]: ...
-
-
-class Segmenter(Protocol):
-    """Cuts one object path into rest, constrained and unconstrained segments."""
-
-    def segment(
-        self, poses: PosePath, box_size_m: Sequence[float], progress: Progress
-    ) -> Segmentation: ...
-
-
-class BundleSelector(Protocol):
-    """Chooses, among several demonstrations of one task, the one the robot should follow."""
-
-    def select(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        poses: Mapping[str, PosePath],
-        progress: Progress,
-    ) -> TrajectoryBundle: ...
-
-
-class Planner(Protocol):
-    """Turns a segmented demonstration into robot operations."""
-
-    def plan(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        demo: str,
-        poses: PosePath,
-        segmentation: Segmentation,
-        progress: Progress,
-    ) -> Plan: ...
-
-
-class Executor(Protocol):
-    """Replays a plan and compares the outcome with the demonstration."""
-
-    def execute(
-        self,
-        scene: Scene,
-        plan: Plan,
-        poses: PosePath,
-        segmentation: Segmentation,
-        progress: Progress,
-    ) -> ReplayResult: ...

@@ -16,6 +16,7 @@ from workbench.model.segments import (
     save_segmentations,
 )
 from workbench.model.tracks import PixelTracks
+from workbench.model.world import World
 
 __all__ = [
     "SEGMENT_KINDS",
@@ -36,6 +37,7 @@ __all__ = [
     "SegmentDeviation",
     "Segmentation",
     "TrajectoryBundle",
+    "World",
     "load_program",
     "load_segmentations",
     "save_program",

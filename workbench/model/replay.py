@@ -12,6 +12,7 @@ from workbench.errors import DataFileError
 from workbench.model.codec import Record, array_field, decode_record, encode
 from workbench.model.io import read_json, read_npz, write_json, write_npz
 from workbench.model.paths import PosePath
+from workbench.model.world import World
 
 FRAMES_FILE = "replay_frames.npz"
 SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots")
@@ -58,6 +59,7 @@ class ReplayResult(Record):
     largest miss while touching the object) had the plan been made in true coordinates instead
     of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
     `snapshots` [K, H, W, 3] are rendered RGB frames of the replay at `snapshot_times_s` [K].
+    `world` is the world the replay was simulated in (where the object started).
     """
 
     demo: str
@@ -70,6 +72,7 @@ class ReplayResult(Record):
     path: PosePath
     snapshot_times_s: np.ndarray = array_field(float, (-1,))
     snapshots: np.ndarray = array_field(np.uint8, (-1, -1, -1, 3))
+    world: World | None = None
 
     def save(self, path: Path) -> None:
         """Write replay.json and, beside it, the object path as replay_poses.csv and the

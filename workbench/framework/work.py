@@ -1,0 +1,202 @@
+"""The work of each stage: read its inputs from the run folder, call the implementation, save
+its output, return its headline figures. The stage table (table.py) names one per stage.
+
+Every stage reads its inputs from the run folder and writes its output there, so the whole
+pipeline and a single stage re-run on a saved run do exactly the same work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import Progress
+from workbench.grading.replay import graded_against_truth, world_of
+from workbench.model import (
+    Calibration,
+    MarkerPath,
+    PixelTracks,
+    Plan,
+    PosePath,
+    ReplayResult,
+    TrajectoryBundle,
+    load_segmentations,
+    save_program,
+    save_segmentations,
+)
+from workbench.model.codec import encode
+from workbench.scene import Scene
+
+Figures = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class StageJob:
+    """One stage's run: the scene, the run folder, progress, and the extra inputs the chosen
+    implementation declared (`StageImplementation.inputs`)."""
+
+    scene: Scene
+    run: RunFolder
+    progress: Progress
+    inputs: tuple[str, ...] = ()
+
+    def poses(self, demo: str) -> PosePath:
+        return PosePath.load(self.run.demo_path(demo, "poses.csv"))
+
+    def calibration(self) -> Calibration:
+        return Calibration.load_json(self.run.calibration_path)
+
+    def extras(self, **makers: Callable[[], Any]) -> dict[str, Any]:
+        """The declared extra inputs, each made on demand by its maker."""
+        return {name: makers[name]() for name in self.inputs}
+
+
+def track(tracker: Any, job: StageJob) -> Figures:
+    scene = job.scene
+    markers = [*scene.object.markers, *scene.hand_markers]
+    figures = {}
+    for demo, recording in scene.demonstrations.items():
+        tracks = tracker.track(recording.videos, markers, scene.fps, job.progress)
+        tracks.save(job.run.demo_path(demo, "tracks.npz"))
+        figures[demo] = {
+            "frames": tracks.frame_count,
+            "visible_fraction": round(float(tracks.visible.mean()), 4),
+        }
+    return figures
+
+
+def calibrate(calibrator: Any, job: StageJob) -> Figures:
+    """The calibration's quality, its part common to every calibrator and its own extras."""
+    calibration = calibrator.calibrate(job.scene, job.progress)
+    calibration.save_json(job.run.calibration_path)
+    return encode(calibration.quality)
+
+
+def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
+    scene, calibration = job.scene, job.calibration()
+    figures = {}
+    for demo in scene.demonstrations:
+        tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
+        markers, poses = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
+        if scene.demonstrated_at_a_bench:
+            markers = markers.transformed(scene.T_ref_from_demonstration)
+            poses = poses.transformed(scene.T_ref_from_demonstration)
+        markers.save(job.run.demo_path(demo, "markers.csv"))
+        poses.save(job.run.demo_path(demo, "poses.csv"))
+        figures[demo] = {"valid_pose_fraction": round(float(np.mean(poses.valid)), 4)}
+    return figures
+
+
+def segment(segmenter: Any, job: StageJob) -> Figures:
+    size = job.scene.object.size_m
+    segmentations = {
+        demo: segmenter.segment(job.poses(demo), size, job.progress)
+        for demo in job.scene.demonstrations
+    }
+    save_segmentations(job.run.segments_path, segmentations)
+    return {
+        demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
+    }
+
+
+def _markers(run: RunFolder, demo: str) -> MarkerPath:
+    return MarkerPath.load(run.demo_path(demo, "markers.csv"))
+
+
+def select(selector: Any, job: StageJob) -> Figures:
+    demos = job.scene.demonstrations
+    poses = {demo: job.poses(demo) for demo in demos}
+    extras = job.extras(markers=lambda: {demo: _markers(job.run, demo) for demo in demos})
+    bundle = selector.select(job.scene, job.calibration(), poses, job.progress, **extras)
+    bundle.save_json(job.run.bundle_path)
+    return {
+        "selected": bundle.selected,
+        "members": {
+            member.demo: {
+                "cost_m2": member.cost_m2,
+                "feasible": member.feasible,
+                "reason": member.reason,
+            }
+            for member in bundle.members
+        },
+    }
+
+
+def saved_bundle(run: RunFolder) -> TrajectoryBundle | None:
+    """The bundle selector's output, None when the run has no bundle.json."""
+    return TrajectoryBundle.load_json(run.bundle_path) if run.bundle_path.exists() else None
+
+
+def plan(planner: Any, job: StageJob) -> Figures:
+    """Plan every demonstration; with a bundle, `selected` marks the bundle selector's choice
+    (no demonstration when no single robot can follow any member)."""
+    scene, calibration = job.scene, job.calibration()
+    segmentations = load_segmentations(job.run.segments_path)
+    bundle = saved_bundle(job.run)
+    figures = {}
+    for demo in scene.demonstrations:
+        extras = job.extras(
+            markers=lambda demo=demo: _markers(job.run, demo), bundle=lambda: bundle
+        )
+        found = planner.plan(
+            scene, calibration, demo, job.poses(demo), segmentations[demo], job.progress, **extras
+        )
+        found.save_json(job.run.plan_path(demo))
+        save_program(job.run.program_path(demo), found, scene.root, demo)
+        figures[demo] = {
+            "operations": [f"{op.kind} ({op.robot})" for op in found.operations],
+            "duration_s": round(float(found.operations[-1].times_s[-1]), 2),
+            **({"selected": bundle.selected == demo} if bundle else {}),
+        }
+    return figures
+
+
+def execute(executor: Any, job: StageJob) -> Figures:
+    return {
+        demo: replay(
+            executor,
+            job,
+            Plan.load_json(job.run.plan_path(demo)),
+            demo,
+            job.run.replay_path(demo),
+        )
+        for demo in job.scene.demonstrations
+    }
+
+
+def replay(executor: Any, job: StageJob, plan: Plan, demo: str, out: Path) -> Figures:
+    """Replay one demonstration's plan in its world, graded against the run's poses and
+    segments and, where the scene has it, against truth/; save the result to `out`."""
+    poses = job.poses(demo)
+    segmentation = load_segmentations(job.run.segments_path)[demo]
+    world = world_of(job.scene.root, demo, poses)
+    result = executor.execute(job.scene, plan, poses, segmentation, job.progress, world=world)
+    result = graded_against_truth(dataclasses.replace(result, world=world), job.scene.root)
+    result.save(out)
+    return replay_figures(result)
+
+
+def replay_figures(result: ReplayResult) -> Figures:
+    """The headline figures of a replay: goal errors, path deviations, slip, events, and where
+    the carton started."""
+    return {
+        **{
+            f"{error.goal}_goal": {
+                "position_mm": round(error.position_error_m * 1000, 2),
+                "orientation_deg": round(error.orientation_error_deg, 2),
+            }
+            for error in result.goal_errors
+        },
+        "path_deviation_mm": {
+            f"{d.segment} {d.kind}": round(d.mean_m * 1000, 1) for d in result.segment_deviations
+        },
+        "max_slip_mm": round(result.max_slip_m * 1000, 2),
+        "events": [f"{event.kind} ({event.robot})" for event in result.events],
+        "world": result.world.source if result.world else None,
+    }
