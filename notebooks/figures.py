@@ -37,7 +37,8 @@ from workbench.errors import DataFileError, WorkbenchError
 from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
-from workbench.framework.stages import STAGES, Progress, no_progress
+from workbench.framework.stages import Progress, no_progress
+from workbench.framework.table import STAGES
 from workbench.geometry import transform_points
 from workbench.model import (
     BundleMember,

@@ -29,7 +29,7 @@ with app.setup:
     from workbench.errors import PlanningError
     from workbench.framework.pipeline import StageChoice
     from workbench.framework.plugins import PluginManager
-    from workbench.framework.stages import DEFAULT_NAMES, STAGES
+    from workbench.framework.table import DEFAULT_NAMES, STAGES
     from workbench.scene import load_scene
 
     def stage_picker(manager, stage):

@@ -13,7 +13,8 @@ from scipy.spatial.transform import Rotation
 import workbench_plugins.bundle as bundle_plugin
 from workbench.framework import hookspecs
 from workbench.framework.plugins import PluginManager
-from workbench.framework.stages import STAGES, no_progress
+from workbench.framework.stages import no_progress
+from workbench.framework.table import STAGES
 from workbench.grading.truth import load_demo_truth
 from workbench.model import Calibration, PosePath, RobotCalibration, TrajectoryBundle
 from workbench.robotics.feasibility import (

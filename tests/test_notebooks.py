@@ -16,7 +16,7 @@ from workbench.errors import StageNotInstalledError
 from workbench.framework.cli import main
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.runfolder import RunFolder
-from workbench.framework.stages import STAGES
+from workbench.framework.table import STAGES
 from workbench.model.io import read_json
 from workbench.scene import Scene
 

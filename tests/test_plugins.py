@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
+import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -12,17 +16,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paths_synthetic import SIZE_M, demo_path
 
-from workbench.errors import StageNotInstalledError, UnknownImplementationError
+from workbench.errors import (
+    PluginError,
+    StageNotInstalledError,
+    UnknownImplementationError,
+    WorkbenchError,
+)
 from workbench.framework import hookspecs
 from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
+from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager, PluginWarning
-from workbench.framework.stages import Parameter, StageImplementation
-from workbench.framework.table import STAGES
-from workbench.model import PixelTracks
+from workbench.framework.runfolder import RunFolder
+from workbench.framework.stages import Parameter, StageImplementation, no_progress
+from workbench.framework.table import DEMO, ENTRIES, STAGE_TABLE, STAGES
+from workbench.grading.replay import graded_against_truth, load_true_poses, world_of
+from workbench.model import PixelTracks, Plan, PosePath, ReplayResult
+from workbench.scene import load_scene
 
 FIXTURES = Path(__file__).parent / "fixtures" / "plugins"
+THIRD_PARTY = Path(__file__).parent / "fixtures" / "third_party"
 ROOT = Path(__file__).parents[1]
+SAMPLE_SCENE = ROOT / "sample_data" / "push_pick_push"
+INSTALLED = PluginManager.discover()
 
 
 @pytest.fixture(scope="session")
@@ -52,15 +69,15 @@ def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return site
 
 
-def workbench(site: Path, *arguments: str) -> subprocess.CompletedProcess:
-    """Run the workbench command with the fixture plugins installed."""
+def workbench(site: Path, *arguments: str, timeout_s: float = 120) -> subprocess.CompletedProcess:
+    """Run the workbench command with the fixture plugins of `site` on the path."""
     env = {**os.environ, "PYTHONPATH": str(site)}
     return subprocess.run(
         [sys.executable, "-m", "workbench.framework.cli", *arguments],
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=timeout_s,
     )
 
 
@@ -274,3 +291,181 @@ def test_every_hook_has_a_stage_and_is_documented() -> None:
     for hook in hooks:
         assert f"`{hook}" in documentation, f"{hook} is missing from docs/plugins.md"
         assert hook in tests, f"{hook} has no test"
+
+
+def test_an_implementation_asking_for_an_input_its_stage_does_not_offer_is_refused() -> None:
+    def segmenters():
+        return [StageImplementation("greedy", dict, "d", inputs=("markers",))]
+
+    manager = PluginManager()
+    manager.register(_plugin(workbench_segmenters=segmenters), "p", "dist-p", "1")
+    pipeline = Pipeline(manager, {"segmenter": StageChoice("greedy")})
+    with pytest.raises(PluginError, match=r"asks for the inputs \['markers'\].*offers: none"):
+        pipeline.implementation_object("segmenter")
+
+
+INSTALLED_IMPLEMENTATIONS = [
+    (entry.name, name) for entry in STAGE_TABLE for name in INSTALLED.implementations(entry.name)
+]
+
+
+@pytest.mark.parametrize(("stage", "name"), INSTALLED_IMPLEMENTATIONS)
+def test_every_installed_implementation_builds_with_its_defaults_and_takes_its_inputs(
+    stage: str, name: str
+) -> None:
+    """The contract every implementation keeps (the hook's docstring): its object has the
+    stage's method, which takes the extra inputs declared, all of them offered by the stage."""
+    entry, implementation = ENTRIES[stage], INSTALLED.get(stage, name)
+    assert set(implementation.inputs) <= set(entry.extra_inputs)
+    for parameter in implementation.parameters:
+        assert parameter.description and isinstance(parameter.default, bool | int | float | str)
+    method = getattr(implementation.create(), entry.method)
+    accepted = inspect.signature(method).parameters
+    assert all(extra in accepted for extra in implementation.inputs)
+
+
+@pytest.mark.parametrize("name", list(INSTALLED.implementations("tracker")))
+def test_every_tracker_tracks_each_marker_in_each_camera_and_frame(name: str) -> None:
+    scene = load_scene(SAMPLE_SCENE)
+    markers = [*scene.object.markers, *scene.hand_markers]
+    recording = scene.demonstrations["demo"]
+    tracker = INSTALLED.get("tracker", name).create()
+    tracks = tracker.track(recording.videos, markers, scene.fps, no_progress)
+    shape = (len(scene.camera_names), len(markers), recording.frame_count)
+    assert tracks.pixels_px.shape == (*shape, 2) and tracks.visible.shape == shape
+    assert tracks.marker_names == [marker.name for marker in markers]
+    assert tracks.visible.mean() > 0.5
+
+
+@pytest.mark.parametrize("name", list(INSTALLED.implementations("tracker")))
+def test_every_tracker_refuses_markers_it_never_sees(name: str, scene_dir: Path) -> None:
+    """The tiny scene's frames are noise: no marker, a clear error."""
+    scene = load_scene(scene_dir)
+    tracker = INSTALLED.get("tracker", name).create()
+    with pytest.raises(WorkbenchError):
+        tracker.track(scene.demonstrations["demo1"].videos, scene.object.markers, 15.0, no_progress)
+
+
+@pytest.mark.parametrize("name", list(INSTALLED.implementations("calibrator")))
+def test_every_calibrator_refuses_a_grid_it_cannot_see(name: str, scene_dir: Path) -> None:
+    """The tiny scene's calibration frames are noise: no marker, a clear error."""
+    calibrator = INSTALLED.get("calibrator", name).create()
+    with pytest.raises(WorkbenchError):
+        calibrator.calibrate(load_scene(scene_dir), no_progress)
+
+
+@pytest.mark.parametrize("name", list(INSTALLED.implementations("segmenter")))
+def test_every_segmenter_covers_the_path_in_order(name: str) -> None:
+    poses = demo_path().poses
+    found = INSTALLED.get("segmenter", name).create().segment(poses, SIZE_M, no_progress)
+    bounds = [(segment.start, segment.end) for segment in found.segments]
+    assert bounds[0][0] == 0 and bounds[-1][1] == len(poses.frames) - 1
+    assert all(end + 1 == start for (_, end), (start, _) in itertools.pairwise(bounds))
+    assert found.support_planes.shape[1:] == (4,)
+
+
+def _partial_truth_scene(root: Path) -> Path:
+    """The sample scene with a partial truth/: no visibility.csv, labels or markers."""
+    root.mkdir()
+    shutil.copy(SAMPLE_SCENE / "scene.toml", root / "scene.toml")
+    for folder in ("calibration", "demonstrations"):
+        (root / folder).symlink_to(SAMPLE_SCENE / folder)
+    (root / "truth" / "demo").mkdir(parents=True)
+    shutil.copy(SAMPLE_SCENE / "truth" / "demo" / "poses.csv", root / "truth" / "demo")
+    return root
+
+
+@pytest.fixture(scope="module")
+def third_party_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """`workbench run` with the fixture third-party calibrator and planner (an entry point in
+    a dist-info on the path), on the sample scene with a partial truth/; made once."""
+    base = tmp_path_factory.mktemp("third-party")
+    scene, out = _partial_truth_scene(base / "scene"), base / "run"
+    arguments = ["run", str(scene), "--out", str(out)]
+    arguments += ["--calibrator", "median-grid", "--planner", "carry-to-goal"]
+    result = workbench(THIRD_PARTY, *arguments, timeout_s=1200)
+    assert result.returncode == 0, result.stderr
+    return out, result.stdout
+
+
+def test_plugins_lists_the_third_party_calibrator_and_planner() -> None:
+    result = workbench(THIRD_PARTY, "plugins")
+    assert result.returncode == 0, result.stderr
+    assert "median-grid (workbench-third-party 0.2.0)" in result.stdout
+    assert "carry-to-goal (workbench-third-party 0.2.0)" in result.stdout
+
+
+def test_a_third_party_calibrator_and_planner_run_end_to_end(third_party_run) -> None:
+    out, summary = third_party_run
+    calibrator = next(line for line in summary.splitlines() if "median-grid" in line)
+    assert re.search(r"reprojection 0\.\d\d-0\.\d\d px, leave-one-out not measured", calibrator)
+    planner = next(line for line in summary.splitlines() if "carry-to-goal" in line)
+    assert "demo: pick_place (left), transit (left)" in planner and "the bundle's choice" in planner
+    executor = next(line for line in summary.splitlines() if line.strip().startswith("executor"))
+    assert "from the true goal" in executor
+    assert (out / "report" / "index.html").is_file()
+    record = json.loads((out / "run.json").read_text())
+    quality = record["stages"]["calibrator"]["figures"]
+    assert quality["extras"]["grid_points"] == 27 and quality["leave_one_out_rms_mm"] is None
+    plan = Plan.load_json(out / "demo" / "plan.json")
+    assert "the bundle's choice: demo" in plan.operations[0].description
+    replay = ReplayResult.load(out / "demo" / "replay.json")
+    truth = {error.goal: error for error in replay.goal_errors}["truth"]
+    assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
+
+
+def test_a_run_writes_exactly_the_files_the_stage_table_declares(third_party_run) -> None:
+    out, _ = third_party_run
+    declared = {name.replace(DEMO, "demo/") for entry in STAGE_TABLE for name in entry.writes} | {
+        "run.json",
+        "summary.json",
+    }
+    written = {
+        str(path.relative_to(out))
+        for path in out.rglob("*")
+        if path.is_file() and path.relative_to(out).parts[0] != "report"
+    }
+    assert written == declared
+
+
+def test_the_executor_is_given_the_true_start_and_replay_json_says_so(third_party_run) -> None:
+    out, _ = third_party_run
+    world = ReplayResult.load(out / "demo" / "replay.json").world
+    truth = load_true_poses(SAMPLE_SCENE, "demo")
+    assert world.source == "truth"
+    assert np.array_equal(world.start_position_m, truth.positions_m[0])
+    assert np.array_equal(world.start_quaternion_xyzw, truth.quaternions_xyzw[0])
+
+
+def test_without_truth_the_world_is_the_reconstruction_and_no_true_goal_is_graded(
+    third_party_run, tmp_path: Path
+) -> None:
+    out, _ = third_party_run
+    poses = PosePath.load(out / "demo" / "poses.csv")
+    world = world_of(tmp_path, "demo", poses)
+    assert world.source == "reconstruction"
+    assert np.array_equal(world.start_position_m, poses.positions_m[0])
+    replay = ReplayResult.load(out / "demo" / "replay.json")
+    reconstructed = [error for error in replay.goal_errors if error.goal != "truth"]
+    ungraded = dataclasses.replace(replay, goal_errors=reconstructed)
+    assert graded_against_truth(ungraded, tmp_path) is ungraded
+
+
+def test_rerunning_a_stage_removes_what_it_makes_stale_and_says_so(
+    third_party_run, tmp_path: Path
+) -> None:
+    source, _ = third_party_run
+    run = tmp_path / "run"
+    shutil.copytree(source, run)
+    result = workbench(THIRD_PARTY, "segment", str(run), "--segmenter", "velocity-breaks")
+    assert result.returncode == 0, result.stderr
+    assert "segmenter re-run: removed the outputs it makes stale" in result.stderr
+    assert "demo/plan.json" in result.stderr and "run planner, executor again" in result.stderr
+    for stale in ("demo/plan.json", "demo/program.json", "demo/replay.json", "summary.json"):
+        assert not (run / stale).exists(), stale
+    assert not (run / "report").exists()
+    assert (run / "bundle.json").exists() and (run / "demo" / "poses.csv").exists()
+    stages = json.loads((run / "run.json").read_text())["stages"]
+    assert "planner" not in stages and "executor" not in stages
+    assert stages["segmenter"]["name"] == "velocity-breaks"
+    assert RunFolder(run).read_record()["stages"]["bundle_selector"]["name"] == "energy"

@@ -2,7 +2,8 @@
 
 A plugin (a default one included) imports this module and the core's shared libraries
 (`workbench.vision`, `workbench.segmentation`, `workbench.trajectory`, `workbench.robotics`,
-`workbench.simulation`), never another plugin's module. See docs/plugins.md.
+`workbench.simulation`), never another plugin's module. The contract of each stage is the
+docstring of its hook (workbench/framework/hookspecs.py). See docs/plugins.md.
 """
 
 from workbench.errors import (
@@ -24,6 +25,7 @@ from workbench.framework.stages import (
 from workbench.model import (
     BundleMember,
     Calibration,
+    CalibrationQuality,
     CameraCalibration,
     GoalError,
     MarkerPath,
@@ -38,6 +40,7 @@ from workbench.model import (
     Segmentation,
     SegmentDeviation,
     TrajectoryBundle,
+    World,
 )
 from workbench.scene import (
     CalibrationRecording,
@@ -55,6 +58,7 @@ __all__ = [
     "HOOK_API_VERSION",
     "BundleMember",
     "Calibration",
+    "CalibrationQuality",
     "CalibrationRecording",
     "CameraCalibration",
     "CellSpec",
@@ -87,6 +91,7 @@ __all__ = [
     "TrajectoryBundle",
     "VideoSource",
     "WorkbenchError",
+    "World",
     "hookimpl",
     "no_progress",
     "parameters_of",

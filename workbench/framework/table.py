@@ -22,11 +22,14 @@ DEMO = "<demo>/"  # a file name starting so is one per demonstration: RUN/<demo>
 
 @dataclass(frozen=True)
 class StageEntry:
-    """One stage. `reads` and `writes` are run-folder file names (DEMO-prefixed: one per
-    demonstration); a stage reading no run-folder file starts from the scene folder."""
+    """One stage: `command` runs it alone, `method` is what its implementations' objects
+    have (contract: the hook's docstring). `reads` and `writes` are run-folder file names
+    (DEMO-prefixed: one per demonstration); a stage reading no run-folder file starts from the
+    scene folder. `extra_inputs` are those an implementation may declare it takes."""
 
     name: str
     command: str
+    method: str
     default: str
     reads: tuple[str, ...]
     writes: tuple[str, ...]
@@ -74,17 +77,23 @@ def _plan(figures: Mapping[str, Any]) -> str:
 def _replay(figures: Mapping[str, Any]) -> str:
     goal = figures.get("truth_goal") or figures["reconstructed_goal"]
     which = "true" if "truth_goal" in figures else "reconstructed"
-    worst_path = max(figures["path_deviation_mm"].values(), default=0.0)
+    followed = [mm for mm in figures["path_deviation_mm"].values() if mm is not None]
+    path = (
+        f"path within {max(followed):.1f} mm (mean per segment)"
+        if followed
+        else "no operation follows a demonstrated segment"
+    )
     events = f", events: {', '.join(figures['events'])}" if figures["events"] else ""
     return (
         f"{goal['position_mm']:.1f} mm, {goal['orientation_deg']:.1f} deg from the {which} goal; "
-        f"path within {worst_path:.1f} mm (mean per segment){events}"
+        f"{path}{events}"
     )
 
 
 STAGE_TABLE: tuple[StageEntry, ...] = (
     StageEntry(
         "tracker",
+        "track",
         "track",
         "kalman-blob",
         reads=(),
@@ -97,6 +106,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     StageEntry(
         "calibrator",
         "calibrate",
+        "calibrate",
         "dlt",
         reads=(),
         writes=("calibration.json",),
@@ -105,6 +115,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     ),
     StageEntry(
         "reconstructor",
+        "reconstruct",
         "reconstruct",
         "triangulate-kabsch",
         reads=("calibration.json", f"{DEMO}tracks.npz"),
@@ -115,6 +126,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     StageEntry(
         "segmenter",
         "segment",
+        "segment",
         "hough-plane",
         reads=(f"{DEMO}poses.csv",),
         writes=("segments.json",),
@@ -124,6 +136,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     StageEntry(
         "bundle_selector",
         "bundle",
+        "select",
         "energy",
         reads=("calibration.json", f"{DEMO}poses.csv", f"{DEMO}markers.csv"),
         writes=("bundle.json",),
@@ -133,6 +146,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     ),
     StageEntry(
         "planner",
+        "plan",
         "plan",
         "pick-push",
         reads=(
@@ -150,6 +164,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
     StageEntry(
         "executor",
         "replay",
+        "execute",
         "pybullet",
         reads=("segments.json", f"{DEMO}plan.json", f"{DEMO}poses.csv"),
         writes=(f"{DEMO}replay.json", f"{DEMO}replay_poses.csv", f"{DEMO}replay_frames.npz"),

@@ -193,8 +193,9 @@ def replay_figures(result: ReplayResult) -> Figures:
             }
             for error in result.goal_errors
         },
-        "path_deviation_mm": {
-            f"{d.segment} {d.kind}": round(d.mean_m * 1000, 1) for d in result.segment_deviations
+        "path_deviation_mm": {  # None: no operation of the plan follows that segment
+            f"{d.segment} {d.kind}": None if np.isnan(d.mean_m) else round(d.mean_m * 1000, 1)
+            for d in result.segment_deviations
         },
         "max_slip_mm": round(result.max_slip_m * 1000, 2),
         "events": [f"{event.kind} ({event.robot})" for event in result.events],
