@@ -18,6 +18,7 @@ from workbench.model.program import Program
 from workbench.model.replay import GoalError, ReplayEvent, ReplayResult, SegmentDeviation
 from workbench.model.segments import SEGMENT_KINDS, Segment, Segmentation, Segmentations
 from workbench.model.tracks import PixelTracks
+from workbench.model.world import World
 
 __all__ = [
     "SEGMENT_KINDS",
@@ -42,4 +43,5 @@ __all__ = [
     "Segmentation",
     "Segmentations",
     "TrajectoryBundle",
+    "World",
 ]
