@@ -11,10 +11,11 @@ import pytest
 
 from workbench.grading.truth import gripper_errors, load_demo_truth, load_true_gripper
 from workbench.model import MarkerPath
-from workbench.robotics.hand import HandGeometry, bridged, gripper_from_hand, gripper_path
+from workbench.robotics.hand import HandGeometry, gripper_from_hand, gripper_path
 from workbench.simulation.cell import FINGER_RADIUS_M
 from workbench.simulation.paths import ObjectPath, hand_path, object_path
 from workbench.simulation.recipe import Step
+from workbench.trajectory.gaps import filled_positions
 
 SAMPLES = Path(__file__).parents[1] / "sample_data"
 DEMOS = [("push_pick_push", "demo"), ("regrasp", "demo"), ("dual", "demo"), ("bundle", "demo1")]
@@ -63,7 +64,7 @@ def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:
     known = np.ones(20, bool)
     known[3:6] = False  # 3 frames
     known[10:17] = False  # 7 frames
-    filled = bridged(positions, known, max_gap_frames=5)
+    filled = filled_positions(positions, known, max_gap_frames=5)
     assert np.allclose(filled[3:6], positions[3:6])
     assert np.all(np.isnan(filled[10:17]))
 

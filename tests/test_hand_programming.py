@@ -17,6 +17,7 @@ from workbench.grading.truth import gripper_errors, load_true_gripper
 from workbench.model import (
     Calibration,
     MarkerPath,
+    Plan,
     PosePath,
     ReplayResult,
     TrajectoryBundle,
@@ -85,6 +86,15 @@ def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> 
         goal = next(error for error in result.goal_errors if error.goal == "truth")
         assert goal.position_error_m <= 0.005 and goal.orientation_error_deg <= 3.0, demo
         assert not [event for event in result.events if event.kind == "contact lost"]
+
+
+def test_hand_mimic_saves_the_carries_it_followed(hand_run) -> None:
+    scene, run = hand_run
+    for demo in DEMOS:
+        plan = Plan.load_json(run.plan_path(demo))
+        segmentation = load_segmentations(run.segments_path)[demo]
+        assert plan.demo == demo
+        assert plan.carries == carries(_gripper(scene, run, demo), segmentation, scene.fps)
 
 
 def _select(scene, run, markers: dict[str, MarkerPath]) -> TrajectoryBundle:

@@ -150,6 +150,21 @@ def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
     assert ReplayResult.load(run.replay_path("demo")).feedback_used
 
 
+def test_the_plan_names_its_demonstration_and_old_plan_files_still_load(
+    replayed, tmp_path: Path
+) -> None:
+    _, run = replayed("push_pick_push")
+    plan = Plan.load_json(run.plan_path("demo"))
+    assert plan.demo == "demo" and plan.carries == []
+    data = json.loads(run.plan_path("demo").read_text())
+    del data["demo"], data["carries"]
+    old = tmp_path / "plan.json"
+    old.write_text(json.dumps(data))
+    loaded = Plan.load_json(old)
+    assert loaded.demo == "" and loaded.carries == []
+    assert loaded.operations == plan.operations
+
+
 def test_dual_uses_both_robots_in_their_calibrated_frames(replayed) -> None:
     _, run = replayed("dual")
     plan = Plan.load_json(run.plan_path("demo"))

@@ -3,8 +3,7 @@ one the robot can follow. See docs/bundle.md."""
 
 from __future__ import annotations
 
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import StageImplementation
+from workbench.api import StageImplementation, hookimpl
 from workbench.trajectory.selection import DESCRIPTION, PARAMETERS, EnergySelector
 
 WORKBENCH_HOOK_API = 1

@@ -3,8 +3,7 @@ and the planner `hand-mimic`. See docs/hand.md."""
 
 from __future__ import annotations
 
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import StageImplementation
+from workbench.api import StageImplementation, hookimpl
 from workbench.robotics.settings import PARAMETERS as PLANNING_PARAMETERS
 from workbench.trajectory.selection import PARAMETERS as BUNDLE_PARAMETERS
 

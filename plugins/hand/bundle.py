@@ -12,12 +12,12 @@ is chosen, members with lost frames after complete ones.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.framework.stages import Progress
-from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, TrajectoryBundle
+from workbench.api import Calibration, MarkerPath, PosePath, Progress, Scene, TrajectoryBundle
 from workbench.robotics.hand import (
     HAND_MARKERS,
     GripperPath,
@@ -26,14 +26,8 @@ from workbench.robotics.hand import (
     hand_marker_positions,
 )
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
-from workbench.scene import Scene
-from workbench.trajectory.align import (
-    align_paths,
-    energy_cost_m2,
-    lost_frames,
-    mean_and_envelope,
-)
-from workbench.trajectory.selection import EnergySelector, bridged_note, chosen, reason_of
+from workbench.trajectory.align import energy_cost_m2, lost_frames
+from workbench.trajectory.selection import EnergySelector, bundle, reason_of
 
 if TYPE_CHECKING:
     from workbench.robotics.feasibility import FeasibilityChecker
@@ -61,7 +55,9 @@ class HandEnergySelector(EnergySelector):
         progress: Progress,
         markers: Mapping[str, MarkerPath] | None = None,
     ) -> TrajectoryBundle:
-        """Bundle the demonstrations' hand trajectories and choose the cheapest feasible one."""
+        """Bundle the demonstrations' hand trajectories and choose the cheapest feasible one:
+        each member's cost is its hand markers' summed energy, its verdict the robots'
+        following its gripper-equivalent poses."""
         if not markers or not scene.hand_markers:
             raise ValueError(
                 "hand-energy bundles the demonstrator's hand: the scene needs [hand] markers "
@@ -72,56 +68,28 @@ class HandEnergySelector(EnergySelector):
         grippers = {name: gripper_path(markers[name], geometry) for name in names}
         components = {name: hand_components(markers[name], grippers[name]) for name in names}
         aligned = {
-            part: align_paths(
-                [components[name][part] for name in names],
-                self.sample_count,
-                self.alignment_step_m,
-            )
+            part: self.aligned([components[name][part] for name in names])
             for part in ("tool", *HAND_MARKERS)
         }
-        samples, tools = aligned["tool"]
-        mean, envelope = mean_and_envelope(tools)
         lost = {
             name: max(lost_frames(components[name][part]) for part in HAND_MARKERS)
             for name in names
         }
-        members = self._members(scene, calibration, grippers, components, lost, progress)
-        return TrajectoryBundle(
-            members,
-            samples,
-            tools,
-            mean,
-            envelope,
-            chosen(members, lost),
-            list(HAND_MARKERS),
-            np.stack([aligned[part][1] for part in HAND_MARKERS]),
-        )
 
-    def _members(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        grippers: Mapping[str, GripperPath],
-        components: Mapping[str, Mapping[str, np.ndarray]],
-        lost: Mapping[str, int],
-        progress: Progress,
-    ) -> list[BundleMember]:
-        """Each demonstration's cost (its hand markers' summed energy) and feasibility (the
-        robots following its gripper-equivalent poses)."""
-        from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
+        def verdict(checker: FeasibilityChecker, name: str) -> tuple[bool, str]:
+            return _verdict(checker, tool_poses(grippers[name], scene.fps))
 
-        members = []
-        with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
-            for done, name in enumerate(grippers):
-                progress("checking hand bundle members", done, len(grippers))
-                tools = tool_poses(grippers[name], scene.fps)
-                feasible, reason = _verdict(checker, tools)
-                cost = sum(energy_cost_m2(components[name][part]) for part in HAND_MARKERS)
-                members.append(
-                    BundleMember(name, cost, feasible, reason + bridged_note(lost[name]))
-                )
-        progress("checking hand bundle members", len(grippers), len(grippers))
-        return members
+        costs = {name: partial(_hand_cost, components[name]) for name in names}
+        task = "checking hand bundle members"
+        members = self.members(scene, calibration, verdict, costs, lost, progress, task)
+        samples, tools = aligned["tool"]
+        parts = {part: aligned[part][1] for part in HAND_MARKERS}
+        return bundle(members, samples, tools, lost, parts)
+
+
+def _hand_cost(components: Mapping[str, np.ndarray]) -> float:
+    """A member's cost: its hand markers' summed energy sum_k |x_k - x_(k-1)|^2 (m^2)."""
+    return sum(energy_cost_m2(components[part]) for part in HAND_MARKERS)
 
 
 def _verdict(checker: FeasibilityChecker, tools: PosePath) -> tuple[bool, str]:

@@ -14,36 +14,32 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from workbench.errors import PlanningError
-from workbench.framework.stages import Progress
-from workbench.model import Calibration, MarkerPath, Plan, PosePath, Segmentation
-from workbench.robotics.arm import Arm, WaypointFailure
+from workbench.api import (
+    Calibration,
+    MarkerPath,
+    Plan,
+    PlanningError,
+    PosePath,
+    Progress,
+    Scene,
+    Segmentation,
+)
+from workbench.geometry import pose_from_matrix
+from workbench.robotics.arm import Arm
 from workbench.robotics.hand import HandGeometry, gripper_path
 from workbench.robotics.hand_events import Carry, carries
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
-from workbench.robotics.planbuilder import (
-    Leg,
-    PlanBuilder,
-    Samples,
-    durations,
-    plan_segments,
-    planning_arms,
-    table_plane,
-)
-from workbench.robotics.poses import filled_transforms, mean_transform
-from workbench.robotics.settings import Settings
-from workbench.scene import Scene
+from workbench.robotics.legs import Attempt, Leg, Samples, durations
+from workbench.robotics.planbuilder import PlanBuilder, SettingsPlanner, plan_demonstration
+from workbench.robotics.poses import mean_transform
 
 
-class HandMimicPlanner:
+class HandMimicPlanner(SettingsPlanner):
     """The `hand-mimic` planner (parameters as `pick-push`'s)."""
-
-    def __init__(self, **parameters: float) -> None:
-        self.settings = Settings.from_parameters(parameters)
 
     def plan(
         self,
@@ -55,7 +51,8 @@ class HandMimicPlanner:
         progress: Progress,
         markers: MarkerPath | None = None,
     ) -> Plan:
-        """Plan one demonstration from its hand markers (`markers`, the reconstructed ones)."""
+        """Plan one demonstration from its hand markers (`markers`, the reconstructed ones);
+        the plan's `carries` are the hand's carries the gripper followed."""
         if markers is None or not scene.hand_markers:
             raise PlanningError(
                 "hand-mimic follows the demonstrator's hand: the scene needs [hand] markers "
@@ -64,13 +61,13 @@ class HandMimicPlanner:
         gripper = gripper_path(markers, HandGeometry.from_settings(scene.settings.get("hand")))
         if np.count_nonzero(gripper.valid) < 2:
             raise PlanningError(f"{demo}: the hand's three markers are never all reconstructed")
-        objects = filled_transforms(poses)
+        objects = poses.filled().matrices()
         carried = carries(gripper, segmentation, scene.fps)
         tools = held_by_the_object(tool_poses(gripper, scene.fps), objects, carried)
         hand = HandMotion(
             {
-                "as the hand holds it": filled_transforms(tools),
-                "fingers swapped": filled_transforms(fingers_swapped(tools)),
+                "as the hand holds it": tools.filled().matrices(),
+                "fingers swapped": fingers_swapped(tools).filled().matrices(),
             },
             np.interp(
                 np.arange(len(gripper.valid)),
@@ -80,12 +77,10 @@ class HandMimicPlanner:
             {carry.segment: carry for carry in carried},
             1.0 / scene.fps,
         )
-        plane = table_plane(segmentation, objects)
-        with planning_arms(scene, calibration, plane, self.settings.limits) as arms:
-            builder = MimicBuilder(
-                arms, self.settings, np.array(scene.object.size_m), plane, demo, hand, objects
-            )
-            return plan_segments(builder, objects, segmentation, calibration, progress)
+        carrier = HandCarrier(hand, objects)
+        return plan_demonstration(
+            scene, calibration, demo, objects, segmentation, self.settings, progress, carrier
+        )
 
 
 def held_by_the_object(tools: PosePath, objects: np.ndarray, carried: list[Carry]) -> PosePath:
@@ -95,16 +90,14 @@ def held_by_the_object(tools: PosePath, objects: np.ndarray, carried: list[Carry
     than the hand's, and a hand marker hidden while carrying leaves no gap."""
     positions, quaternions = tools.positions_m.copy(), tools.quaternions_xyzw.copy()
     valid = tools.valid.copy()
-    transforms = filled_transforms(tools)
+    transforms = tools.filled().matrices()
     for carry in carried:
         held = np.arange(carry.grasp, carry.release + 1)
         seen = held[tools.valid[held]]
         if len(seen) == 0:
             continue
         grasp = mean_transform(np.linalg.inv(objects[seen]) @ transforms[seen])
-        placed = objects[held] @ grasp
-        positions[held] = placed[:, :3, 3]
-        quaternions[held] = Rotation.from_matrix(placed[:, :3, :3]).as_quat()
+        positions[held], quaternions[held] = pose_from_matrix(objects[held] @ grasp)
         valid[held] = True
     return dataclasses.replace(
         tools, positions_m=positions, quaternions_xyzw=quaternions, valid=valid
@@ -123,69 +116,65 @@ class HandMotion:
     period_s: float
 
 
-class MimicBuilder(PlanBuilder):
-    """`pick-push`'s plan builder, its pick-and-place replaced by following the hand."""
+class HandCarrier:
+    """The plan builder's carrier for `hand-mimic`: each carry follows the hand."""
 
-    def __init__(
-        self,
-        arms: list[Arm],
-        settings: Settings,
-        size_m: np.ndarray,
-        plane: np.ndarray,
-        demo: str,
-        hand: HandMotion,
-        objects: np.ndarray,
-    ) -> None:
-        super().__init__(arms, settings, size_m, plane, demo)
+    def __init__(self, hand: HandMotion, objects: np.ndarray) -> None:
         self.hand = hand
         self.objects = objects
 
-    def _pick_place(self, index: int, path: np.ndarray) -> None:
+    def pick_place(self, builder: PlanBuilder, index: int, path: np.ndarray) -> None:
+        """Follow the hand's carry of segment `index` with the first arm and tool path (as the
+        hand holds it, fingers swapped) that can; the carry is recorded in the plan."""
         carry = self.hand.carries[index]
         if np.isnan(carry.holding_opening_m):
             raise PlanningError(
                 f"segment {index} (unconstrained): the hand's thumb and index markers are "
                 "never both reconstructed while it carries, so its grip is unknown"
             )
-        failures = []
-        for arm in self._arm_order():
-            for name, tools in self.hand.tools.items():
-                try:
-                    leg = self._mimic_leg(arm, carry, path, tools)
-                except WaypointFailure as error:
-                    failures.append(f"robot '{arm.name}', {name}: {error}")
-                    continue
-                description = (
-                    f"pick and place as the hand did, {name} (frames {carry.grasp}-{carry.release})"
-                )
-                self._emit_leg(leg, "pick_place", index, description)
-                return
-        raise PlanningError(
-            f"segment {index} (unconstrained): no robot follows the hand: " + "; ".join(failures)
+        frames = f"frames {carry.grasp}-{carry.release}"
+        attempts = (
+            Attempt(
+                f"robot '{arm.name}', {name}",
+                f"pick and place as the hand did, {name} ({frames})",
+                partial(self._mimic_leg, builder, arm, carry, path, tools),
+            )
+            for arm in builder.arm_order()
+            for name, tools in self.hand.tools.items()
         )
+        failures: list[str] = []
+        if not builder.emit_first(attempts, "pick_place", index, failures):
+            raise PlanningError(
+                f"segment {index} (unconstrained): no robot follows the hand: "
+                + "; ".join(failures)
+            )
+        builder.carries.append(carry)
 
-    def _mimic_leg(self, arm: Arm, carry: Carry, path: np.ndarray, tools: np.ndarray) -> Leg:
+    def _mimic_leg(
+        self, builder: PlanBuilder, arm: Arm, carry: Carry, path: np.ndarray, tools: np.ndarray
+    ) -> Leg:
         """Transit to where the hand's approach starts, then approach, grasp, carry, release
         and retreat along the hand's own path."""
-        s = self.settings
+        s = builder.settings
         hold_m = carry.holding_opening_m
         clear_m = min(hold_m + 2 * s.grasp_clearance_m, arm.gripper.max_opening_m)
         openings = np.clip(self.hand.openings_m, clear_m, arm.gripper.max_opening_m)
         approach = np.arange(carry.approach_start, carry.grasp + 1)
         held = np.arange(carry.grasp, carry.release + 1)
         retreat = np.arange(carry.release, carry.retreat_end + 1)
-        samples = self._transit_to(arm, tools[approach[0]], openings[approach[0]], path[0])
-        self._follow(samples, "approach", tools[approach], openings[approach])
+        samples = builder.transit_to(arm, tools[approach[0]], openings[approach[0]], path[0])
+        self._follow(builder, samples, "approach", tools[approach], openings[approach])
         samples.phase = "grasp"
         samples.hold(0.0, hold_m, s.gripper_s)
-        self._follow(samples, "carry", tools[held], 0.0, hold_m, self.objects[held])
+        self._follow(builder, samples, "carry", tools[held], 0.0, hold_m, self.objects[held])
         samples.phase = "release"
         samples.hold(openings[retreat[0]], openings[retreat[0]], s.gripper_s)
-        self._follow(samples, "retreat", tools[retreat], openings[retreat])
-        return self._solve(arm, samples)
+        self._follow(builder, samples, "retreat", tools[retreat], openings[retreat])
+        return builder.solve(arm, samples)
 
     def _follow(
         self,
+        builder: PlanBuilder,
         samples: Samples,
         phase: str,
         tools: np.ndarray,
@@ -196,7 +185,7 @@ class MimicBuilder(PlanBuilder):
         """Add the hand's tool poses [K, 4, 4] after the first, at the demonstrated pace or
         slower where it would exceed the carry and turn speeds; the fingers take
         `opening_m` (default: the commanded opening)."""
-        s = self.settings
+        s = builder.settings
         timing = np.maximum(
             durations(tools, s.carry_speed_m_s, s.turn_speed_deg_s), self.hand.period_s
         )

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import StageImplementation
+from workbench.api import StageImplementation, hookimpl
 from workbench.robotics.settings import PARAMETERS
 
 WORKBENCH_HOOK_API = 1

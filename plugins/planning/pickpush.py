@@ -1,22 +1,13 @@
-"""The `pick-push` planner: the core plan builder applied segment by segment."""
+"""The `pick-push` planner: the core plan builder with its default carrier, the box grasps."""
 
 from __future__ import annotations
 
-import numpy as np
-
-from workbench.framework.stages import Progress
-from workbench.model import Calibration, Plan, PosePath, Segmentation
-from workbench.robotics.planbuilder import PlanBuilder, plan_segments, planning_arms, table_plane
-from workbench.robotics.poses import filled_transforms
-from workbench.robotics.settings import Settings
-from workbench.scene import Scene
+from workbench.api import Calibration, Plan, PosePath, Progress, Scene, Segmentation
+from workbench.robotics.planbuilder import SettingsPlanner, plan_demonstration
 
 
-class PickPushPlanner:
+class PickPushPlanner(SettingsPlanner):
     """The `pick-push` planner."""
-
-    def __init__(self, **parameters: float) -> None:
-        self.settings = Settings.from_parameters(parameters)
 
     def plan(
         self,
@@ -28,8 +19,7 @@ class PickPushPlanner:
         progress: Progress,
     ) -> Plan:
         """Plan every moving segment of one demonstration in order."""
-        objects = filled_transforms(poses)
-        plane = table_plane(segmentation, objects)
-        with planning_arms(scene, calibration, plane, self.settings.limits) as arms:
-            builder = PlanBuilder(arms, self.settings, np.array(scene.object.size_m), plane, demo)
-            return plan_segments(builder, objects, segmentation, calibration, progress)
+        objects = poses.filled().matrices()
+        return plan_demonstration(
+            scene, calibration, demo, objects, segmentation, self.settings, progress
+        )

@@ -3,8 +3,7 @@
 
 from __future__ import annotations
 
-from workbench.framework.hookspecs import hookimpl
-from workbench.framework.stages import StageImplementation
+from workbench.api import StageImplementation, hookimpl
 from workbench.segmentation import breaks, hough
 
 WORKBENCH_HOOK_API = 1

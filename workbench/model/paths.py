@@ -10,7 +10,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError
-from workbench.geometry import transform_points
+from workbench.geometry import (
+    bridged_rotations,
+    bridged_values,
+    matrix_from_pose,
+    transform_points,
+)
 from workbench.model.codec import Record, array_field
 from workbench.model.io import read_csv, write_csv
 
@@ -116,6 +121,12 @@ class PosePath(Record):
 
     Quaternions are (x, y, z, w), rotating object-frame vectors into the reference frame;
     `valid` is False for frames whose pose could not be found (values NaN).
+
+    `filled()` is the one gap filler every stage uses (segmenter, bundle, planner, hand): each
+    gap between valid poses is bridged by the minimum-jerk path between the poses and
+    velocities at its ends (positions per axis, orientations as rotation vectors relative to the
+    gap's first pose, `workbench.geometry.bridged_values`), and the frames before the first and
+    after the last valid pose hold it. See docs/segmentation.md.
     """
 
     frames: np.ndarray = array_field(int, (-1,))
@@ -128,6 +139,27 @@ class PosePath(Record):
         for name in ("times_s", "positions_m", "quaternions_xyzw", "valid"):
             if len(getattr(self, name)) != len(self.frames):
                 raise ValueError(f"PosePath.{name}: expected {len(self.frames)} frames")
+
+    def filled(self, kept: np.ndarray | None = None) -> PosePath:
+        """This path with a pose in every frame (all `valid`), from the poses of the `kept`
+        frames (default: the valid ones; frames with a non-finite value never count): gaps
+        bridged by the minimum-jerk path, the ends holding the nearest kept pose. Raises
+        ValueError when no frame has a pose to keep."""
+        kept = self.valid if kept is None else np.asarray(kept, bool)
+        kept = kept & np.all(np.isfinite(self.positions_m), axis=1)
+        kept &= np.all(np.isfinite(self.quaternions_xyzw), axis=1)
+        if not kept.any():
+            raise ValueError("PosePath: no valid pose to fill the path from")
+        return dataclasses.replace(
+            self,
+            positions_m=bridged_values(self.positions_m, kept),
+            quaternions_xyzw=bridged_rotations(self.quaternions_xyzw, kept),
+            valid=np.ones(len(self.frames), bool),
+        )
+
+    def matrices(self) -> np.ndarray:
+        """T_ref_from_object [F, 4, 4] of every frame (NaN where a frame has no pose)."""
+        return matrix_from_pose(self.positions_m, self.quaternions_xyzw)
 
     def transformed(self, transform: np.ndarray) -> PosePath:
         """This path in another frame: `transform` (4x4, rotation R and translation P) maps

@@ -54,13 +54,34 @@ class Operation(Record):
                 raise ValueError(f"Operation.{name}: expected {samples} samples like times_s")
 
 
+@dataclass(frozen=True, eq=False)
+class Carry(Record):
+    """One carry of the object by the demonstrator's hand: frame indices of the hand's approach
+    start, grasp, release and retreat end; the object's segment it holds; the opening it holds
+    with (m, NaN when the hand's opening is unknown while it carries); whether the grasp and
+    release were seen in the opening (else they are the object's start and stop)."""
+
+    segment: int
+    approach_start: int
+    grasp: int
+    release: int
+    retreat_end: int
+    holding_opening_m: float
+    from_opening: bool
+
+
 @dataclass(eq=False)
 class Plan(Record):
-    """Operations in execution order; `robots` lists every robot that takes part."""
+    """Operations in execution order; `robots` lists every robot that takes part; `demo` is the
+    demonstration planned for; `carries` the hand's carries a planner that follows the hand
+    followed (empty for other planners). Files without `demo` or `carries` load with "" and
+    an empty list."""
 
     reference_robot: str
     robots: list[str]
     operations: list[Operation]
+    demo: str = ""
+    carries: list[Carry] = field(default_factory=list)
 
     def check(self) -> None:
         for operation in self.operations:

@@ -13,13 +13,12 @@ forwards. The gripper-equivalent of a frame is
 Markers sit beside the fingertips, not on them; `HandGeometry` says where (defaults: the
 simulated hand of `workbench.simulation`, docs/simulation.md), so that the tool point and the
 opening come out of the marker positions. A hand marker hidden for at most `max_gap_frames`
-frames is interpolated (and the frame flagged `held`); longer gaps leave the frame without a
-gripper.
+frames is bridged as every stage fills a gap (`workbench.trajectory.gaps.filled_positions`, the
+minimum-jerk path) and the frame flagged `held`; longer gaps leave the frame without a gripper.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from workbench.model import MarkerPath
+from workbench.trajectory.gaps import filled_positions
 
 HAND_MARKERS = ("wrist", "thumb", "index")
 SETTING_NAMES = {
@@ -85,18 +85,6 @@ def _unit(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
 
 
-def bridged(positions_m: np.ndarray, known: np.ndarray, max_gap_frames: int) -> np.ndarray:
-    """Positions [F, 3] with gaps of at most `max_gap_frames` unknown frames between known
-    ones filled linearly; other unknown frames stay NaN."""
-    filled = np.where(known[:, None], positions_m, np.nan)
-    index = np.flatnonzero(known)
-    for before, after in itertools.pairwise(index):
-        if 1 < after - before <= max_gap_frames + 1:
-            share = np.linspace(0.0, 1.0, after - before + 1)[1:-1, None]
-            filled[before + 1 : after] = (1 - share) * filled[before] + share * filled[after]
-    return filled
-
-
 def gripper_from_hand(
     wrist_m: np.ndarray, thumb_m: np.ndarray, index_m: np.ndarray, geometry: HandGeometry
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -135,7 +123,8 @@ def gripper_path(
     """The gripper-equivalent of every frame of a reconstructed recording."""
     positions, known = hand_marker_positions(markers)
     wrist, thumb, index = (
-        bridged(path, seen, max_gap_frames) for path, seen in zip(positions, known, strict=True)
+        filled_positions(path, seen, max_gap_frames)
+        for path, seen in zip(positions, known, strict=True)
     )
     with np.errstate(invalid="ignore"):
         tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)

@@ -15,11 +15,10 @@ before the grasp, the retreat up to its first rest after the release.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from workbench.model import Segmentation
+from workbench.model.plan import Carry
 from workbench.robotics.hand import GripperPath
 from workbench.robotics.hand_tool import tool_poses
 from workbench.segmentation.breaks import velocity_breaks_segmenter
@@ -27,21 +26,6 @@ from workbench.segmentation.breaks import velocity_breaks_segmenter
 CLOSED_TOLERANCE_M = 0.002  # the least opening tolerance around the holding opening
 NOISE_FACTOR = 3.0  # ... or this many times the opening's noise while holding
 MAX_CLOSING_S = 1.5  # how long before the object moves the fingers may have closed on it
-
-
-@dataclass(frozen=True)
-class Carry:
-    """One grasped carry: frame indices of the hand's approach start, grasp, release and
-    retreat end; the object's segment it holds; the opening it holds with (m); whether the
-    grasp and release were seen in the opening (else they are the object's start and stop)."""
-
-    segment: int
-    approach_start: int
-    grasp: int
-    release: int
-    retreat_end: int
-    holding_opening_m: float
-    from_opening: bool
 
 
 def hand_rests(gripper: GripperPath, fps: float) -> list[tuple[int, int]]:

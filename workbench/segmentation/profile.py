@@ -17,7 +17,6 @@ from scipy.spatial.transform import Rotation
 
 from workbench.framework.stages import Parameter, ParameterValue
 from workbench.model import PosePath, Segment
-from workbench.trajectory.gaps import bridged
 
 CORE_FACTOR = 3.0
 """A motion must somewhere be this many times faster than the rest thresholds."""
@@ -90,16 +89,16 @@ class Track:
 
 def track_from_poses(poses: PosePath) -> Track:
     """The poses with invalid frames and outliers (jumps that come straight back) bridged
-    (`gaps.bridged`: minimum-jerk bridges, the ends holding the nearest kept pose)."""
+    (`PosePath.filled`: minimum-jerk bridges, the ends holding the nearest kept pose)."""
     valid = poses.valid & np.isfinite(poses.positions_m).all(axis=1)
     valid &= np.isfinite(poses.quaternions_xyzw).all(axis=1)
-    if not valid.any():
-        raise ValueError("PosePath: no valid pose to segment")
-    positions, rotations = bridged(poses.positions_m, poses.quaternions_xyzw, valid)
+    filled = poses.filled(valid)
+    positions, rotations = filled.positions_m, Rotation.from_quat(filled.quaternions_xyzw)
     noise_m, noise_deg = _noise(positions, rotations, valid)
     kept = valid & ~_outliers(positions, rotations, noise_m, noise_deg)
     if kept.any() and not np.array_equal(kept, valid):
-        positions, rotations = bridged(poses.positions_m, poses.quaternions_xyzw, kept)
+        filled = poses.filled(kept)
+        positions, rotations = filled.positions_m, Rotation.from_quat(filled.quaternions_xyzw)
     times = poses.times_s[valid]
     period = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
     return Track(poses.frames, positions, rotations, period, noise_m, noise_deg)

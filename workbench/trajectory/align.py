@@ -7,17 +7,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from workbench.trajectory.gaps import bridged_values
+from workbench.trajectory.gaps import filled_positions
 
 
 def fill_gaps(positions_m: np.ndarray) -> np.ndarray:
     """The positions from the first to the last finite frame, interior gaps bridged by the
-    minimum-jerk path that keeps the velocities at their ends (`segmentation.gaps`)."""
+    minimum-jerk path that keeps the velocities at their ends (`gaps.filled_positions`)."""
     finite = np.all(np.isfinite(positions_m), axis=1)
     if not finite.any():
         raise ValueError("a path needs at least one valid frame")
     first, last = np.flatnonzero(finite)[[0, -1]]
-    return bridged_values(positions_m[first : last + 1], finite[first : last + 1])
+    return filled_positions(positions_m, finite)[first : last + 1]
 
 
 def lost_frames(positions_m: np.ndarray) -> int:

@@ -3,7 +3,8 @@ least energy cost sum_k |x_k - x_(k-1)|^2 among those a robot can follow. See do
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,7 +22,7 @@ from workbench.trajectory.align import (
 )
 
 if TYPE_CHECKING:
-    from workbench.robotics.feasibility import PathCheck
+    from workbench.robotics.feasibility import FeasibilityChecker, PathCheck
 
 
 def reason_of(checks: list[PathCheck]) -> str:
@@ -45,8 +46,14 @@ def chosen(members: list[BundleMember], lost: Mapping[str, int]) -> str | None:
     return ranked[0].demo if ranked else None
 
 
+Verdict = Callable[["FeasibilityChecker", str], tuple[bool, str]]
+"""Whether the robots (a checker of them) can follow a member (by name), and the reason."""
+
+
 class EnergySelector:
-    """The `energy` bundle selector."""
+    """The `energy` bundle selector, and the library of every selector like it: `robots`,
+    `members` and `bundle` are the steps a selector of other paths (e.g. `hand-energy`'s
+    hand markers) shares."""
 
     def __init__(
         self, sample_count: int, alignment_step_m: float, any_robot: bool, **limits: float
@@ -65,27 +72,23 @@ class EnergySelector:
     ) -> TrajectoryBundle:
         """Align the demonstrations, cost each, check each against the robots, pick the best:
         the cheapest feasible member, those with lost frames (an estimated cost) last."""
-        names = list(poses)
-        samples, resampled = align_paths(
-            [poses[name].positions_m for name in names], self.sample_count, self.alignment_step_m
-        )
-        mean, envelope = mean_and_envelope(resampled)
-        members = []
-        lost = {name: lost_frames(poses[name].positions_m) for name in names}
-        from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
+        paths = {name: poses[name].positions_m for name in poses}
+        samples, resampled = self.aligned(list(paths.values()))
+        lost = {name: lost_frames(path) for name, path in paths.items()}
 
-        with FeasibilityChecker(self._robots(scene, calibration), self.limits) as checker:
-            for done, name in enumerate(names):
-                progress("checking bundle members", done, len(names))
-                checks = checker.check(poses[name])
-                reason = reason_of(checks) + bridged_note(lost[name])
-                cost = energy_cost_m2(poses[name].positions_m)
-                members.append(BundleMember(name, cost, checks[-1].feasible, reason))
-        progress("checking bundle members", len(names), len(names))
-        selected = chosen(members, lost)
-        return TrajectoryBundle(members, samples, resampled, mean, envelope, selected)
+        def verdict(checker: FeasibilityChecker, name: str) -> tuple[bool, str]:
+            checks = checker.check(poses[name])
+            return checks[-1].feasible, reason_of(checks)
 
-    def _robots(self, scene: Scene, calibration: Calibration) -> dict[str, tuple[Path, np.ndarray]]:
+        costs = {name: partial(energy_cost_m2, path) for name, path in paths.items()}
+        members = self.members(scene, calibration, verdict, costs, lost, progress)
+        return bundle(members, samples, resampled, lost)
+
+    def aligned(self, paths_m: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Progress samples [K] and the paths [F, 3] resampled on them [N, K, 3]."""
+        return align_paths(paths_m, self.sample_count, self.alignment_step_m)
+
+    def robots(self, scene: Scene, calibration: Calibration) -> dict[str, tuple[Path, np.ndarray]]:
         """URDF and T_ref_from_robot of the robots to try: the reference robot first."""
         others = [name for name in scene.robots if name != scene.reference_robot]
         names = [scene.reference_robot] + (others if self.any_robot else [])
@@ -94,6 +97,54 @@ class EnergySelector:
             for name in names
             if name in calibration.robots
         }
+
+    def members(
+        self,
+        scene: Scene,
+        calibration: Calibration,
+        verdict: Verdict,
+        costs: Mapping[str, Callable[[], float]],
+        lost: Mapping[str, int],
+        progress: Progress,
+        task: str = "checking bundle members",
+    ) -> list[BundleMember]:
+        """Each member (the names of `costs`) with its cost (m^2) and the robots' verdict; the
+        reason declares the frames (`lost`) its cost bridged."""
+        from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
+
+        members = []
+        with FeasibilityChecker(self.robots(scene, calibration), self.limits) as checker:
+            for done, (name, cost) in enumerate(costs.items()):
+                progress(task, done, len(costs))
+                feasible, reason = verdict(checker, name)
+                members.append(
+                    BundleMember(name, cost(), feasible, reason + bridged_note(lost[name]))
+                )
+        progress(task, len(costs), len(costs))
+        return members
+
+
+def bundle(
+    members: list[BundleMember],
+    samples: np.ndarray,
+    resampled: np.ndarray,
+    lost: Mapping[str, int],
+    components: Mapping[str, np.ndarray] | None = None,
+) -> TrajectoryBundle:
+    """The bundle of the members and their aligned paths [N, K, 3] (and of each component's,
+    by name), its mean and envelope, the chosen member (`chosen`)."""
+    mean, envelope = mean_and_envelope(resampled)
+    parts = dict(components or {})
+    return TrajectoryBundle(
+        members,
+        samples,
+        resampled,
+        mean,
+        envelope,
+        chosen(members, lost),
+        list(parts),
+        np.stack(list(parts.values())) if parts else None,
+    )
 
 
 _LIMITS = FeasibilityLimits()
