@@ -64,9 +64,10 @@ def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:
     known = np.ones(20, bool)
     known[3:6] = False  # 3 frames
     known[10:17] = False  # 7 frames
-    filled = filled_positions(positions, known, max_gap_frames=5)
-    assert np.allclose(filled[3:6], positions[3:6])
-    assert np.all(np.isnan(filled[10:17]))
+    for bridge in ("linear", "minimum-jerk"):
+        filled = filled_positions(positions, known, max_gap_frames=5, bridge=bridge)
+        assert np.allclose(filled[3:6], positions[3:6])
+        assert np.all(np.isnan(filled[10:17]))
 
 
 def test_hand_geometry_from_scene_settings() -> None:

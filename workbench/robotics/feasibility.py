@@ -17,7 +17,7 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from workbench.geometry import transform_points
+from workbench.geometry import matrix_from_pose, transform_points
 from workbench.model import PosePath
 from workbench.robotics.kinematics import (
     IKSolution,
@@ -124,10 +124,8 @@ class FeasibilityChecker:
             return PathCheck(name, False, "no valid pose", float("nan"), 0)
         T_robot_from_ref = np.linalg.inv(self.robots[name][1])
         if tool_path:
-            grasps = np.tile(np.eye(4), (len(valid), 1, 1))
-            grasps[:, :3, :3] = Rotation.from_quat(poses.quaternions_xyzw[valid]).as_matrix()
-            grasps[:, :3, 3] = poses.positions_m[valid]
-            grasps = T_robot_from_ref @ grasps
+            tools = matrix_from_pose(poses.positions_m[valid], poses.quaternions_xyzw[valid])
+            grasps = T_robot_from_ref @ tools
             turns = grasps[:, :3, 1:3].reshape(len(grasps), 6)  # y, z axes: chords ~ angles
         else:
             yaw = grasp_yaw_rad(poses.quaternions_xyzw[valid], T_robot_from_ref)

@@ -13,8 +13,9 @@ forwards. The gripper-equivalent of a frame is
 Markers sit beside the fingertips, not on them; `HandGeometry` says where (defaults: the
 simulated hand of `workbench.simulation`, docs/simulation.md), so that the tool point and the
 opening come out of the marker positions. A hand marker hidden for at most `max_gap_frames`
-frames is bridged as every stage fills a gap (`workbench.trajectory.gaps.filled_positions`, the
-minimum-jerk path) and the frame flagged `held`; longer gaps leave the frame without a gripper.
+frames is bridged along the chord (`workbench.trajectory.gaps.filled_positions`, which says why
+the hand's markers are not bridged by the minimum-jerk path) and the frame flagged `held`; longer
+gaps leave the frame without a gripper.
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ def gripper_path(
     """The gripper-equivalent of every frame of a reconstructed recording."""
     positions, known = hand_marker_positions(markers)
     wrist, thumb, index = (
-        filled_positions(path, seen, max_gap_frames)
+        filled_positions(path, seen, max_gap_frames, bridge="linear")
         for path, seen in zip(positions, known, strict=True)
     )
     with np.errstate(invalid="ignore"):

@@ -1,4 +1,4 @@
-"""Object and tool poses as 4x4 transforms: from a PosePath, interpolated, thinned, laid flat."""
+"""Object and tool poses as 4x4 transforms: averaged, interpolated, thinned, laid flat."""
 
 from __future__ import annotations
 
@@ -6,25 +6,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from workbench.geometry import transform_from_rotation_translation
-from workbench.model import PosePath
-
-
-def filled_transforms(poses: PosePath) -> np.ndarray:
-    """T_ref_from_object [F, 4, 4] for every frame; frames without a pose are interpolated
-    (positions linearly, orientations by slerp) from the nearest valid ones."""
-    valid = np.flatnonzero(poses.valid)
-    if len(valid) < 2:
-        raise ValueError(f"the demonstration has {len(valid)} valid poses; at least 2 are needed")
-    frames = np.arange(len(poses.frames))
-    positions = np.column_stack(
-        [np.interp(frames, valid, poses.positions_m[valid, axis]) for axis in range(3)]
-    )
-    slerp = Slerp(valid, Rotation.from_quat(poses.quaternions_xyzw[valid]))
-    rotations = slerp(np.clip(frames, valid[0], valid[-1])).as_matrix()
-    transforms = np.tile(np.eye(4), (len(frames), 1, 1))
-    transforms[:, :3, :3] = rotations
-    transforms[:, :3, 3] = positions
-    return transforms
 
 
 def mean_transform(transforms: np.ndarray) -> np.ndarray:
