@@ -81,8 +81,14 @@ def test_workbench_segmenters_registers_both_with_documented_parameters(
     assert "break_speed_m_per_s" in [p.name for p in available["velocity-breaks"].parameters]
 
 
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize(("tilt_deg", "regrasp"), [(0.0, False), (20.0, False), (0.0, True)])
+SYNTHETIC_CASES = pytest.mark.parametrize(
+    ("name", "tilt_deg", "regrasp"),
+    [(name, *path) for name in NAMES for path in [(0.0, False), (20.0, False), (0.0, True)]],
+)
+"""Every segmenter on the synthetic paths: flat, tilted 20 degrees, and with a regrasp."""
+
+
+@SYNTHETIC_CASES
 def test_exact_paths_meet_the_floors(
     manager: PluginManager, name: str, tilt_deg: float, regrasp: bool
 ) -> None:
@@ -117,8 +123,7 @@ def check_floors_under_noise(
     assert np.mean(accuracies) >= 0.97, accuracies
 
 
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize(("tilt_deg", "regrasp"), [(0.0, False), (20.0, False), (0.0, True)])
+@SYNTHETIC_CASES
 def test_noisy_paths_meet_the_floors(
     manager: PluginManager, name: str, tilt_deg: float, regrasp: bool
 ) -> None:
