@@ -6,19 +6,16 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from workbench.framework.stages import parameters_of
+from workbench.robotics.limits import IKLimits
 
 
 @dataclass(frozen=True)
-class Limits:
-    """What every waypoint must achieve."""
+class Limits(IKLimits):
+    """What every waypoint must achieve: the IK tolerances, clearance from the table, and the
+    largest joint move between waypoints."""
 
-    position_tolerance_m: float = 0.001
-    angle_tolerance_deg: float = 0.5
-    joint_margin_rad: float = 0.01
     table_margin_m: float = 0.005
     max_joint_step_rad: float = 0.6
-    max_iterations: int = 200
-    residual_m: float = 1e-5
 
 
 @dataclass(frozen=True)
