@@ -13,19 +13,20 @@ forwards. The gripper-equivalent of a frame is
 Markers sit beside the fingertips, not on them; `HandGeometry` says where (defaults: the
 simulated hand of `workbench.simulation`, docs/simulation.md), so that the tool point and the
 opening come out of the marker positions. A hand marker hidden for at most `max_gap_frames`
-frames is interpolated (and the frame flagged `held`); longer gaps leave the frame without a
-gripper.
+frames is bridged along the chord (`workbench.trajectory.gaps.filled_positions`, which says why
+the hand's markers are not bridged by the minimum-jerk path) and the frame flagged `held`; longer
+gaps leave the frame without a gripper.
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
 from workbench.model import MarkerPath
 from workbench.scene.specs import HandGeometry
+from workbench.trajectory.gaps import filled_positions
 
 HAND_MARKERS = ("wrist", "thumb", "index")
 
@@ -47,18 +48,6 @@ class GripperPath:
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
-
-
-def bridged(positions_m: np.ndarray, known: np.ndarray, max_gap_frames: int) -> np.ndarray:
-    """Positions [F, 3] with gaps of at most `max_gap_frames` unknown frames between known
-    ones filled linearly; other unknown frames stay NaN."""
-    filled = np.where(known[:, None], positions_m, np.nan)
-    index = np.flatnonzero(known)
-    for before, after in itertools.pairwise(index):
-        if 1 < after - before <= max_gap_frames + 1:
-            share = np.linspace(0.0, 1.0, after - before + 1)[1:-1, None]
-            filled[before + 1 : after] = (1 - share) * filled[before] + share * filled[after]
-    return filled
 
 
 def gripper_from_hand(
@@ -99,7 +88,8 @@ def gripper_path(
     """The gripper-equivalent of every frame of a reconstructed recording."""
     positions, known = hand_marker_positions(markers)
     wrist, thumb, index = (
-        bridged(path, seen, max_gap_frames) for path, seen in zip(positions, known, strict=True)
+        filled_positions(path, seen, max_gap_frames, bridge="linear")
+        for path, seen in zip(positions, known, strict=True)
     )
     with np.errstate(invalid="ignore"):
         tool, approach, closing, opening = gripper_from_hand(wrist, thumb, index, geometry)
