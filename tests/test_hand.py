@@ -51,11 +51,11 @@ def test_reconstructed_hand_gives_the_gripper_within_the_figures(
     found = gripper_path(markers, _geometry(scene))
     true = load_true_gripper(SAMPLES / scene, demo)
     seen = found.valid[true.frames]
-    assert seen.sum() >= 20  # frames where all three hand markers are reconstructed
+    assert seen.sum() >= 24  # frames where all three hand markers are reconstructed: 36, 118
     errors = gripper_errors(found, true.frames[seen], true, seen)
-    assert errors["tool_rms_mm"] <= 3.0
-    assert errors["approach_rms_deg"] <= 3.0
-    assert errors["opening_rms_mm"] <= 3.0
+    assert errors["tool_rms_mm"] <= 2.3  # 0.74 and 1.52 mm
+    assert errors["approach_rms_deg"] <= 0.55  # 0.36 and 0.22 deg
+    assert errors["opening_rms_mm"] <= 0.7  # 0.47 and 0.41 mm
 
 
 def test_short_gaps_are_bridged_and_long_ones_left_open() -> None:

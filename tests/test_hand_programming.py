@@ -69,13 +69,13 @@ def test_the_hand_gives_the_gripper_within_the_figures_while_it_acts(hand_run, d
     true = load_true_gripper(SAMPLES / "bundle", demo)
     acting = np.arange(carry.approach_start, carry.retreat_end + 1)
     seen = acting[gripper.valid[acting]]
-    assert len(seen) >= 0.9 * len(acting)
+    assert len(seen) >= 0.9 * len(acting)  # 91-93%
     rows = np.searchsorted(true.frames, seen)  # the truth's rows of those frames
     assert np.array_equal(true.frames[rows], seen)
     errors = gripper_errors(gripper, seen, true, rows)
-    assert errors["tool_rms_mm"] <= 3.0
-    assert errors["approach_rms_deg"] <= 3.0
-    assert errors["opening_rms_mm"] <= 3.0
+    assert errors["tool_rms_mm"] <= 2.9  # 0.5-1.9 mm
+    assert errors["approach_rms_deg"] <= 0.38  # 0.22-0.25 deg
+    assert errors["opening_rms_mm"] <= 0.68  # 0.39-0.45 mm
 
 
 def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> None:
@@ -85,6 +85,14 @@ def test_hand_mimic_replays_every_demonstration_within_the_figures(hand_run) -> 
         goal = next(error for error in result.goal_errors if error.goal == "truth")
         assert goal.position_error_m <= 0.005 and goal.orientation_error_deg <= 3.0, demo
         assert not [event for event in result.events if event.kind == "contact lost"]
+        # the published figures, within twice (physics): 0.2-2.3 mm, 0.4-0.8 deg; mean path
+        # deviation 0.7-1.1 mm, slip 0.3-0.8 mm; no event at all, as for pick-push
+        assert goal.position_error_m <= 0.0046 and goal.orientation_error_deg <= 1.6, demo
+        for deviation in result.segment_deviations:
+            assert deviation.mean_m <= 0.0023, (demo, deviation)
+        assert result.max_slip_m <= 0.0016, demo
+        assert not result.events, (demo, result.events)
+        assert len(result.snapshots) == len(result.snapshot_times_s) >= 2, demo
 
 
 def _select(scene, run, markers: dict[str, MarkerPath]) -> TrajectoryBundle:

@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from workbench.errors import PlanningError, WorkbenchError
 from workbench.framework.cli import main
 from workbench.framework.plugins import PluginManager
+from workbench.grading.truth import load_demo_truth
 from workbench.model import (
     Calibration,
     Plan,
@@ -135,6 +136,31 @@ def test_replay_reaches_the_demonstrated_goal(replayed, name: str, demo: str) ->
     assert len(result.snapshots) == len(result.snapshot_times_s) >= 2
 
 
+# The published replay figures (docs/results.md) as bounds, twice the largest figure measured on
+# this machine and the earlier one (physics: the floating-point path alone moves a push's
+# replay by a millimetre), and never past the goals: final position (mm) and orientation (deg)
+# against the true goal, the largest mean path deviation of a segment (mm), the largest slip.
+REPLAY_BOUNDS = {
+    "push_pick_push": (3.8, 3.0, 6.0, 1.6),  # 0.4-1.9 mm, 1.5-2.1 deg, 3.0 mm, 0.8 mm
+    "regrasp": (1.2, 0.4, 2.0, 0.6),  # 0.6 mm, 0.2 deg, 1.0 mm, 0.3 mm
+    "dual": (5.0, 1.6, 2.6, 1.2),  # 2.0-2.7 mm, 0.3-0.8 deg, 1.3 mm, 0.6 mm
+    "push_pick_push_robot_error": (4.8, 3.0, 12.0, 1.4),  # 2.3-2.4 mm, 1.1-2.3 deg, 6.0, 0.7
+    "bundle": (2.9, 3.0, 2.2, 1.2),  # 0.9-1.5 mm, 0.8-1.5 deg, 1.1 mm, 0.6 mm
+}
+
+
+@pytest.mark.parametrize(("name", "demo"), REPLAYED)
+def test_replay_holds_its_published_figures(replayed, name: str, demo: str) -> None:
+    _, run = replayed(name)
+    result = ReplayResult.load(run.replay_path(demo))
+    truth = {error.goal: error for error in result.goal_errors}["truth"]
+    position_mm, orientation_deg, deviation_mm, slip_mm = REPLAY_BOUNDS[name]
+    assert 1000 * truth.position_error_m <= position_mm, truth
+    assert truth.orientation_error_deg <= orientation_deg, truth
+    assert max(1000 * d.mean_m for d in result.segment_deviations) <= deviation_mm
+    assert 1000 * result.max_slip_m <= slip_mm
+
+
 def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:
     _, run = replayed("push_pick_push")
     plan = Plan.load_json(run.plan_path("demo"))
@@ -163,6 +189,15 @@ def test_robot_error_is_cancelled_by_calibrating_in_the_robots_frame(replayed) -
     # the joint offsets move the hand by millimetres: a plan made in true coordinates would miss
     # by that much, while the replay above still meets the figures
     assert result.uncalibrated_error_m > 0.004
+    assert result.uncalibrated_error_m <= 0.0116  # 5.8 mm, within twice
+    # cancelled: the replay ends nearer the true goal than the robot's own error
+    truth = {error.goal: error for error in result.goal_errors}["truth"]
+    assert truth.position_error_m < result.uncalibrated_error_m, truth
+    # while the reconstruction, in the robot's frame, is off the true positions by that error
+    poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+    true_positions = load_demo_truth(run.scene_root(), "demo").poses.positions_m
+    offset_m = np.linalg.norm(poses.positions_m - true_positions, axis=1)[poses.valid]
+    assert np.median(offset_m) > 0.004
 
 
 def test_program_file_replays_to_the_same_result(replayed, tmp_path: Path) -> None:

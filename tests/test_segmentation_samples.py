@@ -40,3 +40,5 @@ def test_reconstructed_poses_meet_the_floors(
 ) -> None:
     result = _graded(reconstructed, name, scene_name, demo)
     assert result.meets_floors() and result.boundary_error_frames <= 3, result
+    # published: 97.3-99.3% of frames right, slide planes within 0.46 degrees and 1.5 mm
+    assert result.normal_error_deg <= 0.7, result
