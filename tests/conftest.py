@@ -4,6 +4,7 @@ test and every session."""
 
 from __future__ import annotations
 
+import inspect
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -73,3 +74,28 @@ def replayed(
         return staged(name, stages, **implementations)
 
     return run
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Declare the `xdist_group` mark, also where pytest-xdist is not installed."""
+    config.addinivalue_line("markers", "xdist_group(name): run on one pytest-xdist worker")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """With `-n 2` (pytest-xdist), the tests that export a notebook run on one worker:
+    `marimo export` writes its session snapshot beside the notebooks, where those tests remove
+    it again."""
+    for item in items:
+        function = getattr(item, "function", None)
+        exports = function is not None and '"export"' in inspect.getsource(function)
+        if exports or "no_session_snapshot" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("marimo-export"))
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log: object) -> object:
+    """Under pytest-xdist, tests of one `xdist_group` go to one worker (`--dist loadgroup`),
+    the others to whichever worker is free."""
+    from xdist.scheduler import LoadGroupScheduling
+
+    return LoadGroupScheduling(config, log)
