@@ -1,6 +1,7 @@
 """Whole-pipeline benchmark: wall time of `workbench run` (no arguments: the sample scene,
 every stage, the report) in a fresh output folder; the target is <= 90 s on the 2-core
-development machine. Prints the time of each stage from run.json and one JSON line.
+development machine. Prints the time of each stage from run.json and one JSON line; exits
+with status 1 when over the target.
 
     python benchmarks/bench_run.py
 """
@@ -41,6 +42,8 @@ def main() -> None:
     verdict = "within" if total_s <= TARGET_S else "over"
     print(f"{'workbench run':<16} {total_s:7.1f} s ({verdict} the {TARGET_S:.0f} s target)")
     print(json.dumps({"total_s": total_s, **{f"{k}_s": v for k, v in seconds.items()}}))
+    if total_s > TARGET_S:
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":
