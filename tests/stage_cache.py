@@ -125,6 +125,7 @@ class StageCache:
                 run.start(scene.root)
             named = {stage: StageChoice(name) for stage, name in choices.items()}
             Pipeline(PluginManager.discover(), named).run_stage(stages[-1], scene, run)
+            shutil.rmtree(folder, ignore_errors=True)  # an entry's rest, never a whole one
             os.replace(run.root, folder)
         finally:
             shutil.rmtree(work, ignore_errors=True)
