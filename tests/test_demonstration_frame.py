@@ -218,17 +218,17 @@ def test_bench_reconstruction_matches_the_robot_frame(
         assert poses.valid.mean() > 0.9
         valid = poses.valid
         offsets = np.linalg.norm(bench_poses.positions_m[valid] - poses.positions_m[valid], axis=1)
-        assert offsets.max() < 1e-3
+        assert offsets.max() < 1e-9  # 6e-10 m: round-off
         turns = rotation_angle_deg(
             Rotation.from_quat(poses.quaternions_xyzw[valid]).as_matrix(),
             Rotation.from_quat(bench_poses.quaternions_xyzw[valid]).as_matrix(),
         )
-        assert turns.max() < 0.05
+        assert turns.max() < 1.5e-6  # 1e-6 degrees
         np.testing.assert_array_equal(bench_markers.valid, markers.valid)
         np.testing.assert_array_equal(bench_markers.estimated, markers.estimated)
         placed = markers.valid | markers.estimated
         gaps = np.linalg.norm(bench_markers.positions_m - markers.positions_m, axis=-1)
-        assert gaps[placed].max() < 1e-3
+        assert gaps[placed].max() < 1e-9
         assert np.isnan(bench_markers.positions_m[~placed]).all()
 
 
