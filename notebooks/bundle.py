@@ -10,13 +10,10 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.report.bundle import bundle_pictures, bundle_rows
+    from workbench.report.notebook import open_run, run_field, show
 
 
 @app.cell
@@ -32,14 +29,14 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "bundle")
+    run_text = run_field(mo, "bundle")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(
+    view = open_run(
         mo,
         run_text.value,
         "bundle",
@@ -55,7 +52,7 @@ def _(run_text):
 
 @app.cell
 def _(view):
-    figures.show(mo, figures.bundle_pictures(view.bundle))
+    show(mo, bundle_pictures(view.bundle))
     return
 
 
@@ -64,7 +61,7 @@ def _(view):
     mo.vstack(
         [
             mo.md("## Members"),
-            mo.ui.table(figures.bundle_rows(view.bundle), selection=None),
+            mo.ui.table(bundle_rows(view.bundle), selection=None),
         ]
     )
     return

@@ -10,13 +10,15 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.report.calibration import (
+        NO_GRIDS,
+        calibration_grids,
+        calibration_pictures,
+        calibration_rows,
+    )
+    from workbench.report.notebook import notes, open_run, run_field, show
 
 
 @app.cell
@@ -33,25 +35,24 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "push_pick_push")
+    run_text = run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(mo, run_text.value, "push_pick_push", ["calibrator"], "calibrate")
+    view = open_run(mo, run_text.value, "push_pick_push", ["calibrator"], "calibrate")
     mo.stop(view.calibration is None, mo.md(f"**{view.root} has no calibration.json** yet."))
-    with mo.status.spinner(title="Finding the grid markers again (calibration videos)"):
-        grids = figures.calibration_grids(view)
+    grids = calibration_grids(view.calibration)
     mo.md(f"Run `{view.root}`, reference robot `{view.calibration.reference_robot}`")
     return grids, view
 
 
 @app.cell
 def _(grids, view):
-    _missing = "" if grids else "The calibrator of this run cannot show its grid observations."
-    mo.vstack([mo.md(_missing), figures.show(mo, figures.calibration_pictures(view, grids))])
+    _missing = [] if grids else [f"No grid figures: {NO_GRIDS}."]
+    mo.vstack([notes(mo, _missing), show(mo, calibration_pictures(view, grids))])
     return
 
 
@@ -61,7 +62,7 @@ def _(view):
     mo.vstack(
         [
             mo.md("## Calibration quality"),
-            mo.ui.table(figures.calibration_rows(view.calibration), selection=None),
+            mo.ui.table(calibration_rows(view.calibration), selection=None),
             mo.md(f"**Warnings and notes:**\n\n{_warnings}"),
         ]
     )

@@ -10,13 +10,12 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.framework.pipeline import StageChoice
+    from workbench.report.bundle import bundle_rows, hand_bundle_pictures, opening_pictures
+    from workbench.report.notebook import notes, open_run, run_field, show
+    from workbench.report.runs import hand_demos
 
 
 @app.cell
@@ -35,20 +34,20 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "bundle")
+    run_text = run_field(mo, "bundle")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(
+    view = open_run(
         mo,
         run_text.value,
         "bundle",
-        ["tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector"],
+        ["tracker", "calibrator", "reconstructor", "segmenter", "bundle_selector", "planner"],
         "hand",
-        {"bundle_selector": figures.StageChoice("hand-energy")},
+        {"bundle_selector": StageChoice("hand-energy"), "planner": StageChoice("hand-mimic")},
     )
     _entry = view.record["stages"].get("bundle_selector", {})
     mo.md(f"Run `{view.root}`, bundle selector `{_entry.get('name', '?')}`")
@@ -64,9 +63,9 @@ def _(view):
     mo.vstack(
         [
             mo.md(f"## Hand trajectory bundle: selected `{view.bundle.selected}`"),
-            figures.show(mo, figures.hand_bundle_pictures(view.bundle)),
+            show(mo, hand_bundle_pictures(view.bundle)),
             mo.md("## Members"),
-            mo.ui.table(figures.bundle_rows(view.bundle), selection=None),
+            mo.ui.table(bundle_rows(view.bundle), selection=None),
         ]
     )
     return
@@ -75,16 +74,11 @@ def _(view):
 @app.cell
 def _(view):
     mo.stop(
-        view.scene is None or not figures.hand_demos(view),
+        view.scene is None or not hand_demos(view),
         mo.md(f"**{view.root} has no reconstructed hand markers with segments** yet."),
     )
-    with mo.status.spinner(title="Grasp and release from the hand's opening"):
-        _pictures = [
-            picture
-            for demo in figures.hand_demos(view)
-            for picture in figures.opening_pictures(view, demo)
-        ]
-    mo.vstack([mo.md("## Gripper opening"), figures.show(mo, _pictures)])
+    _pictures, _left_out = opening_pictures(view)
+    mo.vstack([mo.md("## Gripper opening"), show(mo, _pictures), notes(mo, _left_out)])
     return
 
 

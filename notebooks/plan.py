@@ -10,13 +10,10 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.report.notebook import open_run, run_field, show
+    from workbench.report.plan import plan_pictures, plan_rows
 
 
 @app.cell
@@ -33,14 +30,14 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "push_pick_push")
+    run_text = run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(
+    view = open_run(
         mo,
         run_text.value,
         "push_pick_push",
@@ -62,7 +59,7 @@ def _(view):
 
 @app.cell
 def _(demo, view):
-    figures.show(mo, figures.plan_pictures(view, demo.value))
+    show(mo, plan_pictures(view, demo.value))
     return
 
 
@@ -75,7 +72,7 @@ def _(demo, view):
                 f"## Operations\n\nRobots {', '.join(_plan.robots)}; poses in each robot's own "
                 f"frame, the reference robot is `{_plan.reference_robot}`."
             ),
-            mo.ui.table(figures.plan_rows(_plan), selection=None),
+            mo.ui.table(plan_rows(_plan), selection=None),
         ]
     )
     return

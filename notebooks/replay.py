@@ -10,13 +10,11 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.grading.metrics import replay_metric_rows
+    from workbench.report.notebook import open_run, run_field, show
+    from workbench.report.replay import replay_pictures, replay_rows
 
 
 @app.cell
@@ -33,14 +31,14 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "push_pick_push")
+    run_text = run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(
+    view = open_run(
         mo,
         run_text.value,
         "push_pick_push",
@@ -63,7 +61,7 @@ def _(view):
 
 @app.cell
 def _(demo, view):
-    figures.show(mo, figures.replay_pictures(view, demo.value))
+    show(mo, replay_pictures(view, demo.value))
     return
 
 
@@ -73,9 +71,9 @@ def _(demo, view):
     mo.vstack(
         [
             mo.md("## Graded against the tolerances"),
-            mo.ui.table(figures.replay_metric_rows(demo.value, _replay), selection=None),
+            mo.ui.table(replay_metric_rows(demo.value, _replay), selection=None),
             mo.md("## Replay figures"),
-            mo.ui.table(figures.replay_rows(_replay), selection=None),
+            mo.ui.table(replay_rows(_replay), selection=None),
         ]
     )
     return

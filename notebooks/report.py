@@ -14,19 +14,40 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium", app_title="Workbench run report")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.framework.stages import STAGES
+    from workbench.grading.metrics import metric_rows
+    from workbench.report.bundle import (
+        bundle_pictures,
+        bundle_rows,
+        hand_bundle_pictures,
+        opening_pictures,
+    )
+    from workbench.report.calibration import (
+        NO_GRIDS,
+        calibration_grids,
+        calibration_pictures,
+        calibration_rows,
+    )
+    from workbench.report.drawing import markdown_table
+    from workbench.report.notebook import notes, open_run, show
+    from workbench.report.plan import plan_pictures, plan_rows
+    from workbench.report.replay import (
+        comparison_intro,
+        comparison_rows,
+        replay_pictures,
+        replay_rows,
+    )
+    from workbench.report.runs import cli_path, load_run, missing_stages, stage_rows
+    from workbench.report.segmentation import segment_pictures, segment_rows
+    from workbench.report.tracking import tracking_pictures
 
 
 @app.cell
 def _():
-    _given = str(figures.cli_path(mo.cli_args().get("run")) or "")
-    view = figures.open_run(mo, _given, "push_pick_push", figures.STAGES, "report")
+    _given = str(cli_path(mo.cli_args().get("run")) or "")
+    view = open_run(mo, _given, "push_pick_push", STAGES, "report")
     _scene = (
         f"`{view.scene.name}` (`{view.scene.root}`): cameras {', '.join(view.scene.camera_names)}"
         f" at {view.scene.fps:g} fps; robots {', '.join(view.scene.robots)} (reference "
@@ -49,8 +70,8 @@ def _():
 
 @app.cell
 def _(view):
-    _table = figures.markdown_table(figures.stage_rows(view.record))
-    _missing = ", ".join(f"`{stage}`" for stage in figures.missing_stages(view.record))
+    _table = markdown_table(stage_rows(view.record))
+    _missing = ", ".join(f"`{stage}`" for stage in missing_stages(view.record))
     _note = f"\n\nNot in this run (no files, nothing shown): {_missing}." if _missing else ""
     mo.md(f"## Stages: plugins and parameters\n\n{_table}{_note}")
     return
@@ -59,44 +80,36 @@ def _(view):
 @app.cell
 def _(view):
     with mo.status.spinner(title="Grading against the tolerances"):
-        _rows = figures.metric_rows(view)
+        _rows = metric_rows(view)
     _truth = (
         "graded against the scene's `truth/`"
         if view.scene is not None and (view.scene.root / "truth").is_dir()
         else "no `truth/` in the scene: only the run's own figures"
     )
-    mo.md(f"## Metrics\n\n{_truth}.\n\n{figures.markdown_table(_rows)}")
+    mo.md(f"## Metrics\n\n{_truth}.\n\n{markdown_table(_rows)}")
     return
 
 
 @app.cell
 def _(view):
-    _compared = figures.cli_path(mo.cli_args().get("compare"))
+    _compared = cli_path(mo.cli_args().get("compare"))
     mo.stop(_compared is None)
-    _other = figures.load_run(_compared)
-    _table = figures.markdown_table(figures.comparison_rows({"this run": view, "compared": _other}))
-    _intro = (
-        f"This run `{view.root}` and the compared run `{_other.root}`, per demonstration: the "
-        "final error (position / orientation) against the true and the reconstructed goal, "
-        "the largest of the segments' mean path deviations, the largest slip, the plan's "
-        "duration, and the final error against the demonstrated goal graded against "
-        f"{figures.TOLERANCES['replay_position_mm']} mm and "
-        f"{figures.TOLERANCES['replay_orientation_deg']} degrees."
-    )
-    mo.md(f"## Compared with another run\n\n{_intro}\n\n{_table}")
+    _other = load_run(_compared)
+    _table = markdown_table(comparison_rows({"this run": view, "compared": _other}))
+    mo.md(f"## Compared with another run\n\n{comparison_intro(view, _other)}\n\n{_table}")
     return
 
 
 @app.cell
 def _(view):
     mo.stop(view.calibration is None or view.scene is None)
-    with mo.status.spinner(title="Calibration figures (finding the grid markers again)"):
-        _pictures = figures.calibration_pictures(view, figures.calibration_grids(view))
+    _grids = calibration_grids(view.calibration)
     mo.vstack(
         [
             mo.md("## Calibration"),
-            figures.show(mo, _pictures),
-            mo.md(figures.markdown_table(figures.calibration_rows(view.calibration))),
+            notes(mo, [] if _grids else [f"No grid figures: {NO_GRIDS}."]),
+            show(mo, calibration_pictures(view, _grids)),
+            mo.md(markdown_table(calibration_rows(view.calibration))),
         ]
     )
     return
@@ -109,7 +122,7 @@ def _(view):
     for _demo, _tracks in view.tracks.items():
         _parts += [
             mo.md(f"### {_demo}: visible fraction {_tracks.visible.mean():.3f}"),
-            figures.show(mo, figures.tracking_pictures(view, _demo, _tracks.frame_count // 3)),
+            show(mo, tracking_pictures(view, _demo, _tracks.frame_count // 3)),
         ]
     mo.vstack(_parts)
     return
@@ -120,10 +133,10 @@ def _(view):
     mo.stop(not view.poses)
     _parts = [mo.md("## Object path and segments")]
     for _demo in view.poses:
-        _parts += [mo.md(f"### {_demo}"), figures.show(mo, figures.segment_pictures(view, _demo))]
+        _parts += [mo.md(f"### {_demo}"), show(mo, segment_pictures(view, _demo))]
         if _demo in view.segmentations:
-            _rows = figures.segment_rows(_demo, view.segmentations[_demo], view.poses[_demo])
-            _parts.append(mo.md(figures.markdown_table(_rows)))
+            _rows = segment_rows(_demo, view.segmentations[_demo], view.poses[_demo])
+            _parts.append(mo.md(markdown_table(_rows)))
     mo.vstack(_parts)
     return
 
@@ -134,8 +147,8 @@ def _(view):
     mo.vstack(
         [
             mo.md(f"## Trajectory bundle: selected `{view.bundle.selected}`"),
-            figures.show(mo, figures.bundle_pictures(view.bundle)),
-            mo.md(figures.markdown_table(figures.bundle_rows(view.bundle))),
+            show(mo, bundle_pictures(view.bundle)),
+            mo.md(markdown_table(bundle_rows(view.bundle))),
         ]
     )
     return
@@ -144,17 +157,13 @@ def _(view):
 @app.cell
 def _(view):
     mo.stop(view.bundle is None or not view.bundle.components or view.scene is None)
-    with mo.status.spinner(title="Grasp and release from the hand's opening"):
-        _openings = [
-            picture
-            for demo in figures.hand_demos(view)
-            for picture in figures.opening_pictures(view, demo)
-        ]
+    _openings, _left_out = opening_pictures(view)
     mo.vstack(
         [
             mo.md("## Hand trajectory bundle and gripper opening"),
-            figures.show(mo, figures.hand_bundle_pictures(view.bundle)),
-            figures.show(mo, _openings),
+            show(mo, hand_bundle_pictures(view.bundle)),
+            show(mo, _openings),
+            notes(mo, _left_out),
         ]
     )
     return
@@ -167,8 +176,8 @@ def _(view):
     for _demo, _plan in view.plans.items():
         _parts += [
             mo.md(f"### {_demo}: robots {', '.join(_plan.robots)}"),
-            figures.show(mo, figures.plan_pictures(view, _demo)),
-            mo.md(figures.markdown_table(figures.plan_rows(_plan))),
+            show(mo, plan_pictures(view, _demo)),
+            mo.md(markdown_table(plan_rows(_plan))),
         ]
     mo.vstack(_parts)
     return
@@ -182,8 +191,8 @@ def _(view):
     for _demo, _replay in view.replays.items():
         _parts += [
             mo.md(f"### {_demo}"),
-            figures.show(mo, figures.replay_pictures(view, _demo)),
-            mo.md(figures.markdown_table(figures.replay_rows(_replay))),
+            show(mo, replay_pictures(view, _demo)),
+            mo.md(markdown_table(replay_rows(_replay))),
         ]
     mo.vstack(_parts)
     return

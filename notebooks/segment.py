@@ -10,13 +10,10 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.report.notebook import open_run, run_field, show
+    from workbench.report.segmentation import segment_pictures, segment_rows
 
 
 @app.cell
@@ -32,14 +29,14 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "push_pick_push")
+    run_text = run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(
+    view = open_run(
         mo,
         run_text.value,
         "push_pick_push",
@@ -64,7 +61,7 @@ def _(view):
 @app.cell
 def _(demo, view):
     mo.stop(demo.value not in view.poses, mo.md(f"No poses.csv for {demo.value}."))
-    figures.show(mo, figures.segment_pictures(view, demo.value))
+    show(mo, segment_pictures(view, demo.value))
     return
 
 
@@ -79,7 +76,7 @@ def _(demo, view):
         [
             mo.md("## Segments"),
             mo.ui.table(
-                figures.segment_rows(demo.value, _segmentation, view.poses.get(demo.value)),
+                segment_rows(demo.value, _segmentation, view.poses.get(demo.value)),
                 selection=None,
             ),
             mo.md("## Support planes (n.x + d = 0)"),

@@ -10,13 +10,10 @@ __generated_with = "0.26.0"
 app = marimo.App(width="medium")
 
 with app.setup:
-    import sys
-    from pathlib import Path
-
     import marimo as mo
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
+    from workbench.report.notebook import open_run, run_field, show
+    from workbench.report.tracking import tracking_pictures, tracking_rows
 
 
 @app.cell
@@ -32,14 +29,14 @@ def _():
 
 @app.cell
 def _():
-    run_text = figures.run_field(mo, "push_pick_push")
+    run_text = run_field(mo, "push_pick_push")
     mo.output.replace(run_text)
     return (run_text,)
 
 
 @app.cell
 def _(run_text):
-    view = figures.open_run(mo, run_text.value, "push_pick_push", ["tracker"], "track")
+    view = open_run(mo, run_text.value, "push_pick_push", ["tracker"], "track")
     mo.stop(not view.tracks, mo.md(f"**{view.root} has no tracks** (run the tracker first)."))
     mo.md(f"Run `{view.root}`, scene `{view.scene.root if view.scene else view.scene_problem}`")
     return (view,)
@@ -71,9 +68,7 @@ def _(demo, view):
 @app.cell
 def _(demo, frame, view, zoom):
     mo.stop(view.scene is None, mo.md(f"No video: {view.scene_problem}"))
-    figures.show(
-        mo, figures.tracking_pictures(view, demo.value, frame.value, 60.0 if zoom.value else 0.0)
-    )
+    show(mo, tracking_pictures(view, demo.value, frame.value, 60.0 if zoom.value else 0.0))
     return
 
 
@@ -82,7 +77,7 @@ def _(demo, tracks):
     mo.vstack(
         [
             mo.md(f"**Visible fraction** (all cameras and markers): {tracks.visible.mean():.3f}"),
-            mo.ui.table(figures.tracking_rows(demo.value, tracks), selection=None),
+            mo.ui.table(tracking_rows(demo.value, tracks), selection=None),
         ]
     )
     return

@@ -28,16 +28,21 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 @dataclass(frozen=True)
 class DemoTruth:
-    """True poses, labels, marker positions and per-camera pixels of one demonstration."""
+    """True poses, labels, marker positions and per-camera pixels of one demonstration.
+
+    Only poses.csv is required: without labels.csv `labels` is None, without markers.csv
+    `markers_m` is None, without visibility.csv `camera_names`, `pixels_px`, `visible` and
+    `visible_fraction` are None. `marker_names` come from markers.csv, else visibility.csv.
+    """
 
     poses: PosePath
-    labels: list[str]
+    labels: list[str] | None
     marker_names: list[str]
-    markers_m: np.ndarray  # [F, M, 3]
-    camera_names: list[str]
-    pixels_px: np.ndarray  # [C, M, F, 2]
-    visible: np.ndarray  # [C, M, F]
-    visible_fraction: np.ndarray  # [C, M, F]: share of the marker's unoccluded disc in view
+    markers_m: np.ndarray | None  # [F, M, 3]
+    camera_names: list[str] | None
+    pixels_px: np.ndarray | None  # [C, M, F, 2]
+    visible: np.ndarray | None  # [C, M, F]
+    visible_fraction: np.ndarray | None  # [C, M, F]: share of the unoccluded disc in view
 
 
 def load_true_gripper(scene_root: Path, demo: str) -> GripperPath | None:
@@ -61,34 +66,64 @@ def load_true_gripper(scene_root: Path, demo: str) -> GripperPath | None:
     )
 
 
-def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
-    """Read truth/<demo>/ (poses.csv, labels.csv, markers.csv, visibility.csv)."""
-    folder = Path(scene_root) / "truth" / demo
-    pose_rows = _rows(folder / "poses.csv")
-    frames = np.array([int(row["frame"]) for row in pose_rows])
+def _optional_rows(path: Path) -> list[dict[str, str]] | None:
+    """The rows of a CSV file, or None when there is no such file."""
+    return _rows(path) if path.is_file() else None
+
+
+def _true_poses(path: Path) -> PosePath:
+    rows = _rows(path)
+    frames = np.array([int(row["frame"]) for row in rows])
     values = np.array(
-        [[float(row[k]) for k in ("t", "x", "y", "z", "qx", "qy", "qz", "qw")] for row in pose_rows]
+        [[float(row[k]) for k in ("t", "x", "y", "z", "qx", "qy", "qz", "qw")] for row in rows]
     )
-    poses = PosePath(
+    return PosePath(
         frames, values[:, 0], values[:, 1:4], values[:, 4:8], np.ones(len(frames), bool)
     )
-    labels = [row["kind"] for row in _rows(folder / "labels.csv")]
-    marker_rows = _rows(folder / "markers.csv")
-    names = list(dict.fromkeys(row["marker"] for row in marker_rows))
-    markers = np.full((len(frames), len(names), 3), np.nan)
-    for row in marker_rows:
+
+
+def _true_markers(rows: list[dict[str, str]], names: list[str], frames: int) -> np.ndarray:
+    markers = np.full((frames, len(names), 3), np.nan)
+    for row in rows:
         markers[int(row["frame"]), names.index(row["marker"])] = [float(row[k]) for k in "xyz"]
-    view_rows = _rows(folder / "visibility.csv")
-    cameras = list(dict.fromkeys(row["camera"] for row in view_rows))
-    pixels = np.full((len(cameras), len(names), len(frames), 2), np.nan)
-    visible = np.zeros((len(cameras), len(names), len(frames)), bool)
+    return markers
+
+
+def _true_views(
+    rows: list[dict[str, str]], names: list[str], frames: int
+) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """Cameras, pixels [C, M, F, 2], visible [C, M, F] and in-view fraction of visibility.csv."""
+    cameras = list(dict.fromkeys(row["camera"] for row in rows))
+    pixels = np.full((len(cameras), len(names), frames, 2), np.nan)
+    visible = np.zeros((len(cameras), len(names), frames), bool)
     fraction = np.zeros(visible.shape)
-    for row in view_rows:
+    for row in rows:
         where = (cameras.index(row["camera"]), names.index(row["marker"]), int(row["frame"]))
         pixels[where] = float(row["u"]), float(row["v"])
         visible[where] = row["visible"] == "1"
         fraction[where] = float(row["fraction"])
-    return DemoTruth(poses, labels, names, markers, cameras, pixels, visible, fraction)
+    return cameras, pixels, visible, fraction
+
+
+def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
+    """Read truth/<demo>/: poses.csv, and labels.csv, markers.csv, visibility.csv where
+    present (see DemoTruth)."""
+    folder = Path(scene_root) / "truth" / demo
+    poses = _true_poses(folder / "poses.csv")
+    frames = len(poses.frames)
+    label_rows = _optional_rows(folder / "labels.csv")
+    marker_rows = _optional_rows(folder / "markers.csv")
+    view_rows = _optional_rows(folder / "visibility.csv")
+    named = marker_rows if marker_rows is not None else view_rows or []
+    names = list(dict.fromkeys(row["marker"] for row in named))
+    views = (None,) * 4 if view_rows is None else _true_views(view_rows, names, frames)
+    return DemoTruth(
+        poses,
+        None if label_rows is None else [row["kind"] for row in label_rows],
+        names,
+        None if marker_rows is None else _true_markers(marker_rows, names, frames),
+        *views,
+    )
 
 
 def true_robot_transforms(scene_root: Path) -> dict[str, np.ndarray]:
@@ -118,6 +153,8 @@ def reacquisition_delays(
 def tracking_errors(tracks: PixelTracks, truth: DemoTruth) -> dict[str, float]:
     """Pixel error of detected markers, occlusions the tracker failed to flag, and the
     longest delay in frames to re-acquire a marker after it reappears whole."""
+    if truth.pixels_px is None:
+        raise ValueError("the truth has no visibility.csv: tracking cannot be graded")
     rows = [truth.marker_names.index(name) for name in tracks.marker_names]
     cams = [truth.camera_names.index(name) for name in tracks.camera_names]
     true_pixels = truth.pixels_px[cams][:, rows]
@@ -163,6 +200,8 @@ def reconstruction_errors(
     markers: MarkerPath, poses: PosePath, truth: DemoTruth
 ) -> dict[str, float]:
     """RMS marker error (triangulated points), object position and orientation error."""
+    if truth.markers_m is None:
+        raise ValueError("the truth has no markers.csv: the reconstruction cannot be graded")
     rows = [truth.marker_names.index(name) for name in markers.marker_names]
     marker_errors = np.linalg.norm(markers.positions_m - truth.markers_m[:, rows], axis=-1)[
         markers.valid

@@ -4,8 +4,10 @@
 from a public CDN. The installed marimo package ships the same frontend files: they are
 copied beside the page (hard-linked where the file system allows) and the page's CDN
 addresses rewritten to relative ones, so the report renders without network access. The
-frontend is made of ES modules, which Chromium refuses on file:// pages: serve the folder,
-e.g. `python -m http.server --directory RUN/report`.
+frontend is made of ES modules, which browsers refuse on file:// pages: serve the folder,
+e.g. `python -m http.server --directory RUN/report`. The page says so in static HTML inside
+marimo's mount point, which the frontend replaces when it starts: opened with a double
+click, the page shows how to view it instead of a blank page.
 
 marimo runs as a subprocess: the package never imports it.
 """
@@ -19,6 +21,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from html import escape as html_escape
 from pathlib import Path
 
 from workbench.errors import WorkbenchError
@@ -28,6 +31,15 @@ REPORT_FOLDER = "report"
 CDN_ASSETS = re.compile(r"https://cdn\.jsdelivr\.net/npm/@marimo-team/frontend@[^/\"'\s]+/dist/")
 FRONTEND_SKIPPED = ("index.html", "*.md")  # marimo's own page and notes, not needed beside ours
 EXPORT_TIMEOUT_S = 600
+MOUNT_POINT = '<div id="root"></div>'
+VIEWING_NOTE = """<div id="root">
+<div style="font: 16px/1.5 sans-serif; max-width: 44em; margin: 3em auto">
+<h1 style="font-size: 1.4em">Workbench run report</h1>
+<p>This page loads its figures with JavaScript modules, which browsers do not run on a page
+opened as a file. Serve this folder and open it over http:</p>
+<pre style="background: #f4f4f4; padding: 0.8em">python -m http.server --directory {folder}</pre>
+<p>then open <a href="http://localhost:8000/">http://localhost:8000/</a>.</p>
+</div></div>"""
 
 
 def notebooks_dir() -> Path:
@@ -50,27 +62,42 @@ def marimo_frontend() -> Path:
     return static
 
 
+def bytecode_dir() -> Path:
+    """Where the export keeps bytecode and marimo's session snapshot (PYTHONPYCACHEPREFIX):
+    the user's cache folder, kept between reports so that modules are compiled once."""
+    cache = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(cache) / "workbench" / "pycache"
+
+
+def export_environment() -> dict[str, str]:
+    """The environment `marimo export` runs in: bytecode and marimo's session snapshot in
+    `bytecode_dir()`, bytecode written there even where PYTHONDONTWRITEBYTECODE is set (with
+    a prefix and no bytecode written, every module imported, marimo, matplotlib, scipy, is
+    compiled anew each time: about an empty export's time again)."""
+    environment = {**os.environ, "PYTHONPYCACHEPREFIX": str(bytecode_dir())}
+    environment.pop("PYTHONDONTWRITEBYTECODE", None)
+    return environment
+
+
 def export_html(run_dir: Path, html: Path, compare: Path | None = None) -> None:
     """Run report.py on `run_dir` with `marimo export html` (no code shown), writing `html`;
     with `compare`, the report compares the two runs.
 
-    marimo's session snapshot and bytecode go to a scratch folder (PYTHONPYCACHEPREFIX), not
+    marimo's session snapshot and bytecode go to `bytecode_dir()` (`export_environment`), not
     beside the notebook, which may be read-only in an installed package.
     """
     notebook = notebooks_dir() / "report.py"
     arguments = ["--run", str(run_dir.resolve())]
     if compare is not None:
         arguments += ["--compare", str(compare.resolve())]
-    with tempfile.TemporaryDirectory(prefix="workbench-report-") as scratch:
-        environment = {**os.environ, "PYTHONPYCACHEPREFIX": scratch}
-        command = [sys.executable, "-m", "marimo", "export", "html", "--no-include-code", "-f"]
-        result = subprocess.run(
-            [*command, str(notebook), "-o", str(html), "--", *arguments],
-            env=environment,
-            capture_output=True,
-            text=True,
-            timeout=EXPORT_TIMEOUT_S,
-        )
+    command = [sys.executable, "-m", "marimo", "export", "html", "--no-include-code", "-f"]
+    result = subprocess.run(
+        [*command, str(notebook), "-o", str(html), "--", *arguments],
+        env=export_environment(),
+        capture_output=True,
+        text=True,
+        timeout=EXPORT_TIMEOUT_S,
+    )
     if result.returncode != 0 or not html.is_file():
         output = (result.stdout + result.stderr).strip()
         raise WorkbenchError(f"exporting {notebook} for {run_dir} failed:\n{output[-3000:]}")
@@ -83,8 +110,9 @@ def _link_or_copy(source: str, target: str) -> None:
         shutil.copy2(source, target)
 
 
-def make_offline(html: Path) -> None:
-    """Copy marimo's frontend beside `html` and point the page's asset addresses at it."""
+def make_offline(html: Path, folder: Path) -> None:
+    """Copy marimo's frontend beside `html`, point the page's asset addresses at it, and put
+    the note on how to view it (serve `folder`) where the frontend mounts."""
     shutil.copytree(
         marimo_frontend(),
         html.parent,
@@ -93,6 +121,9 @@ def make_offline(html: Path) -> None:
         dirs_exist_ok=True,
     )
     page = html.read_text(encoding="utf-8")
+    if page.count(MOUNT_POINT) != 1:
+        raise WorkbenchError(f"{html}: marimo's mount point {MOUNT_POINT} not found once")
+    page = page.replace(MOUNT_POINT, VIEWING_NOTE.format(folder=html_escape(str(folder))))
     html.write_text(CDN_ASSETS.sub("./", page), encoding="utf-8")
 
 
@@ -117,7 +148,7 @@ def write_report(run_dir: Path, compare: Path | None = None) -> Path:
     work = Path(tempfile.mkdtemp(prefix=f".{REPORT_FOLDER}-", dir=run.root))
     try:
         export_html(run.root, work / "index.html", other)
-        make_offline(work / "index.html")
+        make_offline(work / "index.html", target)
         shutil.rmtree(target, ignore_errors=True)
         os.replace(work, target)
     finally:

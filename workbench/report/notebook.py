@@ -1,0 +1,60 @@
+"""The controls every stage notebook opens with. marimo is passed in as `mo`: the package
+never imports it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from workbench.framework.pipeline import StageChoice
+from workbench.report.drawing import Picture
+from workbench.report.runs import (
+    SAMPLE_DATA,
+    RunView,
+    cli_path,
+    load_run,
+    resolve_run,
+    throttled_progress,
+)
+
+
+def show(mo: Any, pictures: Iterable[Picture]) -> Any:
+    """Figures side by side, wrapping; alt texts name them in the exported HTML."""
+    return mo.hstack([mo.image(data, alt=alt) for data, alt in pictures], wrap=True)
+
+
+def notes(mo: Any, lines: Iterable[str]) -> Any:
+    """Figures left out, one line each (nothing when none)."""
+    return mo.md("\n".join(f"- _{line}_" for line in lines))
+
+
+def run_field(mo: Any, default_scene: str) -> Any:
+    """The run-folder text field, filled from `--run` on the command line."""
+    return mo.ui.text(
+        value=str(cli_path(mo.cli_args().get("run")) or ""),
+        placeholder=f"empty: a run of sample_data/{default_scene} made by this notebook",
+        label="run folder",
+        full_width=True,
+    )
+
+
+def open_run(
+    mo: Any,
+    given: str,
+    default_scene: str,
+    stages: Iterable[str],
+    purpose: str,
+    choices: Mapping[str, StageChoice] | None = None,
+) -> RunView:
+    """The run folder typed in `given`, or one this notebook makes (with `choices` of
+    implementations), loaded, with a spinner."""
+    with mo.status.spinner(title="Loading the run") as spinner:
+        run_dir = resolve_run(
+            given,
+            SAMPLE_DATA / default_scene,
+            stages,
+            purpose,
+            throttled_progress(lambda text: spinner.update(subtitle=text)),
+            choices,
+        )
+        return load_run(run_dir)
