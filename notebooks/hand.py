@@ -26,8 +26,9 @@ def _():
     The hand trajectory bundle of the `hand-energy` selector: for the tool point and each hand
     marker (wrist, thumb, index), every demonstration aligned by progress along its path, the
     selected member drawn thick. Then, per demonstration, the gripper opening the hand gives,
-    the approach, transport and retreat shaded, the grasp (dashed) and the release (dotted)
-    marked, and the true opening when the scene has `truth/`.
+    with the carries the `hand-mimic` planner saved in plan.json: the approach, transport and
+    retreat shaded, the grasp (dashed) and the release (dotted) marked; and the true opening
+    when the scene has `truth/`.
     """)
     return
 

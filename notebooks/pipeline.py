@@ -18,19 +18,58 @@ app = marimo.App(width="medium", app_title="Teach-by-showing workbench")
 
 with app.setup:
     import shutil
-    import sys
     from pathlib import Path
 
     import marimo as mo
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # notebooks/figures.py
-    import figures
 
     from workbench.errors import PlanningError
     from workbench.framework.pipeline import StageChoice
     from workbench.framework.plugins import PluginManager
     from workbench.framework.stages import DEFAULT_NAMES, STAGES
+    from workbench.grading.metrics import replay_metric_rows
+    from workbench.report.bundle import bundle_pictures, bundle_rows
+    from workbench.report.calibration import (
+        calibration_grids,
+        calibration_pictures,
+        calibration_rows,
+    )
+    from workbench.report.notebook import show
+    from workbench.report.plan import plan_pictures, plan_rows
+    from workbench.report.reconstruction import reconstruction_rows
+    from workbench.report.replay import replay_pictures, replay_rows
+    from workbench.report.runs import (
+        REPO,
+        cli_path,
+        load_run,
+        merge_runs,
+        run_stage_cached,
+        sample_scenes,
+        throttled_progress,
+    )
+    from workbench.report.segmentation import segment_pictures, segment_rows
+    from workbench.report.tracking import tracking_pictures
     from workbench.scene import load_scene
+
+    # Until the stage table declares them: each stage's heading, and the stages whose run
+    # folders it runs on.
+    TITLES = {
+        "tracker": "Tracking",
+        "calibrator": "Calibration",
+        "reconstructor": "Reconstruction",
+        "segmenter": "Segmentation",
+        "bundle_selector": "Trajectory bundle",
+        "planner": "Planning",
+        "executor": "Replay",
+    }
+    INPUTS = {
+        "tracker": (),
+        "calibrator": (),
+        "reconstructor": ("tracker", "calibrator"),
+        "segmenter": ("reconstructor",),
+        "bundle_selector": ("reconstructor",),
+        "planner": ("segmenter", "bundle_selector"),
+        "executor": ("planner",),
+    }
 
     def stage_picker(manager, stage):
         """A dropdown of every installed implementation of `stage` (entry points)."""
@@ -62,45 +101,18 @@ with app.setup:
                 controls[parameter.name] = mo.ui.text(value=str(default), label=label)
         return mo.ui.dictionary(controls)
 
-    def stage_choice(picker, controls, manager, stage):
-        """The StageChoice of a picker and its controls, values of the parameters' types."""
-        implementation = manager.get(stage, picker.value)
+    def stage_choice(implementation, values):
+        """The StageChoice of an implementation and its controls' values, converted to the
+        parameters' types."""
         kinds = {parameter.name: type(parameter.default) for parameter in implementation.parameters}
-        values = {name: kinds[name](value) for name, value in controls.value.items()}
-        return StageChoice(picker.value, values)
+        return StageChoice(implementation.name, {n: kinds[n](v) for n, v in values.items()})
 
-    class StageRunner:
-        """Runs a scene's stages into the notebook's cache as the dropdowns and controls
-        choose: a stage already run with the same plugin, parameters and inputs is found, not
-        run again (`figures.run_stage_cached`)."""
-
-        def __init__(self, manager, scene, cache_dir, wanted_stages):
-            self.manager, self.scene = manager, scene
-            self.cache_dir, self.wanted_stages = cache_dir, wanted_stages
-
-        def wants(self, stage):
-            """False when --stages leaves `stage` out."""
-            return stage in self.wanted_stages
-
-        def run(self, stage, picker, controls, upstream):
-            """`stage` run on the run folders `upstream`, showing progress: its run folder.
-            Stops the cell when --stages leaves the stage out."""
-            mo.stop(not self.wants(stage), mo.md(f"_{stage} not run (--stages)_"))
-            choice = stage_choice(picker, controls, self.manager, stage)
-            with mo.status.spinner(title=f"{stage}: {choice.name}") as spinner:
-                progress = figures.throttled_progress(lambda text: spinner.update(subtitle=text))
-                return figures.run_stage_cached(
-                    self.manager, self.scene, stage, choice, upstream, self.cache_dir, progress
-                )
-
-    def stage_controls(heading, stage, picker, manager):
-        """The parameter controls of the plugin `picker` chose for `stage`; the cell shows
-        them under the stage's heading, the dropdown and the plugin's description."""
-        implementation = manager.get(stage, picker.value)
-        controls = parameter_controls(implementation)
-        panel = mo.vstack(
+    def stage_panel(stage, implementation, picker, controls):
+        """A stage's heading, its plugin dropdown, the plugin's description and parameters."""
+        number = STAGES.index(stage) + 1
+        return mo.vstack(
             [
-                mo.md(heading),
+                mo.md(f"## {number}. {TITLES.get(stage, stage)}"),
                 picker,
                 mo.md(f"_{implementation.description}_"),
                 mo.accordion({f"parameters ({len(implementation.parameters)})": controls})
@@ -108,17 +120,59 @@ with app.setup:
                 else mo.md("_no parameters_"),
             ]
         )
-        mo.output.replace(panel)
-        return controls
 
-    def demo_results(view, pictures, tables):
-        """Per demonstration in `tables`: a heading, `pictures(view, demo)`, and a table of
-        each list of rows in `tables[demo]`."""
+    def per_demo(view, demos, pictures, tables):
+        """Per demonstration: a heading, `pictures(view, demo)`, a table of each list of rows
+        `tables(demo)` gives."""
         parts = []
-        for demo, found in tables.items():
-            parts += [mo.md(f"### {demo}"), figures.show(mo, pictures(view, demo))]
-            parts += [mo.ui.table(rows, selection=None) for rows in found]
+        for demo in demos:
+            parts += [mo.md(f"### {demo}"), show(mo, pictures(view, demo))]
+            parts += [mo.ui.table(rows, selection=None) for rows in tables(demo)]
         return mo.vstack(parts)
+
+    def tracking_results(view, demo, frame):
+        tracks = view.tracks[demo]
+        return mo.vstack(
+            [
+                show(mo, tracking_pictures(view, demo, frame)),
+                mo.md(f"Visible fraction: **{tracks.visible.mean():.3f}**"),
+            ]
+        )
+
+    def stage_results(stage, view, demo, frame):
+        """What a stage's run folder shows: its figures and tables."""
+        shown = {
+            "tracker": lambda: tracking_results(view, demo, frame),
+            "calibrator": lambda: mo.vstack(
+                [
+                    show(mo, calibration_pictures(view, calibration_grids(view.calibration))),
+                    mo.ui.table(calibration_rows(view.calibration), selection=None),
+                ]
+            ),
+            "reconstructor": lambda: mo.ui.table(reconstruction_rows(view), selection=None),
+            "segmenter": lambda: per_demo(
+                view,
+                view.segmentations,
+                segment_pictures,
+                lambda d: [segment_rows(d, view.segmentations[d], view.poses.get(d))],
+            ),
+            "bundle_selector": lambda: mo.vstack(
+                [
+                    show(mo, bundle_pictures(view.bundle)),
+                    mo.ui.table(bundle_rows(view.bundle), selection=None),
+                ]
+            ),
+            "planner": lambda: per_demo(
+                view, view.plans, plan_pictures, lambda d: [plan_rows(view.plans[d])]
+            ),
+            "executor": lambda: per_demo(
+                view,
+                view.replays,
+                replay_pictures,
+                lambda d: [replay_metric_rows(d, view.replays[d]), replay_rows(view.replays[d])],
+            ),
+        }
+        return shown[stage]() if stage in shown else mo.md(f"_{stage}: run in `{view.root}`_")
 
 
 @app.cell
@@ -136,8 +190,8 @@ def _():
 @app.cell
 def _():
     _args = mo.cli_args()
-    _scenes = figures.sample_scenes()
-    _given = figures.cli_path(_args.get("scene"))
+    _scenes = sample_scenes()
+    _given = cli_path(_args.get("scene"))
     scene_pick = mo.ui.dropdown(
         list(_scenes), value="push_pick_push" if "push_pick_push" in _scenes else None,
         label="sample scene",
@@ -147,23 +201,22 @@ def _():
     )
     _stages = str(_args.get("stages") or ",".join(STAGES))
     wanted_stages = [stage.strip() for stage in _stages.split(",") if stage.strip()]
-    out_arg = figures.cli_path(_args.get("out"))
+    out_arg = cli_path(_args.get("out"))
     mo.output.replace(mo.hstack([scene_pick, scene_text], widths=[1, 2]))
     return out_arg, scene_pick, scene_text, wanted_stages
 
 
 @app.cell
-def _(out_arg, scene_pick, scene_text, wanted_stages):
+def _(out_arg, scene_pick, scene_text):
     _folder = (
         Path(scene_text.value.strip()).expanduser()
         if scene_text.value.strip()
-        else figures.sample_scenes()[scene_pick.value]
+        else sample_scenes()[scene_pick.value]
     )
     with mo.status.spinner(title=f"Reading the scene {_folder}"):
         scene = load_scene(_folder)
         manager = PluginManager.discover()
-    base_dir = out_arg or figures.REPO / "runs" / f"notebook-{scene.name}"
-    runner = StageRunner(manager, scene, base_dir / ".stages", wanted_stages)
+    base_dir = out_arg or REPO / "runs" / f"notebook-{scene.name}"
     _problems = "\n".join(f"- {problem}" for problem in manager.problems)
     mo.output.replace(
         mo.md(
@@ -173,226 +226,90 @@ def _(out_arg, scene_pick, scene_text, wanted_stages):
             + (f"\n\n**Plugin problems:**\n{_problems}" if _problems else "")
         )
     )
-    return base_dir, manager, runner
+    return base_dir, manager, scene
 
 
 @app.cell
 def _(manager):
-    tracker_pick = stage_picker(manager, "tracker")
-    calibrator_pick = stage_picker(manager, "calibrator")
-    reconstructor_pick = stage_picker(manager, "reconstructor")
-    segmenter_pick = stage_picker(manager, "segmenter")
-    bundle_pick = stage_picker(manager, "bundle_selector")
-    planner_pick = stage_picker(manager, "planner")
-    executor_pick = stage_picker(manager, "executor")
-    return (
-        bundle_pick,
-        calibrator_pick,
-        executor_pick,
-        planner_pick,
-        reconstructor_pick,
-        segmenter_pick,
-        tracker_pick,
+    pickers = mo.ui.dictionary({stage: stage_picker(manager, stage) for stage in STAGES})
+    controls = mo.ui.dictionary(
+        {
+            stage: mo.ui.dictionary(
+                {
+                    name: parameter_controls(implementation)
+                    for name, implementation in manager.implementations(stage).items()
+                }
+            )
+            for stage in STAGES
+        }
     )
+    return controls, pickers
 
 
 @app.cell
-def _(manager, tracker_pick):
-    tracker_controls = stage_controls("## 1. Tracking", "tracker", tracker_pick, manager)
-    return (tracker_controls,)
-
-
-@app.cell
-def _(runner, tracker_controls, tracker_pick):
-    tracker_dir = runner.run("tracker", tracker_pick, tracker_controls, [])
-    tracked = figures.load_run(tracker_dir)
-    return tracked, tracker_dir
-
-
-@app.cell
-def _(tracked):
-    track_demo = mo.ui.dropdown(list(tracked.tracks), value=tracked.demos[0], label="demo")
+def _(scene):
+    track_demo = mo.ui.dropdown(
+        list(scene.demonstrations), value=next(iter(scene.demonstrations)), label="demo"
+    )
     return (track_demo,)
 
 
 @app.cell
-def _(track_demo, tracked):
-    _frames = tracked.tracks[track_demo.value].frame_count
+def _(scene, track_demo):
+    _frames = min(v.frame_count for v in scene.demonstrations[track_demo.value].videos.values())
     track_frame = mo.ui.slider(
         0, _frames - 1, value=_frames // 3, label="frame", show_value=True, full_width=True
     )
-    mo.output.replace(mo.hstack([track_demo, track_frame], widths=[1, 3]))
     return (track_frame,)
 
 
 @app.cell
-def _(track_demo, track_frame, tracked):
-    _tracks = tracked.tracks[track_demo.value]
-    mo.output.replace(
-        mo.vstack(
-            [
-                figures.show(
-                    mo, figures.tracking_pictures(tracked, track_demo.value, track_frame.value)
-                ),
-                mo.md(f"Visible fraction: **{_tracks.visible.mean():.3f}**"),
-            ]
-        )
-    )
-    return
+def _(
+    base_dir,
+    controls,
+    manager,
+    pickers,
+    scene,
+    track_demo,
+    track_frame,
+    wanted_stages,
+):
+    stage_dirs = {}
+    for _stage in STAGES:
+        _implementation = manager.get(_stage, pickers.value[_stage])
+        _controls = controls[_stage][_implementation.name]
+        _parts = [stage_panel(_stage, _implementation, pickers[_stage], _controls)]
+        _missing = [name for name in INPUTS.get(_stage, ()) if name not in stage_dirs]
+        if _stage not in wanted_stages:
+            _parts.append(mo.md(f"_{_stage} not run (--stages)_"))
+        elif _missing:
+            _parts.append(mo.md(f"_{_stage} not run: no {', '.join(_missing)} run_"))
+        else:
+            _choice = stage_choice(_implementation, controls.value[_stage][_implementation.name])
+            _upstream = [stage_dirs[name] for name in INPUTS.get(_stage, ())]
+            try:
+                with mo.status.spinner(title=f"{_stage}: {_choice.name}") as _spinner:
+                    stage_dirs[_stage] = run_stage_cached(
+                        manager, scene, _stage, _choice, _upstream, base_dir / ".stages",
+                        throttled_progress(lambda text: _spinner.update(subtitle=text)),
+                    )  # fmt: skip
+            except PlanningError as error:
+                _parts.append(mo.md(f"**No {_stage} result:**\n\n```\n{error}\n```"))
+            else:
+                _view = load_run(stage_dirs[_stage])
+                _extra = [mo.hstack([track_demo, track_frame], widths=[1, 3])]
+                _parts += (_extra if _stage == "tracker" else []) + [
+                    stage_results(_stage, _view, track_demo.value, track_frame.value)
+                ]
+        mo.output.append(mo.vstack(_parts))
+    return (stage_dirs,)
 
 
 @app.cell
-def _(calibrator_pick, manager):
-    calibrator_controls = stage_controls(
-        "## 2. Calibration", "calibrator", calibrator_pick, manager
-    )
-    return (calibrator_controls,)
-
-
-@app.cell
-def _(calibrator_controls, calibrator_pick, runner):
-    calibrator_dir = runner.run("calibrator", calibrator_pick, calibrator_controls, [])
-    calibrated = figures.load_run(calibrator_dir)
-    return calibrated, calibrator_dir
-
-
-@app.cell
-def _(calibrated, manager):
-    with mo.status.spinner(title="Calibration figures (finding the grid markers again)"):
-        _pictures = figures.calibration_pictures(
-            calibrated, figures.calibration_grids(calibrated, manager)
-        )
-    mo.output.replace(
-        mo.vstack(
-            [
-                figures.show(mo, _pictures),
-                mo.ui.table(figures.calibration_rows(calibrated.calibration), selection=None),
-            ]
-        )
-    )
-    return
-
-
-@app.cell
-def _(manager, reconstructor_pick):
-    reconstructor_controls = stage_controls(
-        "## 3. Reconstruction", "reconstructor", reconstructor_pick, manager
-    )
-    return (reconstructor_controls,)
-
-
-@app.cell
-def _(calibrator_dir, reconstructor_controls, reconstructor_pick, runner, tracker_dir):
-    reconstructor_dir = runner.run(
-        "reconstructor", reconstructor_pick, reconstructor_controls, [tracker_dir, calibrator_dir]
-    )
-    reconstructed = figures.load_run(reconstructor_dir)
-    _rows = [
-        {"demo": demo, "valid_pose_fraction": round(float(poses.valid.mean()), 4)}
-        for demo, poses in reconstructed.poses.items()
-    ]
-    mo.output.replace(mo.ui.table(_rows, selection=None))
-    return (reconstructor_dir,)
-
-
-@app.cell
-def _(manager, segmenter_pick):
-    segmenter_controls = stage_controls("## 4. Segmentation", "segmenter", segmenter_pick, manager)
-    return (segmenter_controls,)
-
-
-@app.cell
-def _(reconstructor_dir, runner, segmenter_controls, segmenter_pick):
-    segmenter_dir = runner.run("segmenter", segmenter_pick, segmenter_controls, [reconstructor_dir])
-    segmented = figures.load_run(segmenter_dir)
-    _parts = []
-    for _demo in segmented.demos:
-        _parts += [
-            mo.md(f"### {_demo}"),
-            figures.show(mo, figures.segment_pictures(segmented, _demo)),
-            mo.ui.table(
-                figures.segment_rows(_demo, segmented.segmentations[_demo], segmented.poses[_demo]),
-                selection=None,
-            ),
-        ]
-    mo.output.replace(mo.vstack(_parts))
-    return (segmenter_dir,)
-
-
-@app.cell
-def _(bundle_pick, manager):
-    bundle_controls = stage_controls(
-        "## 5. Trajectory bundle", "bundle_selector", bundle_pick, manager
-    )
-    return (bundle_controls,)
-
-
-@app.cell
-def _(bundle_controls, bundle_pick, reconstructor_dir, runner):
-    bundle_dir = runner.run("bundle_selector", bundle_pick, bundle_controls, [reconstructor_dir])
-    _bundle = figures.load_run(bundle_dir).bundle
-    mo.output.replace(
-        mo.vstack(
-            [
-                figures.show(mo, figures.bundle_pictures(_bundle)),
-                mo.ui.table(figures.bundle_rows(_bundle), selection=None),
-            ]
-        )
-    )
-    return (bundle_dir,)
-
-
-@app.cell
-def _(manager, planner_pick):
-    planner_controls = stage_controls("## 6. Planning", "planner", planner_pick, manager)
-    return (planner_controls,)
-
-
-@app.cell
-def _(planner_controls, planner_pick, runner, segmenter_dir):
-    planner_dir, _shown = None, mo.md("_planner not run (--stages)_")
-    if runner.wants("planner"):
-        try:
-            planner_dir = runner.run("planner", planner_pick, planner_controls, [segmenter_dir])
-        except PlanningError as error:
-            _shown = mo.md(f"**No plan:**\n\n```\n{error}\n```")
-    if planner_dir is not None:
-        _planned = figures.load_run(planner_dir)
-        _tables = {demo: [figures.plan_rows(plan)] for demo, plan in _planned.plans.items()}
-        _shown = demo_results(_planned, figures.plan_pictures, _tables)
-    mo.output.replace(_shown)
-    return (planner_dir,)
-
-
-@app.cell
-def _(executor_pick, manager):
-    executor_controls = stage_controls("## 7. Replay", "executor", executor_pick, manager)
-    return (executor_controls,)
-
-
-@app.cell
-def _(executor_controls, executor_pick, planner_dir, runner):
-    executor_dir, _shown = None, mo.md("_executor not run: no plan_")
-    if not runner.wants("executor"):
-        _shown = mo.md("_executor not run (--stages)_")
-    elif planner_dir is not None:
-        executor_dir = runner.run("executor", executor_pick, executor_controls, [planner_dir])
-        _replayed = figures.load_run(executor_dir)
-        _tables = {
-            demo: [figures.replay_metric_rows(demo, replay), figures.replay_rows(replay)]
-            for demo, replay in _replayed.replays.items()
-        }
-        _shown = demo_results(_replayed, figures.replay_pictures, _tables)
-    mo.output.replace(_shown)
-    return (executor_dir,)
-
-
-@app.cell
-def _(base_dir, bundle_dir, executor_dir, planner_dir, segmenter_dir):
+def _(base_dir, stage_dirs):
     latest = base_dir / "latest"
     shutil.rmtree(latest, ignore_errors=True)
-    _planned = [folder for folder in (planner_dir, executor_dir) if folder is not None]
-    figures.merge_runs([segmenter_dir, bundle_dir, *_planned], latest)
+    merge_runs(list(stage_dirs.values()), latest)
     mo.output.replace(
         mo.md(
             f"""

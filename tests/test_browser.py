@@ -1,6 +1,7 @@
 """The notebooks in a real browser: headless Chromium (Debian's, driven by Playwright).
 
-- the report that `workbench report` writes renders with every network request refused;
+- the report that `workbench report` writes renders with every network request refused, and
+  opened as a file (no module scripts run there) says how to view it;
 - the workbench app served by `marimo run` re-runs a stage when its plugin dropdown changes.
 
 Without Chromium these tests are skipped, saying why; with WORKBENCH_REQUIRE_BROWSER=1 (set by
@@ -131,11 +132,8 @@ class LocalOnly:
 
 
 @pytest.fixture
-def report_server(
-    run_dir: Path, tmp_path: Path, server_environment: dict[str, str]
-) -> Iterator[str]:
-    """`workbench report RUN` (on a copy of the run), then the report folder served as
-    docs/notebooks.md says."""
+def report_folder(run_dir: Path, tmp_path: Path, server_environment: dict[str, str]) -> Path:
+    """`workbench report RUN` on a copy of the run: the report folder."""
     run = tmp_path / "run"
     shutil.copytree(run_dir, run)
     result = subprocess.run(
@@ -148,11 +146,32 @@ def report_server(
     assert result.returncode == 0, result.stderr
     folder = run / "report"
     assert (folder / "index.html").is_file() and (folder / "assets").is_dir()
+    return folder
+
+
+@pytest.fixture
+def report_server(report_folder: Path, tmp_path: Path) -> Iterator[str]:
+    """The report folder served as docs/notebooks.md says."""
     port = _free_port()
     command = [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"]
     url = f"http://127.0.0.1:{port}"
-    with _serving([*command, "--directory", str(folder)], f"{url}/", tmp_path / "http.log"):
+    with _serving([*command, "--directory", str(report_folder)], f"{url}/", tmp_path / "http.log"):
         yield url
+
+
+def test_report_opened_as_a_file_says_how_to_view_it(
+    browser: Browser, report_folder: Path, tmp_path: Path
+):
+    """A double click opens the page from file://, where browsers load no module scripts: the
+    page's static HTML says to serve the folder instead of staying blank."""
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto((report_folder / "index.html").as_uri())
+    note = page.get_by_text(f"python -m http.server --directory {report_folder}")
+    assert note.is_visible()
+    assert page.get_by_role("link", name="http://localhost:8000/").is_visible()
+    _screenshot(page, "report-file.png", tmp_path)
+    context.close()
 
 
 def test_report_renders_its_figures_and_metrics_without_network(

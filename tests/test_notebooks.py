@@ -17,7 +17,7 @@ from workbench.framework.cli import main
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import STAGES
-from workbench.model.io import read_json
+from workbench.model.io import read_json, write_json
 from workbench.scene import Scene
 
 REPO = Path(__file__).resolve().parent.parent
@@ -281,3 +281,22 @@ def test_report_of_a_replayed_run_shows_the_plan_the_replay_and_their_metrics(
         row = _table_row(text, metric)
         assert f"= {tolerance}" in row and "pass" in row, (metric, row)
     assert "final position error vs reconstructed goal (mm)" in text  # the replay's table
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_report_of_a_scene_with_a_partial_truth_grades_what_it_can(run_dir: Path, tmp_path: Path):
+    """truth/demo/ without visibility.csv and labels.csv: no tracking grade, the rest as usual."""
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    shutil.copy(SCENE / "scene.toml", scene / "scene.toml")
+    for folder in ("calibration", "demonstrations"):
+        (scene / folder).symlink_to(SCENE / folder)
+    shutil.copytree(SCENE / "truth", scene / "truth", ignore=shutil.ignore_patterns(
+        "visibility.csv", "labels.csv"))  # fmt: skip
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("report"))
+    write_json(run / "run.json", read_json(run / "run.json") | {"scene": str(scene)})
+    text = _export_report(run, tmp_path)
+    assert "object demo position RMS (mm)" in text
+    assert "tracking demo median error (px)" not in text
+    assert "figure: tracks on cam0" in text and "figure: segments 3D (demo)" in text

@@ -56,7 +56,6 @@ def bundle_envelope(bundle: TrajectoryBundle) -> Figure:
     axes.set_xlabel("progress")
     axes.set_ylabel("envelope (mm)")
     axes.set_title("bundle envelope", fontsize=9)
-    figure.tight_layout()
     return figure
 
 
@@ -74,7 +73,7 @@ def hand_bundle_paths(bundle: TrajectoryBundle) -> Figure:
         equal_aspect(axes, paths.reshape(-1, 3))
     figure.axes[0].legend(fontsize=7)
     figure.suptitle(f"hand trajectory bundle: selected {bundle.selected}", fontsize=10)
-    figure.tight_layout()
+    figure.subplots_adjust(left=0.02, right=0.95, bottom=0.04, top=0.92, wspace=0.1, hspace=0.15)
     return figure
 
 
@@ -125,7 +124,6 @@ def opening_timeline(
     axes.set_ylabel("opening (mm)")
     axes.set_title(title, fontsize=9)
     axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    figure.tight_layout()
     return figure
 
 

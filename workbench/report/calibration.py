@@ -88,7 +88,6 @@ def residual_bars(grids: list[GridView]) -> Figure:
     axes.set_ylabel("residual (px)")
     axes.set_title("reprojection residual per grid point", fontsize=9)
     axes.legend(fontsize=7)
-    figure.tight_layout()
     return figure
 
 

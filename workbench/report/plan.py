@@ -65,7 +65,6 @@ def plan_timeline(plan: Plan, title: str) -> Figure:
     axes.set_xlabel("time (s)")
     axes.set_title(title, fontsize=9)
     axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    figure.tight_layout()
     return figure
 
 

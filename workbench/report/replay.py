@@ -22,6 +22,7 @@ from workbench.report.drawing import (
     KIND_COLOURS,
     OTHER_KIND_COLOUR,
     Picture,
+    image_axes,
     kind_label,
     png,
     segment_points,
@@ -82,27 +83,35 @@ def replay_top_view(
     axes.set_ylabel("y (m)")
     axes.set_title(f"{title}\nsegment: mean / largest deviation", fontsize=9)
     axes.legend(fontsize=7)
-    figure.tight_layout()
     return figure
 
 
-def replay_snapshots(frames: ReplayFrames, title: str, columns: int = 4) -> Figure:
-    """The replay's rendered snapshots in a grid, each titled with its time."""
-    count = len(frames.frames)
-    columns = min(columns, count)
+def snapshot_mosaic(frames: np.ndarray, columns: int, gap_px: int = 6) -> np.ndarray:
+    """The frames [K, H, W, 3] tiled row by row, `columns` wide, white between them."""
+    count, height, width = frames.shape[:3]
     rows = math.ceil(count / columns)
-    height, width = frames.frames.shape[1:3]
-    size = 2.4
-    figure, axes = plt.subplots(
-        rows, columns, figsize=(size * columns, size * rows * height / width + 0.5), squeeze=False
+    mosaic = np.full(
+        (rows * (height + gap_px) - gap_px, columns * (width + gap_px) - gap_px, 3),
+        255,
+        dtype=frames.dtype,
     )
-    for ax in axes.flat:
-        ax.set_axis_off()
-    for ax, image, time_s in zip(axes.flat, frames.frames, frames.times_s, strict=False):
-        ax.imshow(image)
-        ax.set_title(f"{time_s:.1f} s", fontsize=8)
-    figure.suptitle(title, fontsize=9)
-    figure.tight_layout()
+    for index, image in enumerate(frames):
+        top, left = (index // columns) * (height + gap_px), (index % columns) * (width + gap_px)
+        mosaic[top : top + height, left : left + width] = image
+    return mosaic
+
+
+def replay_snapshots(frames: ReplayFrames, title: str, columns: int = 4) -> Figure:
+    """The replay's rendered snapshots in a grid (one image: cheap to draw), each labelled
+    with its time."""
+    columns = min(columns, len(frames.frames))
+    height, width = frames.frames.shape[1:3]
+    mosaic = snapshot_mosaic(frames.frames, columns)
+    figure, axes = image_axes(mosaic, title, width_in=2.4 * columns)
+    for index, time_s in enumerate(frames.times_s):
+        top, left = (index // columns) * (height + 6), (index % columns) * (width + 6)
+        axes.text(left + 4, top + 4, f"{time_s:.1f} s", fontsize=8, va="top",
+                  bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0})  # fmt: skip
     return figure
 
 

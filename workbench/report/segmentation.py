@@ -91,7 +91,6 @@ def speed_profile(poses: PosePath, segmentation: Segmentation | None, title: str
     axes.set_xlabel("time (s)")
     axes.set_ylabel("speed (m/s)")
     axes.set_title(title, fontsize=9)
-    figure.tight_layout()
     return figure
 
 

@@ -60,8 +60,9 @@ def tracks_on_frame(
 def visibility_chart(tracks: PixelTracks, frame: int | None = None) -> Figure:
     """Per camera, each marker's state over the frames: detected, predicted or lost."""
     cameras = len(tracks.camera_names)
+    height_in = 0.35 * len(tracks.marker_names) * cameras + 0.8
     figure, axes = plt.subplots(
-        cameras, 1, figsize=(6, 0.35 * len(tracks.marker_names) * cameras + 0.8), squeeze=False
+        cameras, 1, figsize=(6, height_in), squeeze=False, gridspec_kw={"hspace": 0.5}
     )
     state = np.where(tracks.visible, 2, np.where(tracks.predicted, 1, 0))
     colours = matplotlib.colors.ListedColormap(STATE_COLOURS)
@@ -73,7 +74,6 @@ def visibility_chart(tracks: PixelTracks, frame: int | None = None) -> Figure:
         if frame is not None:
             ax.axvline(frame, color="black", linewidth=1)
     axes[-1, 0].set_xlabel("frame")
-    figure.tight_layout()
     return figure
 
 
