@@ -52,7 +52,7 @@ def _run(arguments: list[str], tmp_path: Path) -> subprocess.CompletedProcess:
 def test_every_notebook_passes_marimo_check(tmp_path: Path):
     """marimo's own checks, warnings included: cell structure, a name defined in two cells,
     a notebook whose file name shadows a package it imports."""
-    notebooks = sorted(str(path) for path in NOTEBOOKS.glob("*.py") if path.name != "figures.py")
+    notebooks = sorted(str(path) for path in NOTEBOOKS.glob("*.py"))
     marimo = Path(sys.executable).parent / "marimo"
     _run([str(marimo), "check", "--strict", *notebooks], tmp_path)
 
