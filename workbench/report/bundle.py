@@ -95,7 +95,7 @@ def opening_timeline(
     """The hand's gripper opening (mm) over the frames, each carry's approach, transport and
     retreat shaded, grasp and release marked; the true opening (`truth_opening` [frame], m)
     drawn thin when given. `carries` are plan.json's (frame indices into `gripper`)."""
-    figure, axes = plt.subplots(figsize=(6, 2.4))
+    figure, axes = plt.subplots(figsize=(7.2, 2.4))
     frames = gripper.frames
     shown: set[str] = set()
     for carry in carries:
@@ -124,6 +124,7 @@ def opening_timeline(
     axes.set_ylabel("opening (mm)")
     axes.set_title(title, fontsize=9)
     axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure.subplots_adjust(right=0.8)  # the legend beside the axes, inside the figure
     return figure
 
 

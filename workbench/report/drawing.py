@@ -9,20 +9,24 @@ offline (no JavaScript plotting library fetched from a CDN).
 from __future__ import annotations
 
 import io
+import math
 from typing import Any
 
+import cv2
 import matplotlib
 
 matplotlib.use("Agg")  # static images: headless, exportable, offline (see the module docstring)
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from workbench.model import PosePath, Segment
 from workbench.scene import Scene
 
 FIGURE_DPI = 80
+PNG_COMPRESSION = 6  # zlib level, as matplotlib saves
 KIND_COLOURS = {"rest": "#8c8c8c", "constrained": "#1f77b4", "unconstrained": "#ff7f0e"}
 OTHER_KIND_COLOUR = "#17becf"
 
@@ -30,12 +34,31 @@ Picture = tuple[bytes, str]
 """A figure as PNG bytes and its alt text ("figure: ..."), which names it in the page."""
 
 
-def png(figure: Figure) -> bytes:
-    """The figure as PNG bytes; the figure is closed."""
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
+def png(figure: Figure, pad_in: float = 0.1) -> bytes:
+    """The figure as PNG bytes, cropped to what is drawn (plus `pad_in`); the figure is closed.
+
+    The figure is drawn once and the image cropped to its tight box, where
+    `savefig(bbox_inches="tight")` draws it twice; a figure drawing beyond its own edges (a
+    legend placed outside, say) is saved that way, the canvas grown to hold it.
+    """
+    figure.set_dpi(FIGURE_DPI)
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()
+    box = figure.get_tightbbox(canvas.get_renderer()).padded(pad_in)
+    image = np.asarray(canvas.buffer_rgba())
+    height, width = image.shape[:2]
+    left, right = box.x0 * FIGURE_DPI, box.x1 * FIGURE_DPI
+    top, bottom = height - box.y1 * FIGURE_DPI, height - box.y0 * FIGURE_DPI
+    if min(left, top) < -1 or right > width + 1 or bottom > height + 1:
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
+        plt.close(figure)
+        return buffer.getvalue()
     plt.close(figure)
-    return buffer.getvalue()
+    rows = slice(max(int(top), 0), min(math.ceil(bottom), height))
+    columns = slice(max(int(left), 0), min(math.ceil(right), width))
+    crop = cv2.cvtColor(image[rows, columns], cv2.COLOR_RGBA2BGRA)
+    return cv2.imencode(".png", crop, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])[1].tobytes()
 
 
 def image_axes(image: np.ndarray, title: str, width_in: float = 5.0) -> tuple[Figure, Any]:

@@ -42,7 +42,7 @@ def plan_duration_s(plan: Plan) -> float:
 
 def plan_timeline(plan: Plan, title: str) -> Figure:
     """Each robot's operations as bars from start to end time, coloured by kind."""
-    figure, axes = plt.subplots(figsize=(6, 0.5 * len(plan.robots) + 1.2))
+    figure, axes = plt.subplots(figsize=(7.2, 0.5 * len(plan.robots) + 1.2))
     duration_s = plan_duration_s(plan)
     shown: set[str] = set()
     for op in plan.operations:
@@ -65,6 +65,7 @@ def plan_timeline(plan: Plan, title: str) -> Figure:
     axes.set_xlabel("time (s)")
     axes.set_title(title, fontsize=9)
     axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure.subplots_adjust(right=0.8)  # the legend beside the axes, inside the figure
     return figure
 
 
