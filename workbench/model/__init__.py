@@ -13,7 +13,7 @@ from workbench.model.calibration import (
 )
 from workbench.model.codec import Record
 from workbench.model.paths import MarkerPath, PosePath
-from workbench.model.plan import Operation, Plan
+from workbench.model.plan import Carry, Operation, Plan
 from workbench.model.program import Program
 from workbench.model.replay import GoalError, ReplayEvent, ReplayResult, SegmentDeviation
 from workbench.model.segments import SEGMENT_KINDS, Segment, Segmentation, Segmentations
@@ -26,6 +26,7 @@ __all__ = [
     "Calibration",
     "CalibrationQuality",
     "CameraCalibration",
+    "Carry",
     "GoalError",
     "GridObservation",
     "MarkerPath",

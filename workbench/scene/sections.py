@@ -10,18 +10,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.scene import specs
 from workbench.scene.fields import MISSING, TomlFields
-from workbench.scene.specs import (
-    TABLE_CENTER_XY_M,
-    CellSpec,
-    HandGeometry,
-    HandSpec,
-    MarkerSpec,
-    ObjectSpec,
-    RobotMarkerSpec,
-    RobotPlacement,
-    RobotSpec,
-)
 from workbench.urdf import arm_joint_count, find_urdf
 
 GEOMETRY_FIELDS = {
@@ -43,11 +33,11 @@ def unique_names(fields: TomlFields, items: list[dict], path: str) -> list[str]:
 
 def read_markers(
     fields: TomlFields, items: list[dict], path: str, with_position: bool
-) -> tuple[MarkerSpec, ...]:
+) -> tuple[specs.MarkerSpec, ...]:
     """An array of markers: name and colour, and the position when `with_position`."""
     names = unique_names(fields, items, path)
     return tuple(
-        MarkerSpec(
+        specs.MarkerSpec(
             name=name,
             color_rgb=fields.color(item, "color", f"{path}[{i}]"),
             position_m=fields.vector(item, "position", f"{path}[{i}]", 3)
@@ -58,12 +48,14 @@ def read_markers(
     )
 
 
-def read_calibration_marker(fields: TomlFields, calibration: Mapping[str, Any]) -> RobotMarkerSpec:
+def read_calibration_marker(
+    fields: TomlFields, calibration: Mapping[str, Any]
+) -> specs.RobotMarkerSpec:
     """`[calibration] marker`: colour, and the optional offset in the hand link and radius."""
     marker = fields.table(calibration, "marker", "calibration")
     where = "calibration.marker"
-    default = RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15))
-    return RobotMarkerSpec(
+    default = specs.RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15))
+    return specs.RobotMarkerSpec(
         "calibration",
         fields.color(marker, "color", where),
         fields.vector(marker, "offset", where, 3, default=default.position_m),
@@ -71,7 +63,7 @@ def read_calibration_marker(fields: TomlFields, calibration: Mapping[str, Any]) 
     )
 
 
-def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> ObjectSpec:
+def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> specs.ObjectSpec:
     """`[object]`: the box, its mass, markers and the optional colour and marker radius."""
     table = fields.table(settings, "object")
     shape = fields.string(table, "shape", "object", choices=("box",))
@@ -81,8 +73,8 @@ def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> ObjectSpec:
     markers = read_markers(
         fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
     )
-    default = ObjectSpec(shape, size, 1.0, markers)
-    return ObjectSpec(
+    default = specs.ObjectSpec(shape, size, 1.0, markers)
+    return specs.ObjectSpec(
         shape,
         size,
         fields.number(table, "mass", "object", positive=True),
@@ -94,7 +86,7 @@ def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> ObjectSpec:
     )
 
 
-def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> HandSpec | None:
+def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> specs.HandSpec | None:
     """The optional `[hand]`: its markers and `[hand.geometry]` (None without the section)."""
     table = fields.table(settings, "hand", default=None)
     if table is None:
@@ -102,15 +94,17 @@ def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> HandSpec | Non
     markers = read_markers(
         fields, fields.tables(table, "markers", "hand", 1), "hand.markers", with_position=False
     )
-    return HandSpec(markers, _read_geometry(fields, fields.table(table, "geometry", "hand", {})))
+    return specs.HandSpec(
+        markers, _read_geometry(fields, fields.table(table, "geometry", "hand", {}))
+    )
 
 
-def _read_geometry(fields: TomlFields, table: Mapping[str, Any]) -> HandGeometry:
+def _read_geometry(fields: TomlFields, table: Mapping[str, Any]) -> specs.HandGeometry:
     unknown = sorted(set(table) - set(GEOMETRY_FIELDS))
     if unknown:
         raise fields.fail("hand.geometry", f"only fields among {list(GEOMETRY_FIELDS)}", unknown)
-    default, where = HandGeometry(), "hand.geometry"
-    return HandGeometry(
+    default, where = specs.HandGeometry(), "hand.geometry"
+    return specs.HandGeometry(
         tip_marker_out_m=fields.number(table, "tip_marker_out", where, default.tip_marker_out_m),
         tip_marker_up_m=fields.number(table, "tip_marker_up", where, default.tip_marker_up_m),
         wrist_marker_m=fields.vector(table, "wrist_marker", where, 2, default.wrist_marker_m),
@@ -122,7 +116,7 @@ def _read_geometry(fields: TomlFields, table: Mapping[str, Any]) -> HandGeometry
 
 def read_robots(
     fields: TomlFields, settings: Mapping[str, Any], root: Path, folders: Sequence[Path]
-) -> dict[str, RobotSpec]:
+) -> dict[str, specs.RobotSpec]:
     """`[[robots]]`: at least one, unique names, each URDF found beside scene.toml or in one
     of the model `folders`."""
     items = fields.tables(settings, "robots", "", 1)
@@ -135,24 +129,24 @@ def read_robots(
             places = ", ".join(str(folder) for folder in folders)
             expected = f"a URDF path relative to {fields.file.name} or inside {places or '-'}"
             raise fields.fail(f"robots[{i}].urdf", expected, given)
-        robots[name] = RobotSpec(name, urdf, given)
+        robots[name] = specs.RobotSpec(name, urdf, given)
     return robots
 
 
 def read_cell(
-    fields: TomlFields, settings: Mapping[str, Any], robots: Mapping[str, RobotSpec]
-) -> CellSpec | None:
+    fields: TomlFields, settings: Mapping[str, Any], robots: Mapping[str, specs.RobotSpec]
+) -> specs.CellSpec | None:
     """The optional `[cell]`: the table and a placement for every robot."""
     table = fields.table(settings, "cell", default=None)
     if table is None:
         return None
     top = fields.table(table, "table", "cell")
     placements = fields.table(table, "robots", "cell")
-    return CellSpec(
+    return specs.CellSpec(
         table_height_m=fields.number(top, "height", "cell.table", positive=True),
         table_size_m=_table_size(fields, top),
         robots={name: _read_placement(fields, placements, robot) for name, robot in robots.items()},
-        table_center_xy_m=fields.vector(top, "center", "cell.table", 2, TABLE_CENTER_XY_M),
+        table_center_xy_m=fields.vector(top, "center", "cell.table", 2, specs.TABLE_CENTER_XY_M),
     )
 
 
@@ -164,12 +158,12 @@ def _table_size(fields: TomlFields, table: Mapping[str, Any]) -> tuple[float, fl
 
 
 def _read_placement(
-    fields: TomlFields, placements: Mapping[str, Any], robot: RobotSpec
-) -> RobotPlacement:
+    fields: TomlFields, placements: Mapping[str, Any], robot: specs.RobotSpec
+) -> specs.RobotPlacement:
     table = fields.table(placements, robot.name, "cell.robots")
     where = f"cell.robots.{robot.name}"
-    default = RobotPlacement((0.0, 0.0, 0.0))
-    return RobotPlacement(
+    default = specs.RobotPlacement((0.0, 0.0, 0.0))
+    return specs.RobotPlacement(
         base_position_m=fields.vector(table, "base_position", where, 3),
         base_rpy_deg=fields.vector(table, "base_rpy", where, 3, default.base_rpy_deg),
         joint_offsets_deg=_joint_vector(fields, table, where, "joint_offsets", robot, ()),
@@ -182,7 +176,7 @@ def _joint_vector(
     table: Mapping[str, Any],
     where: str,
     key: str,
-    robot: RobotSpec,
+    robot: specs.RobotSpec,
     default: tuple[float, ...],
 ) -> tuple[float, ...]:
     """Angles (deg), one per arm joint of the robot's URDF; `default` when absent."""

@@ -18,6 +18,7 @@ import pybullet_data
 from scipy.spatial.transform import Rotation
 
 from workbench.errors import SceneError
+from workbench.geometry import matrix_from_pose, pose_from_matrix
 from workbench.scene import (
     CellSpec,
     HandGeometry,
@@ -90,19 +91,6 @@ class CellConfig:
         return cls(
             scene.cell, tuple(scene.robots.values()), scene.object, scene.calibration_marker, None
         )
-
-
-def matrix_from_pose(position_m: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
-    """4x4 homogeneous transform from a position and a scipy (x, y, z, w) quaternion."""
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(quat_xyzw).as_matrix()
-    T[:3, 3] = position_m
-    return T
-
-
-def pose_from_matrix(T: np.ndarray) -> tuple[list[float], list[float]]:
-    """Position and (x, y, z, w) quaternion lists of a 4x4 transform, as PyBullet takes them."""
-    return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
 
 
 def T_world_from_base(placement: RobotPlacement) -> np.ndarray:

@@ -12,20 +12,8 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import WorkbenchError
+from workbench.scene import specs
 from workbench.scene.fields import TomlFields, join
-from workbench.scene.specs import (
-    PANDA_HOME_DEG,
-    TABLE_CENTER_XY_M,
-    CellSpec,
-    HandGeometry,
-    HandSpec,
-    MarkerSpec,
-    ObjectSpec,
-    RobotMarkerSpec,
-    RobotPlacement,
-    RobotSpec,
-    Vector3,
-)
 from workbench.urdf import find_urdf, urdf_folders
 
 STOCK_TABLE_HEIGHT_M = 0.625
@@ -66,9 +54,9 @@ class CameraSpec:
     """A camera: eye, target, up (world frame, m) and vertical field of view (deg)."""
 
     name: str
-    eye_m: Vector3
-    target_m: Vector3
-    up: Vector3
+    eye_m: specs.Vector3
+    target_m: specs.Vector3
+    up: specs.Vector3
     fov_deg: float
 
 
@@ -76,7 +64,7 @@ class CameraSpec:
 class LightingSpec:
     """Directional light towards `direction` (world) with Phong coefficients."""
 
-    direction: Vector3
+    direction: specs.Vector3
     ambient: float
     diffuse: float
     specular: float
@@ -87,8 +75,8 @@ class LightingSpec:
 class GridSpec:
     """A robot's calibration grid: centre and extents in its base frame (m)."""
 
-    center_m: Vector3
-    extent_m: Vector3
+    center_m: specs.Vector3
+    extent_m: specs.Vector3
 
 
 @dataclass(frozen=True)
@@ -105,7 +93,7 @@ class CalibrationSpec:
     and moves."""
 
     reference_robot: str
-    marker: RobotMarkerSpec
+    marker: specs.RobotMarkerSpec
     grid_n: int
     rest_frames: int
     move_s: float
@@ -121,9 +109,9 @@ class Step:
     duration_s: float = 0.0
     to_xy_m: tuple[float, float] = (0.0, 0.0)
     turn_deg: float = 0.0
-    rotate_deg: Vector3 = (0.0, 0.0, 0.0)
+    rotate_deg: specs.Vector3 = (0.0, 0.0, 0.0)
     lift_m: float = 0.1
-    via_m: tuple[Vector3, ...] = ()
+    via_m: tuple[specs.Vector3, ...] = ()
     grasp_axis: int = 1
     grasp_offset_m: float = 0.0
     grasp_height_m: float = 0.0
@@ -147,11 +135,11 @@ class Recipe:
     video: VideoSpec
     lighting: LightingSpec
     cameras: tuple[CameraSpec, ...]
-    cell: CellSpec
-    robots: tuple[RobotSpec, ...]
-    object: ObjectSpec
+    cell: specs.CellSpec
+    robots: tuple[specs.RobotSpec, ...]
+    object: specs.ObjectSpec
     object_start: ObjectStart
-    hand: HandSpec | None
+    hand: specs.HandSpec | None
     calibration: CalibrationSpec
     demonstrations: tuple[DemoSpec, ...]
 
@@ -221,11 +209,11 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
         video=_video(read, read.table(data, "video", "", {})),
         lighting=_lighting(read, read.table(data, "lighting", "", {})),
         cameras=cameras,
-        cell=CellSpec(
+        cell=specs.CellSpec(
             STOCK_TABLE_HEIGHT_M,
             STOCK_TABLE_SIZE_M,
             {spec.name: placement for spec, placement, _ in robots},
-            read.vector(table, "center", "table", 2, TABLE_CENTER_XY_M),
+            read.vector(table, "center", "table", 2, specs.TABLE_CENTER_XY_M),
         ),
         robots=tuple(spec for spec, _, _ in robots),
         object=obj,
@@ -286,24 +274,24 @@ def _camera(read: TomlFields, t: Mapping[str, Any], where: str) -> CameraSpec:
 
 def _robot(
     read: TomlFields, t: Mapping[str, Any], where: str, folder: Path
-) -> tuple[RobotSpec, RobotPlacement, GridSpec]:
+) -> tuple[specs.RobotSpec, specs.RobotPlacement, GridSpec]:
     name = read.string(t, "name", where)
     given = read.string(t, "urdf", where, "franka_panda/panda.urdf")
     urdf = find_urdf(given, folder, urdf_folders())
     if urdf is None:
         expected = "a URDF path relative to the recipe or inside pybullet_data"
         raise read.fail(join(where, "urdf"), expected, given)
-    placement = RobotPlacement(
+    placement = specs.RobotPlacement(
         base_position_m=read.vector(t, "base_position", where, 3),
         base_rpy_deg=read.vector(t, "base_rpy", where, 3, [0.0, 0.0, 0.0]),
         joint_offsets_deg=read.vector(t, "joint_offsets", where, 7, [0.0] * 7),
-        home_deg=read.vector(t, "home", where, 7, list(PANDA_HOME_DEG)),
+        home_deg=read.vector(t, "home", where, 7, list(specs.PANDA_HOME_DEG)),
     )
     grid = GridSpec(
         center_m=read.vector(t, "grid_center", where, 3, [0.5, 0.0, 0.2]),
         extent_m=read.vector(t, "grid_extent", where, 3, [0.3, 0.3, 0.2]),
     )
-    return RobotSpec(name, urdf, given), placement, grid
+    return specs.RobotSpec(name, urdf, given), placement, grid
 
 
 def _calibration(
@@ -313,10 +301,10 @@ def _calibration(
     if reference not in grids:
         raise read.fail("calibration.reference_robot", f"one of {list(grids)}", reference)
     marker = read.table(t, "marker", "calibration", {})
-    default = RobotMarkerSpec("calibration", (255, 0, 255), (0.0, 0.0, 0.15))
+    default = specs.RobotMarkerSpec("calibration", (255, 0, 255), (0.0, 0.0, 0.15))
     return CalibrationSpec(
         reference_robot=reference,
-        marker=RobotMarkerSpec(
+        marker=specs.RobotMarkerSpec(
             "calibration",
             read.color(marker, "color", "calibration.marker", list(default.color_rgb)),
             read.vector(marker, "offset", "calibration.marker", 3, list(default.position_m)),
@@ -331,12 +319,12 @@ def _calibration(
     )
 
 
-def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[ObjectSpec, ObjectStart]:
+def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[specs.ObjectSpec, ObjectStart]:
     size = read.vector(t, "size", "object", 3)
     if min(size) <= 0 or sorted(size)[1] > GRIPPER_MAX_OPENING_M - 0.01:
         raise read.fail("object.size", "positive extents, two of them <= 0.07 m (gripper opening)")
     markers = tuple(
-        MarkerSpec(
+        specs.MarkerSpec(
             name=read.string(m, "name", f"object.markers[{i}]"),
             color_rgb=read.color(m, "color", f"object.markers[{i}]"),
             position_m=read.vector(m, "position", f"object.markers[{i}]", 3),
@@ -345,8 +333,8 @@ def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[ObjectSpec, ObjectS
     )
     _check_unique(read, [m.name for m in markers], "object.markers", at_least=3)
     start = read.table(t, "start", "object")
-    default = ObjectSpec("box", size, 0.2, markers)
-    obj = ObjectSpec(
+    default = specs.ObjectSpec("box", size, 0.2, markers)
+    obj = specs.ObjectSpec(
         shape="box",
         size_m=size,
         mass_kg=read.number(t, "mass", "object", default.mass_kg, low=1e-3),
@@ -362,11 +350,11 @@ def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[ObjectSpec, ObjectS
     )
 
 
-def _hand(read: TomlFields, t: Any) -> HandSpec:
+def _hand(read: TomlFields, t: Any) -> specs.HandSpec:
     if not isinstance(t, Mapping):
         raise read.fail("hand", "a table")
     markers = tuple(
-        MarkerSpec(
+        specs.MarkerSpec(
             name=read.string(m, "name", f"hand.markers[{i}]", choices=HAND_MARKER_PLACES),
             color_rgb=read.color(m, "color", f"hand.markers[{i}]"),
         )
@@ -375,9 +363,9 @@ def _hand(read: TomlFields, t: Any) -> HandSpec:
     _check_unique(read, [m.name for m in markers], "hand.markers", at_least=1)
     radius = read.number(t, "marker_radius", "hand", 0.007, 0.002, 0.03)
     out, up = read.vector(t, "tip_marker", "hand", 2, [FINGER_RADIUS_M + radius, 0.012])
-    return HandSpec(
+    return specs.HandSpec(
         markers=markers,
-        geometry=HandGeometry(out, up, wrist_marker_m(radius), FINGER_RADIUS_M),
+        geometry=specs.HandGeometry(out, up, wrist_marker_m(radius), FINGER_RADIUS_M),
         marker_radius_m=radius,
         skin_color_rgb=read.color(t, "skin_color", "hand", [225, 180, 150]),
         approach_opening_m=read.number(t, "approach_opening", "hand", 0.0, 0.0, 0.05),
@@ -391,7 +379,7 @@ def wrist_marker_m(marker_radius_m: float) -> tuple[float, float]:
     return float(wrist[0]), float(wrist[2])
 
 
-def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> DemoSpec:
+def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: specs.ObjectSpec) -> DemoSpec:
     steps = tuple(
         _step(read, s, f"{where}.steps[{i}]", obj)
         for i, s in enumerate(read.tables(t, "steps", where))
@@ -399,7 +387,7 @@ def _demo(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -
     return DemoSpec(name=read.string(t, "name", where), steps=steps)
 
 
-def _step(read: TomlFields, t: Mapping[str, Any], where: str, obj: ObjectSpec) -> Step:
+def _step(read: TomlFields, t: Mapping[str, Any], where: str, obj: specs.ObjectSpec) -> Step:
     kind = read.string(t, "kind", where, choices=STEP_KINDS)
     if kind == "rest":
         return Step(kind=kind, frames=read.integer(t, "frames", where, low=1))
