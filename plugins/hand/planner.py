@@ -19,68 +19,56 @@ from functools import partial
 import numpy as np
 
 from workbench.api import (
-    Calibration,
+    Carry,
     MarkerPath,
-    Plan,
     PlanningError,
     PosePath,
-    Progress,
     Scene,
     Segmentation,
 )
 from workbench.geometry import pose_from_matrix
 from workbench.robotics.arm import Arm
 from workbench.robotics.hand import gripper_path
-from workbench.robotics.hand_events import Carry, carries
+from workbench.robotics.hand_events import carries
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.robotics.legs import Attempt, Leg, Samples, durations
-from workbench.robotics.planbuilder import PlanBuilder, SettingsPlanner, plan_demonstration
+from workbench.robotics.planbuilder import PlanBuilder, SettingsPlanner
 from workbench.robotics.poses import mean_transform
 
 
-class HandMimicPlanner(SettingsPlanner):
-    """The `hand-mimic` planner (parameters as `pick-push`'s)."""
-
-    def plan(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        demo: str,
-        poses: PosePath,
-        segmentation: Segmentation,
-        progress: Progress,
-        markers: MarkerPath | None = None,
-    ) -> Plan:
-        """Plan one demonstration from its hand markers (`markers`, the reconstructed ones);
-        the plan's `carries` are the hand's carries the gripper followed."""
-        if markers is None or not scene.hand_markers:
-            raise PlanningError(
-                "hand-mimic follows the demonstrator's hand: the scene needs [hand] markers "
-                "wrist, thumb and index, and the planner the demonstration's markers"
-            )
-        gripper = gripper_path(markers, scene.hand.geometry)
-        if np.count_nonzero(gripper.valid) < 2:
-            raise PlanningError(f"{demo}: the hand's three markers are never all reconstructed")
-        objects = poses.filled().matrices()
-        carried = carries(gripper, segmentation, scene.fps)
-        tools = held_by_the_object(tool_poses(gripper, scene.fps), objects, carried)
-        hand = HandMotion(
-            {
-                "as the hand holds it": tools.filled().matrices(),
-                "fingers swapped": fingers_swapped(tools).filled().matrices(),
-            },
-            np.interp(
-                np.arange(len(gripper.valid)),
-                np.flatnonzero(gripper.valid),
-                gripper.opening_m[gripper.valid],
-            ),
-            {carry.segment: carry for carry in carried},
-            1.0 / scene.fps,
+def hand_carrier(
+    scene: Scene,
+    demo: str,
+    objects: np.ndarray,
+    segmentation: Segmentation,
+    markers: MarkerPath | None,
+) -> HandCarrier:
+    """The carrier that follows the hand markers (`markers`, the reconstructed ones); the
+    plan's `carries` are the hand's carries the gripper followed."""
+    if markers is None or not scene.hand_markers:
+        raise PlanningError(
+            "hand-mimic follows the demonstrator's hand: the scene needs [hand] markers "
+            "wrist, thumb and index, and the planner the demonstration's markers"
         )
-        carrier = HandCarrier(hand, objects)
-        return plan_demonstration(
-            scene, calibration, demo, objects, segmentation, self.settings, progress, carrier
-        )
+    gripper = gripper_path(markers, scene.hand.geometry)
+    if np.count_nonzero(gripper.valid) < 2:
+        raise PlanningError(f"{demo}: the hand's three markers are never all reconstructed")
+    carried = carries(gripper, segmentation, scene.fps)
+    tools = held_by_the_object(tool_poses(gripper, scene.fps), objects, carried)
+    hand = HandMotion(
+        {
+            "as the hand holds it": tools.filled().matrices(),
+            "fingers swapped": fingers_swapped(tools).filled().matrices(),
+        },
+        np.interp(
+            np.arange(len(gripper.valid)),
+            np.flatnonzero(gripper.valid),
+            gripper.opening_m[gripper.valid],
+        ),
+        {carry.segment: carry for carry in carried},
+        1.0 / scene.fps,
+    )
+    return HandCarrier(hand, objects)
 
 
 def held_by_the_object(tools: PosePath, objects: np.ndarray, carried: list[Carry]) -> PosePath:
@@ -199,3 +187,9 @@ class HandCarrier:
             timing[1:],
             None if objects is None else objects[1:],
         )
+
+
+class HandMimicPlanner(SettingsPlanner):
+    """The `hand-mimic` planner (parameters as `pick-push`'s): carries follow the hand."""
+
+    carrier_of = staticmethod(hand_carrier)

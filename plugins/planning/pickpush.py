@@ -2,24 +2,8 @@
 
 from __future__ import annotations
 
-from workbench.api import Calibration, Plan, PosePath, Progress, Scene, Segmentation
-from workbench.robotics.planbuilder import SettingsPlanner, plan_demonstration
+from workbench.robotics.planbuilder import SettingsPlanner
 
 
 class PickPushPlanner(SettingsPlanner):
-    """The `pick-push` planner."""
-
-    def plan(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        demo: str,
-        poses: PosePath,
-        segmentation: Segmentation,
-        progress: Progress,
-    ) -> Plan:
-        """Plan every moving segment of one demonstration in order."""
-        objects = poses.filled().matrices()
-        return plan_demonstration(
-            scene, calibration, demo, objects, segmentation, self.settings, progress
-        )
+    """The `pick-push` planner: every unconstrained segment carried by the box grasps."""

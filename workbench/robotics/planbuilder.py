@@ -12,7 +12,7 @@ demonstration.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Protocol
 
@@ -22,7 +22,15 @@ import pybullet as p
 from workbench.errors import PlanningError
 from workbench.framework.stages import Progress
 from workbench.geometry import pose_from_matrix
-from workbench.model import Calibration, Operation, Plan, Segment, Segmentation
+from workbench.model import (
+    Calibration,
+    MarkerPath,
+    Operation,
+    Plan,
+    PosePath,
+    Segment,
+    Segmentation,
+)
 from workbench.model.plan import Carry
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import gripper_from_urdf
@@ -299,12 +307,41 @@ class PlanBuilder:
         )
 
 
+CarrierOf = Callable[[Scene, str, np.ndarray, Segmentation, MarkerPath | None], Carrier]
+"""A planner's carrier for one demonstration from the scene, the demonstration's name, its
+object poses [F, 4, 4], its segmentation and its markers (when the planner takes them)."""
+
+
 class SettingsPlanner:
     """The base of a planner whose parameters are the builder's `Settings` (the stage
-    parameters `workbench.robotics.settings.PARAMETERS`), kept as `settings`."""
+    parameters `workbench.robotics.settings.PARAMETERS`), kept as `settings`; it carries
+    the unconstrained segments by the carrier `carrier_of` gives (None: the box grasps,
+    `GraspCarrier`)."""
+
+    carrier_of: CarrierOf | None = None
 
     def __init__(self, **parameters: float) -> None:
         self.settings = Settings.from_parameters(parameters)
+
+    def plan(
+        self,
+        scene: Scene,
+        calibration: Calibration,
+        demo: str,
+        poses: PosePath,
+        segmentation: Segmentation,
+        progress: Progress,
+        markers: MarkerPath | None = None,
+    ) -> Plan:
+        """Plan every moving segment of one demonstration in order, along its object poses
+        with gaps filled."""
+        objects = poses.filled().matrices()
+        carrier = None
+        if self.carrier_of is not None:
+            carrier = self.carrier_of(scene, demo, objects, segmentation, markers)
+        return plan_demonstration(
+            scene, calibration, demo, objects, segmentation, self.settings, progress, carrier
+        )
 
 
 def plan_demonstration(
