@@ -15,7 +15,7 @@ import functools
 import math
 import statistics
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import cv2
@@ -24,12 +24,13 @@ from filterpy.kalman import KalmanFilter
 
 from workbench.api import (
     MarkerSpec,
-    Parameter,
     PixelTracks,
     Progress,
     StageImplementation,
     WorkbenchError,
     hookimpl,
+    parameters_of,
+    setting,
 )
 from workbench.vision.blobs import (
     COLOUR_PARAMETERS,
@@ -60,16 +61,28 @@ class TrackerSettings:
     hue_tolerance_deg: float = ColourMatch.hue_tolerance_deg
     min_saturation: float = ColourMatch.min_saturation
     min_value: float = ColourMatch.min_value
-    min_area_px: int = 4
-    measurement_sigma_px: float = 0.5
-    acceleration_sigma_px: float = 4.0
-    gate_sigma: float = 5.0
-    window_min_px: float = 10.0
-    window_max_px: float = 80.0
-    min_area_fraction: float = 0.5
-    peer_area_fraction: float = 0.6
-    reacquire_after: int = 2
-    frame_wide_every: int = 2
+    min_area_px: int = setting(4, "px", "smallest blob taken for a marker (pixel count)")
+    measurement_sigma_px: float = setting(0.5, "px", "noise of a blob centroid")
+    acceleration_sigma_px: float = setting(
+        4.0, "px", "per-frame change of a marker's image velocity"
+    )
+    gate_sigma: float = setting(
+        5.0, "", "largest Mahalanobis distance of a blob from the prediction"
+    )
+    window_min_px: float = setting(10.0, "px", "smallest half-width of the search window")
+    window_max_px: float = setting(80.0, "px", "largest half-width of the search window")
+    min_area_fraction: float = setting(
+        0.5, "", "a blob smaller than this fraction of the usual area is occluded"
+    )
+    peer_area_fraction: float = setting(
+        0.6, "", "a marker's usual area is at least this fraction of the others'"
+    )
+    reacquire_after: int = setting(
+        2, "frames", "missed frames before the marker is searched frame-wide"
+    )
+    frame_wide_every: int = setting(
+        2, "frames", "a lost marker is searched frame-wide every this many frames"
+    )
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
         """The colour test for a marker of nominal colour `rgb`."""
@@ -81,23 +94,7 @@ class TrackerSettings:
         )
 
 
-DESCRIPTIONS = {
-    "min_area_px": ("px", "smallest blob taken for a marker (pixel count)"),
-    "measurement_sigma_px": ("px", "noise of a blob centroid"),
-    "acceleration_sigma_px": ("px", "per-frame change of a marker's image velocity"),
-    "gate_sigma": ("", "largest Mahalanobis distance of a blob from the prediction"),
-    "window_min_px": ("px", "smallest half-width of the search window"),
-    "window_max_px": ("px", "largest half-width of the search window"),
-    "min_area_fraction": ("", "a blob smaller than this fraction of the usual area is occluded"),
-    "peer_area_fraction": ("", "a marker's usual area is at least this fraction of the others'"),
-    "reacquire_after": ("frames", "missed frames before the marker is searched frame-wide"),
-    "frame_wide_every": ("frames", "a lost marker is searched frame-wide every this many frames"),
-}
-PARAMETERS = COLOUR_PARAMETERS + tuple(
-    Parameter(field.name, field.default, *DESCRIPTIONS[field.name])
-    for field in fields(TrackerSettings)
-    if field.name in DESCRIPTIONS
-)
+PARAMETERS = COLOUR_PARAMETERS + parameters_of(TrackerSettings)
 
 
 Outcome = tuple[tuple[float, float], bool, bool]  # a marker's pixel, visible, predicted

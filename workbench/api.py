@@ -22,6 +22,8 @@ from workbench.framework.stages import (
     StageImplementation,
     no_progress,
     parameters_of,
+    setting,
+    settings_from,
 )
 from workbench.model import *  # noqa: F403  (every record, as workbench.model lists them)
 from workbench.scene import (
@@ -65,5 +67,7 @@ __all__ = [
     "hookimpl",
     "no_progress",
     "parameters_of",
+    "setting",
+    "settings_from",
 ]
 __all__ += model.__all__

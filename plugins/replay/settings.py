@@ -4,19 +4,38 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from workbench.api import parameters_of, setting
+
 
 @dataclass(frozen=True)
 class ReplaySettings:
     """Physics settings of the replay."""
 
-    finger_force_n: float = 40.0
-    finger_friction: float = 1.0
-    carton_friction: float = 1.0
-    table_friction: float = 0.3
-    settle_s: float = 1.0
-    feedback: bool = True
-    feedback_gain: float = 0.4
-    feedback_lead_s: float = 0.3
-    feedback_recentre: float = 0.15
-    regrasp_feedback: bool = True
-    sample_hz: float = 30.0
+    finger_force_n: float = setting(40.0, "N", "force of each finger's motor when closing")
+    finger_friction: float = setting(
+        1.0, "", "lateral friction of the fingers (Bullet multiplies the two)"
+    )
+    carton_friction: float = setting(
+        1.0, "", "lateral friction of the carton (with the fingers: their product)"
+    )
+    table_friction: float = setting(
+        0.3, "", "lateral friction of the table (with the carton: their product)"
+    )
+    settle_s: float = setting(1.0, "s", "simulated time after the last operation before grading")
+    feedback: bool = setting(True, "", "pushes correct themselves from the carton's observed pose")
+    feedback_gain: float = setting(
+        0.4, "", "share of the observed pose error corrected at each look"
+    )
+    feedback_lead_s: float = setting(0.3, "s", "pushes aim at the planned pose this far ahead")
+    feedback_recentre: float = setting(
+        0.15, "", "share of the drift of the contact from the plan undone at each look"
+    )
+    regrasp_feedback: bool = setting(
+        True,
+        "",
+        "regrasps and hand-overs steer the carton by its observed pose from grasp to release",
+    )
+    sample_hz: float = setting(30.0, "Hz", "rate at which the carton's replayed path is recorded")
+
+
+PARAMETERS = parameters_of(ReplaySettings)

@@ -10,10 +10,11 @@ so the command line, a config file or a notebook can set them.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import Any, Protocol
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol, TypeVar
 
 ParameterValue = bool | int | float | str
+T = TypeVar("T")
 
 
 class Progress(Protocol):
@@ -50,15 +51,35 @@ class Parameter:
             ) from None
 
 
-def parameters_of(
-    defaults: Mapping[str, ParameterValue], described: Mapping[str, tuple[str, str]]
-) -> tuple[Parameter, ...]:
-    """Parameters from their defaults (e.g. a settings dataclass's fields) and, per name, a
-    (unit, description) pair; every described name must have a default."""
+PARAMETER = "parameter"
+"""The metadata key of a settings field that is a stage parameter: its (unit, description)."""
+
+
+def setting(default: ParameterValue, unit: str, description: str) -> Any:
+    """A field of a settings dataclass that its stage offers as a parameter: the default, the
+    unit ('' for none) and a one-line description, read by `parameters_of`."""
+    return field(default=default, metadata={PARAMETER: (unit, description)})
+
+
+def parameters_of(*settings: type) -> tuple[Parameter, ...]:
+    """The parameters that settings dataclasses declare with `setting`, in field order;
+    their other fields are not parameters."""
     return tuple(
-        Parameter(name, defaults[name], unit, description)
-        for name, (unit, description) in described.items()
+        Parameter(item.name, item.default, *item.metadata[PARAMETER])
+        for cls in settings
+        for item in fields(cls)
+        if PARAMETER in item.metadata
     )
+
+
+def settings_from(cls: type[T], values: Mapping[str, ParameterValue], **others: Any) -> T:
+    """A settings dataclass from parameter values: each `setting` field's value (its default
+    when not given), of its default's type; `others` give the fields that are not parameters."""
+    chosen = {
+        parameter.name: type(parameter.default)(values.get(parameter.name, parameter.default))
+        for parameter in parameters_of(cls)
+    }
+    return cls(**chosen, **others)
 
 
 @dataclass(frozen=True)

@@ -6,16 +6,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from workbench.framework.stages import setting
+
 
 @dataclass(frozen=True)
 class IKLimits:
     """An IK solution's tolerances, checked by forward kinematics, and how it is searched."""
 
-    position_tolerance_m: float = 0.001
-    angle_tolerance_deg: float = 0.5
-    joint_margin_rad: float = 0.01
-    max_iterations: int = 200
-    residual_m: float = 1e-5
+    position_tolerance_m: float = setting(0.001, "m", "largest IK position error (checked by FK)")
+    angle_tolerance_deg: float = setting(0.5, "deg", "largest IK orientation error (checked by FK)")
+    joint_margin_rad: float = setting(0.01, "rad", "a joint closer than this to a limit hits it")
+    max_iterations: int = setting(200, "", "IK iterations per pass")
+    residual_m: float = setting(1e-5, "m", "IK stops below this residual")
 
 
 @dataclass(frozen=True)
