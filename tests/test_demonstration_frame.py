@@ -6,7 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -208,13 +208,19 @@ def _paths(run: RunFolder, demo: str) -> tuple[MarkerPath, PosePath]:
     return markers, PosePath.load(run.demo_path(demo, "poses.csv"))
 
 
+def _compared(
+    bench_runs: dict[str, tuple[Scene, RunFolder]], other: str
+) -> Iterator[tuple[MarkerPath, PosePath, MarkerPath, PosePath]]:
+    """Per demonstration: the identity run's markers and poses, then the run `other`'s."""
+    scene, identity = bench_runs["identity"]
+    for demo in scene.demonstrations:
+        yield *_paths(identity, demo), *_paths(bench_runs[other][1], demo)
+
+
 def test_bench_reconstruction_matches_the_robot_frame(
     bench_runs: dict[str, tuple[Scene, RunFolder]],
 ) -> None:
-    scene, identity = bench_runs["identity"]
-    for demo in scene.demonstrations:
-        markers, poses = _paths(identity, demo)
-        bench_markers, bench_poses = _paths(bench_runs["bench"][1], demo)
+    for markers, poses, bench_markers, bench_poses in _compared(bench_runs, "bench"):
         np.testing.assert_array_equal(bench_poses.valid, poses.valid)
         assert poses.valid.mean() > 0.9
         valid = poses.valid
@@ -236,10 +242,7 @@ def test_bench_reconstruction_matches_the_robot_frame(
 def test_without_the_section_the_bench_reconstruction_is_far_off(
     bench_runs: dict[str, tuple[Scene, RunFolder]],
 ) -> None:
-    scene, identity = bench_runs["identity"]
-    for demo in scene.demonstrations:
-        markers, poses = _paths(identity, demo)
-        unmapped_markers, unmapped_poses = _paths(bench_runs["unmapped"][1], demo)
+    for markers, poses, unmapped_markers, unmapped_poses in _compared(bench_runs, "unmapped"):
         both = poses.valid & unmapped_poses.valid
         assert both.any()
         offsets = np.linalg.norm(unmapped_poses.positions_m[both] - poses.positions_m[both], axis=1)

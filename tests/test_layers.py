@@ -53,34 +53,28 @@ def test_no_plugin_imports_another_plugin() -> None:
     assert offending == {}
 
 
-def test_no_notebook_imports_a_plugin_module() -> None:
-    offending = {
+def modules_importing(folder: str, prefixes: str | tuple[str, ...]) -> dict[str, list[str]]:
+    """Each module under `folder` (from the root) that imports modules starting with one of
+    `prefixes`, with those imports."""
+    found = {
         str(path.relative_to(ROOT)): sorted(
-            name for name in imported_modules(path) if name.startswith(PLUGIN_PACKAGE)
+            name for name in imported_modules(path) if name.startswith(prefixes)
         )
-        for path in sorted((ROOT / "notebooks").rglob("*.py"))
+        for path in sorted((ROOT / folder).rglob("*.py"))
     }
-    assert {name: found for name, found in offending.items() if found} == {}
+    return {name: names for name, names in found.items() if names}
+
+
+def test_no_notebook_imports_a_plugin_module() -> None:
+    assert modules_importing("notebooks", PLUGIN_PACKAGE) == {}
 
 
 def test_the_model_imports_no_algorithm() -> None:
-    offending = {
-        str(path.relative_to(ROOT)): sorted(
-            name for name in imported_modules(path) if name.startswith(ALGORITHMS)
-        )
-        for path in sorted((ROOT / "workbench" / "model").rglob("*.py"))
-    }
-    assert {name: found for name, found in offending.items() if found} == {}
+    assert modules_importing("workbench/model", ALGORITHMS) == {}
 
 
 def test_the_core_imports_no_plugin() -> None:
-    offending = {
-        str(path.relative_to(ROOT)): sorted(
-            name for name in imported_modules(path) if name.startswith(PLUGIN_PACKAGE)
-        )
-        for path in sorted((ROOT / "workbench").rglob("*.py"))
-    }
-    assert {name: found for name, found in offending.items() if found} == {}
+    assert modules_importing("workbench", PLUGIN_PACKAGE) == {}
 
 
 def test_the_foreign_import_check_sees_one() -> None:

@@ -139,23 +139,19 @@ def _truth(poses_csv: Path) -> tuple[PosePath, list[str], np.ndarray, dict]:
     return truth.poses, truth.labels, table, size
 
 
+@pytest.mark.parametrize("noisy", [False, True], ids=["true", "noisy"])
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("poses_csv", SHIPPED, ids=lambda p: f"{p.parents[2].name}-{p.parent.name}")
-def test_shipped_true_poses_meet_the_floors(
-    manager: PluginManager, name: str, poses_csv: Path
+def test_shipped_poses_meet_the_floors(
+    manager: PluginManager, name: str, poses_csv: Path, noisy: bool
 ) -> None:
+    """The true poses, and the true poses with noise added, meet the floors."""
     poses, labels, table, size = _truth(poses_csv)
-    result = grade(segment(manager, name, poses, size), labels, table)
-    assert result.meets_floors(), result
-
-
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize("poses_csv", SHIPPED, ids=lambda p: f"{p.parents[2].name}-{p.parent.name}")
-def test_shipped_noisy_poses_meet_the_floors(
-    manager: PluginManager, name: str, poses_csv: Path
-) -> None:
-    poses, labels, table, size = _truth(poses_csv)
-    check_floors_under_noise(manager, name, poses, labels, table, size)
+    if noisy:
+        check_floors_under_noise(manager, name, poses, labels, table, size)
+    else:
+        result = grade(segment(manager, name, poses, size), labels, table)
+        assert result.meets_floors(), result
 
 
 def _path(positions_m: np.ndarray, rotations: Rotation) -> PosePath:
