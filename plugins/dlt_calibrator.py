@@ -359,13 +359,9 @@ PARAMETERS = (
 )
 
 
+DESCRIPTION = "DLT cameras from the robots' hand-marker grids, Kabsch robot frames"
+
+
 @hookimpl
 def workbench_calibrators() -> list[StageImplementation]:
-    return [
-        StageImplementation(
-            name="dlt",
-            factory=DltCalibrator,
-            description="DLT cameras from the robots' hand-marker grids, Kabsch robot frames",
-            parameters=PARAMETERS,
-        )
-    ]
+    return [StageImplementation("dlt", DltCalibrator, DESCRIPTION, PARAMETERS)]

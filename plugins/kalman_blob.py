@@ -495,13 +495,9 @@ def track_arrays(
     return pixels, visible, predicted
 
 
+DESCRIPTION = "colour blobs, Kalman-predicted search windows, occlusion flags"
+
+
 @hookimpl
 def workbench_trackers() -> list[StageImplementation]:
-    return [
-        StageImplementation(
-            name="kalman-blob",
-            factory=KalmanBlobTracker,
-            description="colour blobs, Kalman-predicted search windows, occlusion flags",
-            parameters=PARAMETERS,
-        )
-    ]
+    return [StageImplementation("kalman-blob", KalmanBlobTracker, DESCRIPTION, PARAMETERS)]

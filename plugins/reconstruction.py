@@ -317,13 +317,9 @@ PARAMETERS = (
 )
 
 
+DESCRIPTION = "batched DLT triangulation, Kabsch object pose, occluded markers estimated"
+
+
 @hookimpl
 def workbench_reconstructors() -> list[StageImplementation]:
-    return [
-        StageImplementation(
-            name="triangulate-kabsch",
-            factory=TriangulateKabsch,
-            description="batched DLT triangulation, Kabsch object pose, occluded markers estimated",
-            parameters=PARAMETERS,
-        )
-    ]
+    return [StageImplementation("triangulate-kabsch", TriangulateKabsch, DESCRIPTION, PARAMETERS)]

@@ -9,6 +9,7 @@ so the command line, a config file or a notebook can set them.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, TypeVar
@@ -80,6 +81,16 @@ def settings_from(cls: type[T], values: Mapping[str, ParameterValue], **others: 
         for parameter in parameters_of(cls)
     }
     return cls(**chosen, **others)
+
+
+def lazy(module: str, name: str) -> Callable[..., Any]:
+    """A factory that imports `module` only when it builds `name(**parameters)`, so that
+    registering a plugin loads none of its stage's heavy dependencies (e.g. PyBullet)."""
+
+    def build(**parameters: Any) -> Any:
+        return getattr(importlib.import_module(module), name)(**parameters)
+
+    return build
 
 
 @dataclass(frozen=True)
