@@ -14,7 +14,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from workbench.framework.stages import Parameter, ParameterValue, Progress
+from workbench.framework.stages import (
+    ParameterValue,
+    Progress,
+    parameters_of,
+    setting,
+    settings_from,
+)
 from workbench.model import PosePath, Segment, Segmentation
 from workbench.segmentation.profile import (
     MOVING,
@@ -63,10 +69,12 @@ NOISE_FLOOR_RAD = 1e-3
 class HoughSettings:
     """The accumulator's resolution and the evidence a support plane needs."""
 
-    normal_resolution_deg: float
-    offset_resolution_m: float
-    min_plane_frames: int
-    max_planes: int
+    normal_resolution_deg: float = setting(
+        2.0, "deg", "finest spacing of the accumulator's normals"
+    )
+    offset_resolution_m: float = setting(0.005, "m", "width of the accumulator's offset bins")
+    min_plane_frames: int = setting(20, "frames", "votes a support plane needs")
+    max_planes: int = setting(3, "", "most support planes looked for")
 
 
 def sphere_normals(resolution_deg: float) -> np.ndarray:
@@ -331,23 +339,12 @@ def run_segment(
     return segment_from_run(track, "constrained", first, last, planes[k], residual)
 
 
-HOUGH_PARAMETERS = (
-    Parameter("normal_resolution_deg", 2.0, "deg", "finest spacing of the accumulator's normals"),
-    Parameter("offset_resolution_m", 0.005, "m", "width of the accumulator's offset bins"),
-    Parameter("min_plane_frames", 20, "frames", "votes a support plane needs"),
-    Parameter("max_planes", 3, "", "most support planes looked for"),
-)
-"""The parameters of `HoughSettings`, with defaults."""
+HOUGH_PARAMETERS = parameters_of(HoughSettings)
 
 
 def hough_settings(values: Mapping[str, ParameterValue]) -> HoughSettings:
     """HoughSettings from resolved parameter values (names as in HOUGH_PARAMETERS)."""
-    return HoughSettings(
-        normal_resolution_deg=float(values["normal_resolution_deg"]),
-        offset_resolution_m=float(values["offset_resolution_m"]),
-        min_plane_frames=int(values["min_plane_frames"]),
-        max_planes=int(values["max_planes"]),
-    )
+    return settings_from(HoughSettings, values)
 
 
 class SupportSegmenter:

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, label, median_filter, uniform_filter1d
 from scipy.spatial.transform import Rotation
 
-from workbench.framework.stages import Parameter, ParameterValue
+from workbench.framework.stages import ParameterValue, parameters_of, setting, settings_from
 from workbench.model import PosePath, Segment
 
 CORE_FACTOR = 3.0
@@ -51,13 +51,13 @@ class MotionSettings:
     """The thresholds every segmenter here shares (see docs/segmentation.md)."""
 
     half_size_m: np.ndarray
-    smoothing_frames: float
-    rest_speed_m_per_s: float
-    rest_rate_deg_per_s: float
-    noise_factor: float
-    min_run_frames: int
-    plane_residual_m: float
-    tilt_tolerance_deg: float
+    smoothing_frames: float = setting(3.0, "frames", "most Gaussian smoothing of the path (sigma)")
+    rest_speed_m_per_s: float = setting(0.007, "m/s", "least rest speed threshold, smoothing aim")
+    rest_rate_deg_per_s: float = setting(2.0, "deg/s", "least rest turning-rate threshold")
+    noise_factor: float = setting(5.0, "", "rest thresholds in multiples of the speed noise")
+    min_run_frames: int = setting(5, "frames", "shorter runs join a neighbouring run")
+    plane_residual_m: float = setting(0.003, "m", "RMS height of the lowest points above a support")
+    tilt_tolerance_deg: float = setting(3.0, "deg", "tilt change allowed while sliding on a plane")
 
 
 @dataclass
@@ -308,27 +308,9 @@ def segment_from_run(
     )
 
 
-MOTION_PARAMETERS = (
-    Parameter("smoothing_frames", 3.0, "frames", "most Gaussian smoothing of the path (sigma)"),
-    Parameter("rest_speed_m_per_s", 0.007, "m/s", "least rest speed threshold, smoothing aim"),
-    Parameter("rest_rate_deg_per_s", 2.0, "deg/s", "least rest turning-rate threshold"),
-    Parameter("noise_factor", 5.0, "", "rest thresholds in multiples of the speed noise"),
-    Parameter("min_run_frames", 5, "frames", "shorter runs join a neighbouring run"),
-    Parameter("plane_residual_m", 0.003, "m", "RMS height of the lowest points above a support"),
-    Parameter("tilt_tolerance_deg", 3.0, "deg", "tilt change allowed while sliding on a plane"),
-)
-"""The parameters of `MotionSettings`, with defaults."""
+MOTION_PARAMETERS = parameters_of(MotionSettings)
 
 
 def motion_settings(values: Mapping[str, ParameterValue]) -> MotionSettings:
     """MotionSettings from resolved parameter values (names as in MOTION_PARAMETERS)."""
-    return MotionSettings(
-        half_size_m=np.zeros(3),
-        smoothing_frames=float(values["smoothing_frames"]),
-        rest_speed_m_per_s=float(values["rest_speed_m_per_s"]),
-        rest_rate_deg_per_s=float(values["rest_rate_deg_per_s"]),
-        noise_factor=float(values["noise_factor"]),
-        min_run_frames=int(values["min_run_frames"]),
-        plane_residual_m=float(values["plane_residual_m"]),
-        tilt_tolerance_deg=float(values["tilt_tolerance_deg"]),
-    )
+    return settings_from(MotionSettings, values, half_size_m=np.zeros(3))
