@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.api import Calibration, MarkerPath, PosePath, Progress, Scene, TrajectoryBundle
+from workbench.api import MarkerPath, PosePath, Scene
 from workbench.robotics.hand import (
     HAND_MARKERS,
     GripperPath,
@@ -26,7 +26,13 @@ from workbench.robotics.hand import (
 )
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.trajectory.align import energy_cost_m2, lost_frames
-from workbench.trajectory.selection import EnergySelector, bundle, reason_of
+from workbench.trajectory.selection import (
+    EnergySelector,
+    Markers,
+    MemberPaths,
+    Poses,
+    reason_of,
+)
 
 if TYPE_CHECKING:
     from workbench.robotics.feasibility import FeasibilityChecker
@@ -46,17 +52,9 @@ def hand_components(markers: MarkerPath, gripper: GripperPath) -> dict[str, np.n
 class HandEnergySelector(EnergySelector):
     """The `hand-energy` bundle selector (parameters as `energy`'s)."""
 
-    def select(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        poses: Mapping[str, PosePath],
-        progress: Progress,
-        markers: Mapping[str, MarkerPath] | None = None,
-    ) -> TrajectoryBundle:
-        """Bundle the demonstrations' hand trajectories and choose the cheapest feasible one:
-        each member's cost is its hand markers' summed energy, its verdict the robots'
-        following its gripper-equivalent poses."""
+    def paths(self, scene: Scene, poses: Poses, markers: Markers | None) -> MemberPaths:
+        """The hand's paths: each member's cost is its hand markers' summed energy, its
+        verdict the robots' following its gripper-equivalent poses."""
         if not markers or not scene.hand_markers:
             raise ValueError(
                 "hand-energy bundles the demonstrator's hand: the scene needs [hand] markers "
@@ -79,11 +77,11 @@ class HandEnergySelector(EnergySelector):
             return _verdict(checker, tool_poses(grippers[name], scene.fps))
 
         costs = {name: partial(_hand_cost, components[name]) for name in names}
-        task = "checking hand bundle members"
-        members = self.members(scene, calibration, verdict, costs, lost, progress, task)
         samples, tools = aligned["tool"]
         parts = {part: aligned[part][1] for part in HAND_MARKERS}
-        return bundle(members, samples, tools, lost, parts)
+        return MemberPaths(
+            samples, tools, lost, costs, verdict, parts, "checking hand bundle members"
+        )
 
 
 def _hand_cost(components: Mapping[str, np.ndarray]) -> float:

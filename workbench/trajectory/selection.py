@@ -4,6 +4,7 @@ least energy cost sum_k |x_k - x_(k-1)|^2 among those a robot can follow. See do
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -11,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from workbench.framework.stages import Parameter, Progress
-from workbench.model import BundleMember, Calibration, PosePath, TrajectoryBundle
+from workbench.model import BundleMember, Calibration, MarkerPath, PosePath, TrajectoryBundle
 from workbench.robotics.limits import FeasibilityLimits
 from workbench.scene import Scene
 from workbench.trajectory.align import (
@@ -48,12 +49,30 @@ def chosen(members: list[BundleMember], lost: Mapping[str, int]) -> str | None:
 
 Verdict = Callable[["FeasibilityChecker", str], tuple[bool, str]]
 """Whether the robots (a checker of them) can follow a member (by name), and the reason."""
+Poses = Mapping[str, PosePath]
+Markers = Mapping[str, MarkerPath]
+
+
+@dataclass
+class MemberPaths:
+    """What a selector bundles: progress samples [K] and each member's path resampled on them
+    [N, K, 3]; by member name, its lost frames, its cost (m^2, computed when asked) and the
+    robots' verdict; each component's resampled paths [N, K, 3] by name; the label of the
+    checks' progress."""
+
+    samples: np.ndarray
+    resampled: np.ndarray
+    lost: Mapping[str, int]
+    costs: Mapping[str, Callable[[], float]]
+    verdict: Verdict
+    components: Mapping[str, np.ndarray] | None = None
+    task: str = "checking bundle members"
 
 
 class EnergySelector:
-    """The `energy` bundle selector, and the library of every selector like it: `robots`,
-    `members` and `bundle` are the steps a selector of other paths (e.g. `hand-energy`'s
-    hand markers) shares."""
+    """The `energy` bundle selector, and the library of every selector like it: a selector of
+    other paths (e.g. `hand-energy`'s hand markers) supplies its `paths`; `robots`,
+    `members` and `bundle` are the steps it shares."""
 
     def __init__(
         self, sample_count: int, alignment_step_m: float, any_robot: bool, **limits: float
@@ -69,20 +88,32 @@ class EnergySelector:
         calibration: Calibration,
         poses: Mapping[str, PosePath],
         progress: Progress,
+        markers: Mapping[str, MarkerPath] | None = None,
     ) -> TrajectoryBundle:
-        """Align the demonstrations, cost each, check each against the robots, pick the best:
-        the cheapest feasible member, those with lost frames (an estimated cost) last."""
+        """Align the demonstrations' paths (`paths`), cost each, check each against the robots,
+        pick the best: the cheapest feasible member, those with lost frames (an estimated
+        cost) last."""
+        paths = self.paths(scene, poses, markers)
+        members = self.members(scene, calibration, paths, progress)
+        return bundle(members, paths.samples, paths.resampled, paths.lost, paths.components)
+
+    def paths(self, scene: Scene, poses: Poses, markers: Markers | None) -> MemberPaths:
+        """The object's paths: a member's cost is their energy, its verdict the robots'
+        following its poses."""
         paths = {name: poses[name].positions_m for name in poses}
         samples, resampled = self.aligned(list(paths.values()))
-        lost = {name: lost_frames(path) for name, path in paths.items()}
 
         def verdict(checker: FeasibilityChecker, name: str) -> tuple[bool, str]:
             checks = checker.check(poses[name])
             return checks[-1].feasible, reason_of(checks)
 
-        costs = {name: partial(energy_cost_m2, path) for name, path in paths.items()}
-        members = self.members(scene, calibration, verdict, costs, lost, progress)
-        return bundle(members, samples, resampled, lost)
+        return MemberPaths(
+            samples,
+            resampled,
+            {name: lost_frames(path) for name, path in paths.items()},
+            {name: partial(energy_cost_m2, path) for name, path in paths.items()},
+            verdict,
+        )
 
     def aligned(self, paths_m: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Progress samples [K] and the paths [F, 3] resampled on them [N, K, 3]."""
@@ -99,28 +130,20 @@ class EnergySelector:
         }
 
     def members(
-        self,
-        scene: Scene,
-        calibration: Calibration,
-        verdict: Verdict,
-        costs: Mapping[str, Callable[[], float]],
-        lost: Mapping[str, int],
-        progress: Progress,
-        task: str = "checking bundle members",
+        self, scene: Scene, calibration: Calibration, paths: MemberPaths, progress: Progress
     ) -> list[BundleMember]:
-        """Each member (the names of `costs`) with its cost (m^2) and the robots' verdict; the
-        reason declares the frames (`lost`) its cost bridged."""
+        """Each member (the names of `paths.costs`) with its cost (m^2) and the robots'
+        verdict; the reason declares the frames (`paths.lost`) its cost bridged."""
         from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
 
         members = []
         with FeasibilityChecker(self.robots(scene, calibration), self.limits) as checker:
-            for done, (name, cost) in enumerate(costs.items()):
-                progress(task, done, len(costs))
-                feasible, reason = verdict(checker, name)
-                members.append(
-                    BundleMember(name, cost(), feasible, reason + bridged_note(lost[name]))
-                )
-        progress(task, len(costs), len(costs))
+            for done, (name, cost) in enumerate(paths.costs.items()):
+                progress(paths.task, done, len(paths.costs))
+                feasible, reason = paths.verdict(checker, name)
+                note = bridged_note(paths.lost[name])
+                members.append(BundleMember(name, cost(), feasible, reason + note))
+        progress(paths.task, len(paths.costs), len(paths.costs))
         return members
 
 
