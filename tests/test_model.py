@@ -213,12 +213,25 @@ def replay_results(draw) -> ReplayResult:
 ROUND_TRIPS = settings(max_examples=25, deadline=None)
 
 
+RECORDS = {
+    "tracks.npz": pixel_tracks(),
+    "poses.csv": pose_paths(),
+    "calibration.json": calibrations(),
+    "bundle.json": bundles(),
+    "plan.json": plans(),
+    "replay.json": replay_results(),
+}
+"""A strategy of each record that round-trips exactly, by its file's name."""
+
+
+@pytest.mark.parametrize("file", list(RECORDS))
 @ROUND_TRIPS
-@given(pixel_tracks())
-def test_pixel_tracks_round_trip(tmp_path_factory, tracks: PixelTracks) -> None:
-    path = tmp_path_factory.mktemp("tracks") / "tracks.npz"
-    tracks.save(path)
-    assert PixelTracks.load(path) == tracks
+@given(data=st.data())
+def test_record_round_trip(tmp_path_factory, file: str, data: st.DataObject) -> None:
+    record = data.draw(RECORDS[file])
+    path = tmp_path_factory.mktemp("record") / file
+    record.save(path)
+    assert type(record).load(path) == record
 
 
 @ROUND_TRIPS
@@ -234,22 +247,6 @@ def test_marker_path_round_trip(tmp_path_factory, markers: MarkerPath) -> None:
 
 
 @ROUND_TRIPS
-@given(pose_paths())
-def test_pose_path_round_trip(tmp_path_factory, poses: PosePath) -> None:
-    path = tmp_path_factory.mktemp("poses") / "poses.csv"
-    poses.save(path)
-    assert PosePath.load(path) == poses
-
-
-@ROUND_TRIPS
-@given(calibrations())
-def test_calibration_round_trip(tmp_path_factory, calibration: Calibration) -> None:
-    path = tmp_path_factory.mktemp("calibration") / "calibration.json"
-    calibration.save(path)
-    assert Calibration.load(path) == calibration
-
-
-@ROUND_TRIPS
 @given(segmentations())
 def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentation]) -> None:
     path = tmp_path_factory.mktemp("segments") / "segments.json"
@@ -257,22 +254,6 @@ def test_segmentations_round_trip(tmp_path_factory, found: dict[str, Segmentatio
     loaded = Segmentations.load(path)
     assert loaded.keys() == found.keys()
     assert all(loaded[demo] == found[demo] for demo in found)
-
-
-@ROUND_TRIPS
-@given(bundles())
-def test_bundle_round_trip(tmp_path_factory, bundle: TrajectoryBundle) -> None:
-    path = tmp_path_factory.mktemp("bundle") / "bundle.json"
-    bundle.save(path)
-    assert TrajectoryBundle.load(path) == bundle
-
-
-@ROUND_TRIPS
-@given(plans())
-def test_plan_round_trip(tmp_path_factory, plan: Plan) -> None:
-    path = tmp_path_factory.mktemp("plan") / "plan.json"
-    plan.save(path)
-    assert Plan.load(path) == plan
 
 
 def test_program_round_trip(tmp_path: Path) -> None:
@@ -299,14 +280,6 @@ def test_program_round_trip(tmp_path: Path) -> None:
     (tmp_path / "program.json").write_text('{"schema": "other/1"}')
     with pytest.raises(DataFileError, match="expected schema 'workbench-program/1'"):
         Program.load(tmp_path / "program.json")
-
-
-@ROUND_TRIPS
-@given(replay_results())
-def test_replay_result_round_trip(tmp_path_factory, result: ReplayResult) -> None:
-    path = tmp_path_factory.mktemp("replay") / "replay.json"
-    result.save(path)
-    assert ReplayResult.load(path) == result
 
 
 def test_equality_sees_a_changed_value() -> None:
