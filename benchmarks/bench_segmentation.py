@@ -10,10 +10,10 @@ target here is <= 50 ms per 1000 poses for `hough-plane`. Prints a table and one
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from report_table import report
 from timing import best_time
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
@@ -56,11 +56,12 @@ def main() -> None:
             f"{result.boundary_error_frames} frames, {len(result.unmatched)} unmatched, plane "
             f"{result.normal_error_deg:.3f} deg / {1000 * result.offset_error_m:.2f} mm off"
         )
-    print(
+    report(
+        "segmentation",
+        figures,
         f"({frames} poses, {arguments.laps} laps, noise {arguments.noise_mm} mm and "
-        f"{arguments.noise_deg} deg per axis, best of {arguments.repeat})"
+        f"{arguments.noise_deg} deg per axis, best of {arguments.repeat})",
     )
-    print(json.dumps({"benchmark": "segmentation", **figures}))
 
 
 if __name__ == "__main__":

@@ -14,10 +14,10 @@ Prints a table and one JSON line.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
+from report_table import report
 from timing import best_time
 
 from workbench.scene import load_scene
@@ -76,23 +76,20 @@ def main() -> None:
         "with_decode_vs_decode_alone": decoding / whole,
         "with_decode_vs_decode_thread_per_core": decoding_per_core / whole,
     }
-    print(
+    report(
+        "tracking",
+        figures,
         f"{count} frames x {len(markers)} markers, {video.size_px[0]}x{video.size_px[1]}, "
-        f"{arguments.scene.name}/{recording.name}/{camera}"
-    )
-    print(f"tracking in memory   {figures['tracking_fps']:8.1f} frames/s")
-    print(
+        f"{arguments.scene.name}/{recording.name}/{camera}",
+        f"tracking in memory   {figures['tracking_fps']:8.1f} frames/s",
         f"frame-wide baseline  {figures['baseline_fps']:8.1f} frames/s   ratio "
-        f"{figures['speedup_vs_frame_wide']:.2f} (target >= 5)"
-    )
-    print(f"decode alone         {figures['decode_fps']:8.1f} frames/s")
-    print(f"  a thread per core  {figures['decode_thread_per_core_fps']:8.1f} frames/s")
-    print(
+        f"{figures['speedup_vs_frame_wide']:.2f} (target >= 5)",
+        f"decode alone         {figures['decode_fps']:8.1f} frames/s",
+        f"  a thread per core  {figures['decode_thread_per_core_fps']:8.1f} frames/s",
         f"decode + tracking    {figures['tracking_with_decode_fps']:8.1f} frames/s   ratio "
         f"{figures['with_decode_vs_decode_alone']:.2f} (target >= 0.5); "
-        f"{figures['with_decode_vs_decode_thread_per_core']:.2f} against a thread per core"
+        f"{figures['with_decode_vs_decode_thread_per_core']:.2f} against a thread per core",
     )
-    print(json.dumps({"benchmark": "tracking", **figures}))
 
 
 if __name__ == "__main__":

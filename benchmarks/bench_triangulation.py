@@ -10,11 +10,11 @@ Prints a table and one JSON line.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
+from report_table import report
 from timing import best_time
 
 from workbench.grading.truth import load_demo_truth
@@ -63,16 +63,15 @@ def main() -> None:
         "noise_px": arguments.noise_px,
         "points_graded": len(truth),
     }
-    print(
+    report(
+        "triangulation",
+        figures,
         f"triangulation: {figures['points_per_s']:,.0f} points/s "
-        f"(OpenCV {figures['opencv_points_per_s']:,.0f} points/s; target >= 1,000,000)"
-    )
-    print(
+        f"(OpenCV {figures['opencv_points_per_s']:,.0f} points/s; target >= 1,000,000)",
         f"3D error at {arguments.noise_px} px noise: ours {figures['error_rms_mm']:.3f} mm, "
         f"OpenCV {figures['opencv_error_rms_mm']:.3f} mm, ratio "
-        f"{figures['error_ratio_vs_opencv']:.3f} (target <= 1.2)"
+        f"{figures['error_ratio_vs_opencv']:.3f} (target <= 1.2)",
     )
-    print(json.dumps({"benchmark": "triangulation", **figures}))
 
 
 if __name__ == "__main__":
