@@ -36,35 +36,23 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+def run_file(name: str) -> property:
+    """A property of a `RunFolder`: the path of `name` in the run folder."""
+    return property(lambda run: run.root / name, doc=f"The run's `{name}`.")
+
+
 @dataclass(frozen=True)
 class RunFolder:
     """Paths of one run's files (see docs/run-format.md) and its run.json record."""
 
     root: Path
 
-    @property
-    def record_path(self) -> Path:
-        return self.root / "run.json"
-
-    @property
-    def calibration_path(self) -> Path:
-        return self.root / "calibration.json"
-
-    @property
-    def segments_path(self) -> Path:
-        return self.root / "segments.json"
-
-    @property
-    def bundle_path(self) -> Path:
-        return self.root / "bundle.json"
-
-    @property
-    def summary_path(self) -> Path:
-        return self.root / "summary.json"
-
-    @property
-    def report_dir(self) -> Path:
-        return self.root / "report"
+    record_path = run_file("run.json")
+    calibration_path = run_file("calibration.json")
+    segments_path = run_file("segments.json")
+    bundle_path = run_file("bundle.json")
+    summary_path = run_file("summary.json")
+    report_dir = run_file("report")
 
     def files(self, name: str) -> list[Path]:
         """The existing files called `name` (the stage table's names: "<demo>/x" is one file
