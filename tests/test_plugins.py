@@ -81,6 +81,13 @@ def workbench(site: Path, *arguments: str, timeout_s: float = 120) -> subprocess
     )
 
 
+def workbench_on(
+    site: Path, command: str, scene: Path, out: Path, *arguments: str
+) -> subprocess.CompletedProcess:
+    """`workbench COMMAND SCENE --out OUT ARGUMENTS...` with the plugins of `site`."""
+    return workbench(site, command, str(scene), "--out", str(out), *arguments)
+
+
 def test_plugins_lists_a_third_party_plugin_and_names_the_broken_one(plugin_site: Path) -> None:
     result = workbench(plugin_site, "plugins")
     assert result.returncode == 0, result.stderr
@@ -95,12 +102,11 @@ def test_run_uses_the_chosen_third_party_tracker(
     plugin_site: Path, scene_dir: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "run"
-    result = workbench(
+    result = workbench_on(
         plugin_site,
         "run",
-        str(scene_dir),
-        "--out",
-        str(out),
+        scene_dir,
+        out,
         "--tracker",
         "centre",
         "--set",
@@ -127,9 +133,7 @@ def test_stage_command_runs_the_tracker_alone(
     plugin_site: Path, scene_dir: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "run"
-    result = workbench(
-        plugin_site, "track", str(scene_dir), "--out", str(out), "--tracker", "centre"
-    )
+    result = workbench_on(plugin_site, "track", scene_dir, out, "--tracker", "centre")
     assert result.returncode == 0, result.stderr
     assert PixelTracks.load(out / "demo1" / "tracks.npz").frame_count == 5
 
@@ -152,7 +156,7 @@ def test_bad_choices_fail_clearly(
     plugin_site: Path, scene_dir: Path, tmp_path: Path, arguments: list[str], message: str
 ) -> None:
     out = tmp_path / "run"
-    result = workbench(plugin_site, "track", str(scene_dir), "--out", str(out), *arguments)
+    result = workbench_on(plugin_site, "track", scene_dir, out, *arguments)
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
