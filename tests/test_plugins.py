@@ -81,6 +81,12 @@ def workbench(site: Path, *arguments: str, timeout_s: float = 120) -> subprocess
     )
 
 
+@pytest.fixture
+def out(tmp_path: Path) -> Path:
+    """A run folder still to be made."""
+    return tmp_path / "run"
+
+
 def workbench_on(
     site: Path, command: str, scene: Path, out: Path, *arguments: str
 ) -> subprocess.CompletedProcess:
@@ -99,9 +105,8 @@ def test_plugins_lists_a_third_party_plugin_and_names_the_broken_one(plugin_site
 
 
 def test_run_uses_the_chosen_third_party_tracker(
-    plugin_site: Path, scene_dir: Path, tmp_path: Path
+    plugin_site: Path, scene_dir: Path, out: Path
 ) -> None:
-    out = tmp_path / "run"
     result = workbench_on(
         plugin_site,
         "run",
@@ -130,9 +135,8 @@ def test_run_uses_the_chosen_third_party_tracker(
 
 
 def test_stage_command_runs_the_tracker_alone(
-    plugin_site: Path, scene_dir: Path, tmp_path: Path
+    plugin_site: Path, scene_dir: Path, out: Path
 ) -> None:
-    out = tmp_path / "run"
     result = workbench_on(plugin_site, "track", scene_dir, out, "--tracker", "centre")
     assert result.returncode == 0, result.stderr
     assert PixelTracks.load(out / "demo1" / "tracks.npz").frame_count == 5
@@ -153,9 +157,8 @@ def test_stage_command_runs_the_tracker_alone(
     ],
 )
 def test_bad_choices_fail_clearly(
-    plugin_site: Path, scene_dir: Path, tmp_path: Path, arguments: list[str], message: str
+    plugin_site: Path, scene_dir: Path, out: Path, arguments: list[str], message: str
 ) -> None:
-    out = tmp_path / "run"
     result = workbench_on(plugin_site, "track", scene_dir, out, *arguments)
     assert result.returncode == 2
     assert message in result.stderr
