@@ -4,7 +4,9 @@ A plugin registers `StageImplementation` records; `factory(**parameters)` builds
 with the stage's method (`track`, `calibrate`, ...). The methods' contract is stated once, in
 the hook specifications (workbench/framework/hookspecs.py); the stages themselves are listed
 in the stage table (workbench/framework/table.py). Parameters carry their default and unit,
-so the command line, a config file or a notebook can set them.
+so the command line, a config file or a notebook can set them; a stage declares them once, as
+the `setting` fields of its settings dataclass (`parameters_of`, `settings_from`), and `lazy`
+defers importing a stage's module until its object is built.
 """
 
 from __future__ import annotations
