@@ -3,6 +3,7 @@ against the scene's `truth/` where it has the files (any of them may be missing)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -124,20 +125,21 @@ def calibration_metric_rows(view: RunView) -> list[Row]:
     """Each camera's reprojection RMS and the leave-one-out RMS, graded."""
     if view.calibration is None:
         return []
+    quality = view.calibration.quality
     rows = [
         check(
             f"calibration {name} reprojection RMS (px)",
-            camera.reprojection_rms_px,
+            rms_px,
             "reprojection_rms_px",
             "calibration.json",
         )
-        for name, camera in view.calibration.cameras.items()
+        for name, rms_px in quality.reprojection_rms_px.items()
     ]
-    if "leave_one_out_rms_mm" in view.calibration.quality:
+    if math.isfinite(quality.leave_one_out_rms_mm):
         rows.append(
             check(
                 "calibration leave-one-out RMS (mm)",
-                view.calibration.quality.leave_one_out_rms_mm,
+                quality.leave_one_out_rms_mm,
                 "leave_one_out_rms_mm",
                 "calibration.json",
             )

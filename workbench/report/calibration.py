@@ -135,21 +135,27 @@ def calibration_pictures(view: RunView, grids: list[GridView]) -> list[Picture]:
 
 
 def calibration_rows(calibration: Calibration) -> list[dict[str, Any]]:
-    """The calibration's figures: reprojection RMS per camera, grid fit per robot, quality."""
+    """The calibration's figures: the quality every calibrator reports (reprojection RMS per
+    camera, leave-one-out RMS), each robot's frame fit, and the calibrator's own extras as
+    it names them."""
+    quality = calibration.quality
     rows = [
-        {
-            "item": f"camera {name}",
-            "figure": "reprojection RMS (px)",
-            "value": camera.reprojection_rms_px,
-        }
-        for name, camera in calibration.cameras.items()
+        {"item": f"camera {name}", "figure": "reprojection RMS (px)", "value": rms_px}
+        for name, rms_px in quality.reprojection_rms_px.items()
     ]
+    rows.append(
+        {
+            "item": "cameras",
+            "figure": "leave-one-out RMS (mm)",
+            "value": quality.leave_one_out_rms_mm,
+        }
+    )
     rows += [
         {"item": f"robot {name}", "figure": "grid fit RMS (mm)", "value": 1000 * robot.rms_m}
         for name, robot in calibration.robots.items()
     ]
     rows += [
-        {"item": "quality", "figure": key, "value": value}
-        for key, value in calibration.quality.items()
+        {"item": "calibrator", "figure": key, "value": value}
+        for key, value in quality.extras.items()
     ]
     return [dict(row, value=round(float(row["value"]), 4)) for row in rows]
