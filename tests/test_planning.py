@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from workbench.errors import PlanningError, WorkbenchError
 from workbench.framework.cli import main
 from workbench.framework.plugins import PluginManager
+from workbench.grading.replay import graded_against_truth, world_of
 from workbench.model import (
     Calibration,
     Plan,
@@ -133,6 +134,28 @@ def test_replay_reaches_the_demonstrated_goal(replayed, name: str, demo: str) ->
     assert result.max_slip_m <= 0.002
     assert not result.events, result.events
     assert len(result.snapshots) == len(result.snapshot_times_s) >= 2
+
+
+def test_the_dual_replay_lands_within_its_bound_on_poses_a_micrometre_off(replayed) -> None:
+    """The replay is not chaotic: poses moved by a micrometre, which moves the plan's joints
+    only slightly, still land the carton within the bound (open loop, the carton rocking in
+    the grasp and falling flat on release moved the goal by 3 mm between such plans)."""
+    scene, run = replayed("dual")
+    poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+    shift = 1e-6 * np.random.default_rng(0).standard_normal(poses.positions_m.shape)
+    moved = dataclasses.replace(poses, positions_m=poses.positions_m + shift)
+    segmentation = Segmentations.load(run.segments_path)["demo"]
+    manager = PluginManager.discover()
+    planner = manager.get("planner", "pick-push").create()
+    calibration = Calibration.load(run.calibration_path)
+    plan = planner.plan(scene, calibration, "demo", moved, segmentation, lambda *_: None)
+    world = world_of(scene.root, "demo", moved)
+    executor = manager.get("executor", "pybullet").create()
+    result = executor.execute(scene, plan, moved, segmentation, lambda *_: None, world=world)
+    graded = graded_against_truth(dataclasses.replace(result, world=world), scene.root)
+    truth = {error.goal: error for error in graded.goal_errors}["truth"]
+    assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
+    assert not result.events, result.events
 
 
 def test_pushes_and_pick_and_place_follow_the_segments(replayed) -> None:

@@ -29,6 +29,10 @@ _DESCRIPTIONS = {
         "",
         "regrasps and hand-overs steer the carton by its observed pose from grasp to release",
     ),
+    "carry_feedback": (
+        "",
+        "a first pick-and-place carries the carton along the plan with the grasp as it is",
+    ),
     "sample_hz": ("Hz", "rate at which the carton's replayed path is recorded"),
 }
 PARAMETERS = parameters_of(asdict(ReplaySettings()), _DESCRIPTIONS)

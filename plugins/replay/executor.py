@@ -120,10 +120,17 @@ class PoseFeedback:
     the fingers touch it now; the fingers are moved as if rigidly stuck to it, so as to carry it
     part of the way from where it is to where the plan wants it a moment later. A push's
     contact is drawn back towards the planned one each look; a carry keeps its grasp as it
-    is. Inverse kinematics gives the commanded joints."""
+    is. Without `steer` the object is not steered by where it is seen but carried along the
+    plan with the grasp as it is: only its pose in the hand is used, which the calibration's
+    error does not move. Inverse kinematics gives the commanded joints."""
 
     def __init__(
-        self, op: Operation, cell: Cell, settings: ReplaySettings, T_reported_from_true: np.ndarray
+        self,
+        op: Operation,
+        cell: Cell,
+        settings: ReplaySettings,
+        T_reported_from_true: np.ndarray,
+        steer: bool = True,
     ) -> None:
         self.op = op
         self.cell = cell
@@ -134,6 +141,8 @@ class PoseFeedback:
         self.settings = settings
         pushing = op.kind == "push"
         self.recentre = settings.feedback_recentre if pushing else 0.0
+        self.gain = settings.feedback_gain if steer else 1.0
+        self.lead_s = settings.feedback_lead_s if steer else 0.0
         self.objects = _transforms(op.object_positions_m, op.object_quaternions_xyzw)
         tools = _transforms(op.positions_m, op.quaternions_xyzw)
         self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
@@ -154,7 +163,7 @@ class PoseFeedback:
         tool = self.T_reported_from_world @ self.cell.T_world_from_hand(self.op.robot)
         tool = tool @ np.linalg.inv(self.T_tool_from_hand)
         ahead = min(
-            int(np.searchsorted(self.op.times_s, time_s + self.settings.feedback_lead_s)),
+            int(np.searchsorted(self.op.times_s, time_s + self.lead_s)),
             len(self.op.times_s) - 1,
         )
         contact = _blend(
@@ -162,7 +171,7 @@ class PoseFeedback:
             self.T_object_from_tool[ahead],
             self.recentre,
         )
-        target = _blend(observed, self.objects[ahead], self.settings.feedback_gain)
+        target = _blend(observed, self.objects[ahead], self.gain)
         T_hand = target @ contact @ self.T_tool_from_hand
         try:
             return self.robot.kinematics.angles_for_hand(T_hand, seed)
@@ -236,11 +245,14 @@ class Replay:
             for name, timeline in self.timelines.items()
         }
         self.joint_limits = {name: _arm_limits(cell, name) for name in cell.robots}
-        self.feedbacks = [  # the operations that correct themselves from the observed pose
-            PoseFeedback(op, cell, settings, self.reported_from_true[op.robot])
+        self.feedbacks = [  # the operations corrected by what the cameras see of the carton
+            PoseFeedback(
+                op, cell, settings, self.reported_from_true[op.robot], op.kind != "pick_place"
+            )
             for op in plan.operations
             if (op.kind == "push" and settings.feedback)
             or (op.kind in REGRASP_KINDS and settings.regrasp_feedback)
+            or (op.kind == "pick_place" and settings.carry_feedback)
         ]
         couple_fingers(cell, settings)
         p.setTimeStep(1 / PHYSICS_HZ, physicsClientId=cell.client)

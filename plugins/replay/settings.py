@@ -19,4 +19,5 @@ class ReplaySettings:
     feedback_lead_s: float = 0.3
     feedback_recentre: float = 0.15
     regrasp_feedback: bool = True
+    carry_feedback: bool = True
     sample_hz: float = 30.0
