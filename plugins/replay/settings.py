@@ -35,6 +35,11 @@ class ReplaySettings:
         "",
         "regrasps and hand-overs steer the carton by its observed pose from grasp to release",
     )
+    carry_feedback: bool = setting(
+        True,
+        "",
+        "a first pick-and-place carries the carton along the plan with the grasp as it is",
+    )
     sample_hz: float = setting(30.0, "Hz", "rate at which the carton's replayed path is recorded")
 
 
