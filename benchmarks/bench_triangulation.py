@@ -18,7 +18,7 @@ from report_table import report
 from timing import best_time
 
 from workbench.grading.truth import load_demo_truth
-from workbench.model.io import read_json
+from workbench.io import read_json
 from workbench.vision import dlt
 
 

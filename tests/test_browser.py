@@ -28,7 +28,7 @@ import pytest
 
 from workbench.errors import DataFileError
 from workbench.framework.plugins import PluginManager
-from workbench.model.io import read_json
+from workbench.io import read_json
 
 if TYPE_CHECKING:  # imported where used: without Playwright only these tests fail
     from playwright.sync_api import Browser, BrowserContext, Page, Route

@@ -17,7 +17,7 @@ from workbench.framework.cli import main
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.table import STAGES
-from workbench.model.io import read_json, write_json
+from workbench.io import read_json, write_json
 from workbench.scene import Scene
 
 REPO = Path(__file__).resolve().parent.parent

@@ -17,13 +17,13 @@ from scipy.spatial.transform import Rotation
 import workbench_plugins.segmentation as segmentation_plugin
 from workbench.framework.plugins import PluginManager
 from workbench.grading.truth import load_demo_truth
+from workbench.io import read_json
 from workbench.model import (
     SEGMENT_KINDS,
     PosePath,
     Segmentation,
     Segmentations,
 )
-from workbench.model.io import read_json
 
 NAMES = ("hough-plane", "velocity-breaks")
 SAMPLE_DATA = Path(__file__).parents[1] / "sample_data"

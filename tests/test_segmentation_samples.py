@@ -9,8 +9,8 @@ from paths_synthetic import grade
 
 from workbench.framework.plugins import PluginManager
 from workbench.grading.truth import load_demo_truth
+from workbench.io import read_json
 from workbench.model import PosePath
-from workbench.model.io import read_json
 
 NAMES = ("hough-plane", "velocity-breaks")
 DEMOS = [

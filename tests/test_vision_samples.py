@@ -12,8 +12,8 @@ from workbench.grading.truth import (
     tracking_errors,
     true_robot_transforms,
 )
+from workbench.io import read_json
 from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
-from workbench.model.io import read_json
 from workbench.vision.calibrate import pixels_of
 from workbench.vision.dlt import dlt_from_matrix, pixels_from_points
 

@@ -1,4 +1,8 @@
-"""The `workbench` command: run the pipeline, one stage, the simulator, or list plugins."""
+"""The `workbench` command: run the pipeline, one stage, the simulator, or list plugins.
+
+A command imports the pipeline, the scene loader or the report when it runs, so that
+`workbench report`, `plugins` and `--help` start without loading the stages' libraries.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +11,19 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import workbench
 from workbench.errors import WorkbenchError
-from workbench.framework.pipeline import Pipeline, StageChoice, load_config
 from workbench.framework.plugins import PluginManager, PluginWarning
 from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.summary import summary_table
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
-from workbench.scene import Scene, load_scene
+
+if TYPE_CHECKING:
+    from workbench.framework.pipeline import StageChoice
+    from workbench.scene import Scene
 
 DEFAULT_SCENE = Path("sample_data") / "push_pick_push"
 STAGE_COMMANDS = {entry.command: entry.name for entry in STAGE_TABLE}
@@ -134,6 +141,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _stage_choices(arguments: argparse.Namespace, stages: Sequence[str]) -> dict[str, StageChoice]:
+    from workbench.framework.pipeline import StageChoice, load_config
+
     choices = load_config(arguments.config) if arguments.config else {}
     for stage in stages:
         name = getattr(arguments, stage, None)
@@ -166,6 +175,8 @@ def _warn(message: str) -> None:
 
 
 def _load_scene(path: Path, manager: PluginManager) -> Scene:
+    from workbench.scene import load_scene
+
     return load_scene(path, open_video=manager.open_video)
 
 
@@ -186,6 +197,8 @@ def _command_plugins() -> int:
 
 
 def _command_run(arguments: argparse.Namespace) -> int:
+    from workbench.framework.pipeline import Pipeline
+
     manager = _discover()
     pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress(), _warn)
     scene = _load_scene(arguments.scene or default_scene(), manager)
@@ -224,7 +237,7 @@ def _command_report(arguments: argparse.Namespace) -> int:
 def _command_replay_program(arguments: argparse.Namespace) -> int:
     """Replay a program.json on its own: the demonstration it grades against is the one in the
     run folder it was written to."""
-    from workbench.framework.pipeline import replay_program
+    from workbench.framework.pipeline import Pipeline, replay_program
 
     manager = _discover()
     executor = Pipeline(manager, _stage_choices(arguments, ("executor",))).implementation_object(
@@ -237,6 +250,8 @@ def _command_replay_program(arguments: argparse.Namespace) -> int:
 
 
 def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
+    from workbench.framework.pipeline import Pipeline
+
     if stage == "executor" and arguments.run.suffix == ".json":
         return _command_replay_program(arguments)
     manager = _discover()

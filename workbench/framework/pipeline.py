@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import PluginError, SceneError
+from workbench.framework import work
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import ParameterValue, Progress, StageImplementation, no_progress
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
 from workbench.framework.work import Figures, StageJob, replay
+from workbench.io import write_json
 from workbench.model import Program
-from workbench.model.io import write_json
 from workbench.scene import Scene, load_scene
 
 
@@ -114,7 +115,7 @@ class Pipeline:
         self._remove_stale(stage, run)
         started = time.perf_counter()
         job = StageJob(scene, run, self.progress, implementation.inputs)
-        figures = ENTRIES[stage].work(worker, job)
+        figures = getattr(work, ENTRIES[stage].work)(worker, job)
         run.record_stage(
             stage, implementation.name, parameters, time.perf_counter() - started, figures
         )

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import DataFileError
-from workbench.model.io import read_json, write_json
+from workbench.io import read_json, write_json
 
 RECORDED_PACKAGES = (
     "numpy",

@@ -3,7 +3,8 @@
 Per stage: its name, its registration hook (whose docstring in hookspecs.py is the stage's
 contract), the command that runs it alone, the run-folder files it reads and writes, the
 extra inputs an implementation may ask for, its default implementation, the work that runs
-it (work.py) and the headline its figures make in the summary. The pipeline, the command
+it (the name of its function in work.py, which the pipeline imports: the table itself stays
+cheap to import) and the headline its figures make in the summary. The pipeline, the command
 line, the plugin manager, the summary and the notebooks read this table: adding a stage is
 one entry here plus its hook.
 """
@@ -13,8 +14,6 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
-
-from workbench.framework import work
 
 Figures = dict[str, Any]
 DEMO = "<demo>/"  # a file name starting so is one per demonstration: RUN/<demo>/...
@@ -33,7 +32,7 @@ class StageEntry:
     default: str
     reads: tuple[str, ...]
     writes: tuple[str, ...]
-    work: Callable[[Any, work.StageJob], Figures]
+    work: str
     headline: Callable[[Figures], str]
     extra_inputs: tuple[str, ...] = ()
 
@@ -98,7 +97,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "kalman-blob",
         reads=(),
         writes=(f"{DEMO}tracks.npz",),
-        work=work.track,
+        work="track",
         headline=_per_demo(
             lambda d: f"{d['frames']} frames, markers seen {100 * d['visible_fraction']:.0f}%"
         ),
@@ -110,7 +109,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "dlt",
         reads=(),
         writes=("calibration.json",),
-        work=work.calibrate,
+        work="calibrate",
         headline=_calibration,
     ),
     StageEntry(
@@ -120,7 +119,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "triangulate-kabsch",
         reads=("calibration.json", f"{DEMO}tracks.npz"),
         writes=(f"{DEMO}markers.csv", f"{DEMO}poses.csv"),
-        work=work.reconstruct,
+        work="reconstruct",
         headline=_per_demo(lambda d: f"{100 * d['valid_pose_fraction']:.0f}% of frames posed"),
     ),
     StageEntry(
@@ -130,7 +129,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "hough-plane",
         reads=(f"{DEMO}poses.csv",),
         writes=("segments.json",),
-        work=work.segment,
+        work="segment",
         headline=_per_demo(", ".join),
     ),
     StageEntry(
@@ -140,7 +139,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "energy",
         reads=("calibration.json", f"{DEMO}poses.csv", f"{DEMO}markers.csv"),
         writes=("bundle.json",),
-        work=work.select,
+        work="select",
         headline=_bundle,
         extra_inputs=("markers",),
     ),
@@ -157,7 +156,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
             f"{DEMO}markers.csv",
         ),
         writes=(f"{DEMO}plan.json", f"{DEMO}program.json", f"{DEMO}program.txt"),
-        work=work.plan,
+        work="plan",
         headline=_per_demo(_plan),
         extra_inputs=("markers", "bundle"),
     ),
@@ -168,7 +167,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "pybullet",
         reads=("segments.json", f"{DEMO}plan.json", f"{DEMO}poses.csv"),
         writes=(f"{DEMO}replay.json", f"{DEMO}replay_poses.csv", f"{DEMO}replay_frames.npz"),
-        work=work.execute,
+        work="execute",
         headline=_per_demo(_replay),
     ),
 )

@@ -14,8 +14,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.geometry import rotation_angle_deg
+from workbench.io import read_json
 from workbench.model import MarkerPath, PixelTracks, PosePath
-from workbench.model.io import read_json
 from workbench.robotics.hand import GripperPath
 
 WHOLE_FRACTION = 0.8  # a marker this much in view has reappeared (its centroid is right)

@@ -19,7 +19,7 @@ from typing import Any, Self
 import numpy as np
 
 from workbench.errors import DataFileError
-from workbench.model.io import read_json, write_json
+from workbench.io import read_json, write_json
 
 
 def array_field(dtype: type, shape: tuple[int, ...], *, optional: bool = False) -> Any:

@@ -16,8 +16,8 @@ from workbench.geometry import (
     matrix_from_pose,
     transform_points,
 )
+from workbench.io import read_csv, write_csv
 from workbench.model.codec import Record, array_field
-from workbench.model.io import read_csv, write_csv
 
 MARKERS_HEADER = ("frame", "marker", "x", "y", "z", "residual_px", "valid", "sigma_m", "estimated")
 POSES_HEADER = ("frame", "t", "x", "y", "z", "qx", "qy", "qz", "qw", "valid")

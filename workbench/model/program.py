@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import DataFileError
-from workbench.model.io import read_json, write_json, write_text
+from workbench.io import read_json, write_json, write_text
 from workbench.model.plan import Operation, Plan
 
 SCHEMA = "workbench-program/1"

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import DataFileError
+from workbench.io import read_json, read_npz, write_json, write_npz
 from workbench.model.codec import Record, array_field, decode_record, encode
-from workbench.model.io import read_json, read_npz, write_json, write_npz
 from workbench.model.paths import PosePath
 from workbench.model.world import World
 

@@ -9,8 +9,8 @@ from typing import Self
 
 import numpy as np
 
+from workbench.io import write_json
 from workbench.model.codec import Record, array_field, decode_file, encode
-from workbench.model.io import write_json
 
 SEGMENT_KINDS = ("rest", "constrained", "unconstrained")
 

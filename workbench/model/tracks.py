@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import DataFileError
+from workbench.io import read_npz, write_npz
 from workbench.model.codec import Record, array_field
-from workbench.model.io import read_npz, write_npz
 
 
 @dataclass(eq=False)

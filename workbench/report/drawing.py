@@ -38,8 +38,9 @@ def png(figure: Figure, pad_in: float = 0.1) -> bytes:
     """The figure as PNG bytes, cropped to what is drawn (plus `pad_in`); the figure is closed.
 
     The figure is drawn once and the image cropped to its tight box, where
-    `savefig(bbox_inches="tight")` draws it twice; a figure drawing beyond its own edges (a
-    legend placed outside, say) is saved that way, the canvas grown to hold it.
+    `savefig(bbox_inches="tight")` lays it out once more to find that box; a figure drawing
+    beyond its own edges (a legend placed outside, say) is drawn again into a canvas grown to
+    the box already found.
     """
     figure.set_dpi(FIGURE_DPI)
     canvas = FigureCanvasAgg(figure)
@@ -51,7 +52,7 @@ def png(figure: Figure, pad_in: float = 0.1) -> bytes:
     top, bottom = height - box.y1 * FIGURE_DPI, height - box.y0 * FIGURE_DPI
     if min(left, top) < -1 or right > width + 1 or bottom > height + 1:
         buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
+        figure.savefig(buffer, format="png", dpi=FIGURE_DPI, bbox_inches=box)
         plt.close(figure)
         return buffer.getvalue()
     plt.close(figure)

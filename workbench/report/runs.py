@@ -21,6 +21,7 @@ from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Progress, no_progress
 from workbench.framework.table import STAGES
+from workbench.io import read_npz, write_json
 from workbench.model import (
     Calibration,
     MarkerPath,
@@ -32,7 +33,6 @@ from workbench.model import (
     Segmentations,
     TrajectoryBundle,
 )
-from workbench.model.io import read_npz, write_json
 from workbench.robotics.hand import HAND_MARKERS
 from workbench.scene import Scene, load_scene
 

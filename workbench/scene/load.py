@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError, SceneError
 from workbench.geometry import transform_from_rotation_translation
-from workbench.model.io import read_csv
+from workbench.io import read_csv
 from workbench.scene.fields import TomlFields
 from workbench.scene.sections import (
     read_calibration_marker,

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.model.io import write_csv, write_json, write_text
+from workbench.io import write_csv, write_json, write_text
 from workbench.simulation.camera import PIXEL_CONVENTION, Camera
 from workbench.simulation.cell import HAND_LINK
 from workbench.simulation.recipe import STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M, Recipe

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from workbench.errors import WorkbenchError
-from workbench.model.io import write_text
+from workbench.io import write_text
 
 MIN_POINTS = 6
 COPLANARITY_LIMIT = 0.02  # smallest / largest spread of the points below this is "flat"
