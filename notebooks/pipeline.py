@@ -33,12 +33,11 @@ with app.setup:
         calibration_pictures,
         calibration_rows,
     )
-    from workbench.report.notebook import show
+    from workbench.report.notebook import notebook_root, show
     from workbench.report.plan import plan_pictures, plan_rows
     from workbench.report.reconstruction import reconstruction_rows
     from workbench.report.replay import replay_pictures, replay_rows
     from workbench.report.runs import (
-        REPO,
         cli_path,
         load_run,
         merge_runs,
@@ -190,7 +189,7 @@ def _():
 @app.cell
 def _():
     _args = mo.cli_args()
-    _scenes = sample_scenes()
+    _scenes = sample_scenes(notebook_root(mo))
     _given = cli_path(_args.get("scene"))
     scene_pick = mo.ui.dropdown(
         list(_scenes), value="push_pick_push" if "push_pick_push" in _scenes else None,
@@ -211,12 +210,12 @@ def _(out_arg, scene_pick, scene_text):
     _folder = (
         Path(scene_text.value.strip()).expanduser()
         if scene_text.value.strip()
-        else sample_scenes()[scene_pick.value]
+        else sample_scenes(notebook_root(mo))[scene_pick.value]
     )
     with mo.status.spinner(title=f"Reading the scene {_folder}"):
         scene = load_scene(_folder)
         manager = PluginManager.discover()
-    base_dir = out_arg or REPO / "runs" / f"notebook-{scene.name}"
+    base_dir = out_arg or Path("runs") / f"notebook-{scene.name}"
     _problems = "\n".join(f"- {problem}" for problem in manager.problems)
     mo.output.replace(
         mo.md(

@@ -31,9 +31,11 @@ STAGE_COMMANDS = {entry.command: entry.name for entry in STAGE_TABLE}
 
 def default_scene() -> Path:
     """The shipped sample scene: in the working folder, or beside the installed sources."""
-    for base in (Path.cwd(), Path(workbench.__file__).resolve().parents[1]):
-        if (base / DEFAULT_SCENE / "scene.toml").is_file():
-            return base / DEFAULT_SCENE
+    from workbench.scene.samples import sample_data_dir
+
+    samples = sample_data_dir()
+    if samples is not None and (samples / DEFAULT_SCENE.name / "scene.toml").is_file():
+        return samples / DEFAULT_SCENE.name
     raise WorkbenchError(
         f"no SCENE given and no {DEFAULT_SCENE}/scene.toml found here; "
         "pass a scene folder, e.g. `workbench run path/to/scene`"

@@ -4,18 +4,25 @@ never imports it."""
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 from workbench.framework.pipeline import StageChoice
 from workbench.report.drawing import Picture
 from workbench.report.runs import (
-    SAMPLE_DATA,
     RunView,
     cli_path,
     load_run,
     resolve_run,
     throttled_progress,
 )
+from workbench.scene.samples import sample_data_dir
+
+
+def notebook_root(mo: Any) -> Path | None:
+    """The folder above the running notebook's (a clone's root), or None outside a notebook."""
+    folder = mo.notebook_dir()
+    return None if folder is None else Path(folder).parent
 
 
 def show(mo: Any, pictures: Iterable[Picture]) -> Any:
@@ -46,12 +53,13 @@ def open_run(
     purpose: str,
     choices: Mapping[str, StageChoice] | None = None,
 ) -> RunView:
-    """The run folder typed in `given`, or one this notebook makes (with `choices` of
-    implementations), loaded, with a spinner."""
+    """The run folder typed in `given`, or one this notebook makes of the shipped scene
+    `default_scene` (with `choices` of implementations), loaded, with a spinner."""
+    samples = sample_data_dir(notebook_root(mo)) or Path("sample_data")
     with mo.status.spinner(title="Loading the run") as spinner:
         run_dir = resolve_run(
             given,
-            SAMPLE_DATA / default_scene,
+            samples / default_scene,
             stages,
             purpose,
             throttled_progress(lambda text: spinner.update(subtitle=text)),

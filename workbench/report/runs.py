@@ -35,15 +35,16 @@ from workbench.model import (
 )
 from workbench.robotics.hand import HAND_MARKERS
 from workbench.scene import Scene, load_scene
+from workbench.scene.samples import sample_data_dir
 
-REPO = Path(__file__).resolve().parents[2]
-SAMPLE_DATA = REPO / "sample_data"
 REPLAY_FRAMES_FILE = "replay_frames.npz"
 
 
-def sample_scenes() -> dict[str, Path]:
-    """The shipped scenes, by folder name."""
-    return {path.parent.name: path.parent for path in sorted(SAMPLE_DATA.glob("*/scene.toml"))}
+def sample_scenes(*near: Path | None) -> dict[str, Path]:
+    """The shipped scenes, by folder name (`sample_data_dir(*near)`)."""
+    samples = sample_data_dir(*near)
+    found = [] if samples is None else sorted(samples.glob("*/scene.toml"))
+    return {path.parent.name: path.parent for path in found}
 
 
 def cli_path(value: Any) -> Path | None:
