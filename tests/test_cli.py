@@ -68,3 +68,23 @@ def test_the_summary_reads_only_the_common_calibration_quality() -> None:
     assert line == "reprojection 0.12-0.17 px, leave-one-out not measured"
     quality["leave_one_out_rms_mm"] = 0.344
     assert ENTRIES["calibrator"].headline(quality).endswith("leave-one-out 0.34 mm")
+
+
+@pytest.mark.parametrize(
+    ("setting", "expected"),
+    [
+        ("executor.nosuch=1", "executor 'pybullet': unknown parameter ['nosuch']"),
+        ("tracker.gate_sigma=abc", "parameter 'gate_sigma' expects a float, found 'abc'"),
+        ("planner.step_m=1.2.3", "parameter 'step_m' expects a float, found '1.2.3'"),
+    ],
+)
+def test_a_bad_parameter_stops_the_run_before_any_stage_or_file(
+    tmp_path, capsys, setting: str, expected: str
+) -> None:
+    """Every stage's parameters are checked when the pipeline is made: the last stage's typo
+    does not wait for the six stages before it, and no run folder is begun."""
+    out = tmp_path / "run"
+    assert main(["run", "--out", str(out), "--set", setting]) == 2
+    error = capsys.readouterr().err
+    assert expected in error and "Traceback" not in error
+    assert not out.exists()

@@ -306,9 +306,8 @@ def test_an_implementation_asking_for_an_input_its_stage_does_not_offer_is_refus
 
     manager = PluginManager()
     manager.register(_plugin(workbench_segmenters=segmenters), "p", "dist-p", "1")
-    pipeline = Pipeline(manager, {"segmenter": StageChoice("greedy")})
     with pytest.raises(PluginError, match=r"asks for the inputs \['markers'\].*offers: none"):
-        pipeline.implementation_object("segmenter")
+        Pipeline(manager, {"segmenter": StageChoice("greedy")})  # refused before any stage runs
 
 
 INSTALLED_IMPLEMENTATIONS = [

@@ -69,8 +69,9 @@ def replay_program(
 
 
 class Pipeline:
-    """Runs stages chosen by name; unknown names fail before anything is written. `notify` is
-    told, in one line, of the stale outputs a stage's re-run removed."""
+    """Runs stages chosen by name; unknown names, unknown parameters and values of the wrong
+    type fail when it is made, before anything is written. `notify` is told, in one line, of
+    the stale outputs a stage's re-run removed."""
 
     def __init__(
         self,
@@ -86,6 +87,8 @@ class Pipeline:
         for stage, choice in self.choices.items():
             if choice.name is not None:
                 manager.check_name(stage, choice.name)
+        for stage in self.choices:
+            self._resolved(stage)  # every given parameter checked before anything is written
 
     def _resolved(self, stage: str) -> tuple[StageImplementation, dict[str, Any]]:
         choice = self.choices.get(stage, StageChoice())
