@@ -475,3 +475,10 @@ def test_rerunning_a_stage_removes_what_it_makes_stale_and_says_so(
     assert "planner" not in stages and "executor" not in stages
     assert stages["segmenter"]["name"] == "velocity-breaks"
     assert RunFolder(run).read_record()["stages"]["bundle_selector"]["name"] == "energy"
+
+
+def test_a_run_closes_with_where_it_was_written_then_its_report(third_party_run) -> None:
+    out, printed = third_party_run
+    lines = printed.splitlines()
+    written = lines.index(f"run of scene 'push_pick_push' written to {out}")
+    assert lines[written + 1] == f"report written to {out / 'report' / 'index.html'}"

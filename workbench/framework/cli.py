@@ -211,8 +211,8 @@ def _command_run(arguments: argparse.Namespace) -> int:
         if RunFolder(out).read_record().get("stages"):
             _write_report(out)  # what the stages before the failing one wrote
         raise
-    _write_report(out)
     print(f"run of scene '{scene.name}' written to {out}")
+    _write_report(out)
     print(summary_table(summary, RunFolder(out).read_record()))
     return 0
 
