@@ -31,7 +31,8 @@ from workbench.framework.plugins import PluginManager, PluginWarning
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Parameter, StageImplementation, no_progress
 from workbench.framework.table import DEMO, ENTRIES, STAGE_TABLE, STAGES
-from workbench.grading.replay import graded_against_truth, load_true_poses, world_of
+from workbench.grading.replay import graded_against_truth, world_of
+from workbench.grading.truth import load_true_poses
 from workbench.model import PixelTracks, Plan, PosePath, ReplayResult
 from workbench.scene import load_scene
 

@@ -17,7 +17,7 @@ import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from workbench.framework.stages import Progress
-from workbench.geometry import kabsch, rotation_angle_deg, transform_from_rotation_translation
+from workbench.geometry import kabsch, matrix_from_pose, transform_from_rotation_translation
 from workbench.model import (
     GoalError,
     Operation,
@@ -37,7 +37,6 @@ from workbench.simulation.cell import (
     CellRobot,
     UnreachableError,
     build_cell,
-    matrix_from_pose,
 )
 from workbench.simulation.recipe import LightingSpec
 from workbench_plugins.replay.settings import ReplaySettings
@@ -107,13 +106,6 @@ def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
     )
 
 
-def _transforms(positions_m: np.ndarray, quaternions_xyzw: np.ndarray) -> np.ndarray:
-    transforms = np.tile(np.eye(4), (len(positions_m), 1, 1))
-    transforms[:, :3, :3] = Rotation.from_quat(quaternions_xyzw).as_matrix()
-    transforms[:, :3, 3] = positions_m
-    return transforms
-
-
 class PoseFeedback:
     """Closed-loop contact. While a push moves the object, or a carry holds it, the cameras'
     view of it (in the robot's reported frame, in which the cameras were calibrated) says how
@@ -143,8 +135,8 @@ class PoseFeedback:
         self.recentre = settings.feedback_recentre if pushing else 0.0
         self.gain = settings.feedback_gain if steer else 1.0
         self.lead_s = settings.feedback_lead_s if steer else 0.0
-        self.objects = _transforms(op.object_positions_m, op.object_quaternions_xyzw)
-        tools = _transforms(op.positions_m, op.quaternions_xyzw)
+        self.objects = matrix_from_pose(op.object_positions_m, op.object_quaternions_xyzw)
+        tools = matrix_from_pose(op.positions_m, op.quaternions_xyzw)
         self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
         hand = self.robot.kinematics.T_robot_from_hand(op.joint_positions_rad[0])
         self.T_tool_from_hand = np.linalg.inv(tools[0]) @ hand
@@ -359,7 +351,7 @@ class Replay:
     def result(self, poses: PosePath, segmentation: Segmentation) -> ReplayResult:
         """Goal errors, path deviations per segment, events and the replayed path."""
         final = self.carton_ref[-1]
-        errors = [_goal_error("reconstructed", final, poses)]
+        errors = [GoalError.of_final("reconstructed", final, poses)]
         path = _pose_path(np.array(self.times_s), np.array(self.carton_ref))
         deviations = [
             _deviation(index, segment.kind, poses, segment.start, segment.end, path, self.plan)
@@ -417,16 +409,6 @@ def _hand_points(robot: CellRobot, commanded_rad: np.ndarray) -> tuple[np.ndarra
     )
     reported = np.array([robot.kinematics.T_robot_from_hand(q)[:3, 3] for q in samples])
     return true, reported
-
-
-def _goal_error(goal: str, final: np.ndarray, poses: PosePath) -> GoalError:
-    last = int(np.flatnonzero(poses.valid)[-1])
-    target = Rotation.from_quat(poses.quaternions_xyzw[last]).as_matrix()
-    return GoalError(
-        goal,
-        float(np.linalg.norm(final[:3, 3] - poses.positions_m[last])),
-        float(rotation_angle_deg(final[:3, :3], target)),
-    )
 
 
 def _pose_path(times_s: np.ndarray, transforms: np.ndarray) -> PosePath:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from workbench.errors import DataFileError
 from workbench.grading.truth import (
     DemoTruth,
     load_demo_truth,
@@ -217,7 +218,7 @@ def truth_rows(view: RunView) -> list[Row]:
             continue
         try:
             truth = load_demo_truth(view.scene.root, demo)
-        except (OSError, KeyError, ValueError) as error:
+        except (OSError, KeyError, ValueError, DataFileError) as error:
             rows.append(note(f"truth/{demo}", f"cannot be read: {type(error).__name__} {error}"))
             continue
         for grade in TRUTH_GRADERS:

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from workbench.errors import DataFileError
 from workbench.geometry import rotation_angle_deg
 from workbench.io import read_json
 from workbench.model import MarkerPath, PixelTracks, PosePath
@@ -71,15 +72,30 @@ def _optional_rows(path: Path) -> list[dict[str, str]] | None:
     return _rows(path) if path.is_file() else None
 
 
-def _true_poses(path: Path) -> PosePath:
-    rows = _rows(path)
-    frames = np.array([int(row["frame"]) for row in rows])
-    values = np.array(
-        [[float(row[k]) for k in ("t", "x", "y", "z", "qx", "qy", "qz", "qw")] for row in rows]
-    )
-    return PosePath(
-        frames, values[:, 0], values[:, 1:4], values[:, 4:8], np.ones(len(frames), bool)
-    )
+POSE_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+def true_poses_path(scene_root: Path, demo: str) -> Path:
+    """truth/<demo>/poses.csv of a scene (it may not exist)."""
+    return Path(scene_root) / "truth" / demo / "poses.csv"
+
+
+def load_true_poses(scene_root: Path, demo: str) -> PosePath | None:
+    """The demonstration's true poses (every frame valid); None when the scene has none."""
+    path = true_poses_path(scene_root, demo)
+    if not path.is_file():
+        return None
+    with path.open(encoding="utf-8") as stream:
+        rows = list(csv.DictReader(stream))
+    try:
+        frames = np.array([int(row["frame"]) for row in rows])
+        values = np.array([[float(row[key]) for key in POSE_COLUMNS] for row in rows])
+    except (KeyError, TypeError, ValueError) as error:
+        raise DataFileError(
+            f"{path}: expected the columns frame,{','.join(POSE_COLUMNS)} ({error!r})"
+        ) from None
+    values = values.reshape(-1, len(POSE_COLUMNS))
+    return PosePath(frames, values[:, 0], values[:, 1:4], values[:, 4:8], np.ones(len(rows), bool))
 
 
 def _true_markers(rows: list[dict[str, str]], names: list[str], frames: int) -> np.ndarray:
@@ -109,7 +125,9 @@ def load_demo_truth(scene_root: Path, demo: str) -> DemoTruth:
     """Read truth/<demo>/: poses.csv, and labels.csv, markers.csv, visibility.csv where
     present (see DemoTruth)."""
     folder = Path(scene_root) / "truth" / demo
-    poses = _true_poses(folder / "poses.csv")
+    poses = load_true_poses(scene_root, demo)
+    if poses is None:
+        raise FileNotFoundError(f"{true_poses_path(scene_root, demo)}: not found")
     frames = len(poses.frames)
     label_rows = _optional_rows(folder / "labels.csv")
     marker_rows = _optional_rows(folder / "markers.csv")

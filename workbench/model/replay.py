@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import DataFileError
+from workbench.geometry import matrix_from_pose, rotation_angle_deg
 from workbench.io import read_json, read_npz, write_json, write_npz
 from workbench.model.codec import Record, array_field, decode_record, encode
 from workbench.model.paths import PosePath
@@ -26,6 +27,17 @@ class GoalError(Record):
     goal: str
     position_error_m: float
     orientation_error_deg: float
+
+    @classmethod
+    def of_final(cls, goal: str, T_final: np.ndarray, target: PosePath) -> GoalError:
+        """The error of the final pose `T_final` (4x4) from the target path's last valid pose."""
+        last = int(np.flatnonzero(target.valid)[-1])
+        T_goal = matrix_from_pose(target.positions_m[last], target.quaternions_xyzw[last])
+        return cls(
+            goal,
+            float(np.linalg.norm(T_final[:3, 3] - T_goal[:3, 3])),
+            float(rotation_angle_deg(T_final[:3, :3], T_goal[:3, :3])),
+        )
 
 
 @dataclass(eq=False)
