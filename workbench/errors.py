@@ -52,3 +52,39 @@ class UnknownImplementationError(PluginError):
 
 class PlanningError(WorkbenchError):
     """No feasible robot motion was found; the message names the segment, robot and check."""
+
+
+class StageInputError(WorkbenchError):
+    """A stage cannot do its work on the input it was given (no marker found in a camera, too
+    few grid points, no frame posed); raised by stage implementations, its message says what
+    was found and what to check. The pipeline adds the stage, the implementation and the
+    demonstration (`StageError`)."""
+
+
+class MalformedOutputError(WorkbenchError):
+    """A stage implementation returned a record that breaks the stage's contract (a wrong
+    shape, camera or marker names, frame count, non-finite values); the message says which
+    field and what was expected."""
+
+
+class StageError(WorkbenchError):
+    """A stage failed on its input, or its implementation returned malformed output: names
+    the stage, the implementation, the demonstration (when one) and what to check."""
+
+    def __init__(
+        self, stage: str, implementation: str, problem: str, demo: str | None = None
+    ) -> None:
+        self.stage = stage
+        self.implementation = implementation
+        self.problem = problem
+        self.demo = demo
+        where = f"{stage} '{implementation}'" + (f", demonstration '{demo}'" if demo else "")
+        super().__init__(f"{where}: {problem}")
+
+
+def in_demonstration(error: WorkbenchError, demo: str) -> WorkbenchError:
+    """`error`, marked as raised while working on demonstration `demo` (the first mark
+    stands); `StageError` reads it."""
+    if getattr(error, "demo", None) is None:
+        error.demo = demo  # type: ignore[attr-defined]
+    return error
