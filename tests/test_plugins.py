@@ -118,18 +118,22 @@ def test_run_uses_the_chosen_third_party_tracker(
         "--set",
         "tracker.offset_px=2.5",
     )
-    tracks = PixelTracks.load(out / "demo1" / "tracks.npz")
+    # The tiny scene's noise frames hold no calibration marker, so a later stage stops the
+    # run: the folder is not made, and the attempt is kept beside it, tracks included.
+    assert not out.exists()
+    attempt = out.with_name(out.name + ".failed")
+    tracks = PixelTracks.load(attempt / "demo1" / "tracks.npz")
     width, height = 32, 24
     np.testing.assert_array_equal(tracks.pixels_px[..., 0], (width - 1) / 2 + 2.5)
     np.testing.assert_array_equal(tracks.pixels_px[..., 1], (height - 1) / 2)
     assert tracks.marker_names == ["red", "green", "blue", "yellow", "wrist"]
-    record = json.loads((out / "run.json").read_text())
+    record = json.loads((attempt / "run.json").read_text())
     assert record["stages"]["tracker"]["name"] == "centre"
     assert record["stages"]["tracker"]["parameters"] == {"offset_px": 2.5}
     assert record["scene"] == str(scene_dir.resolve())
-    # The broken plugin is reported and the others run. The tiny scene's noise frames hold
-    # no calibration marker, so a later stage stops the run with one clear message.
+    # The broken plugin is reported and the others run, until the stage that fails.
     assert "plugin 'broken'" in result.stderr
+    assert f"{out} was left as it was; this attempt is in {attempt}" in result.stderr
     assert result.returncode == 2
     assert "workbench: error: " in result.stderr
     assert "Traceback" not in result.stderr

@@ -7,7 +7,11 @@ A command imports the pipeline, the scene loader or the report when it runs, so 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import tempfile
+import traceback
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -81,6 +85,9 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("scene", nargs="?", type=Path, help=f"scene folder (default: {DEFAULT_SCENE})")
     run.add_argument("--out", type=Path, help="run folder to write (default: runs/<scene name>)")
+    run.add_argument(
+        "--no-report", action="store_true", help="write no report (`workbench report RUN` later)"
+    )
     _add_stage_options(run, STAGES)
 
     commands.add_parser(
@@ -205,14 +212,13 @@ def _command_run(arguments: argparse.Namespace) -> int:
     pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress(), _warn)
     scene = _load_scene(arguments.scene or default_scene(), manager)
     out = arguments.out or Path("runs") / scene.name
-    try:
-        summary = pipeline.run(scene, out)
-    except WorkbenchError:
-        if RunFolder(out).read_record().get("stages"):
-            _write_report(out)  # what the stages before the failing one wrote
-        raise
-    print(f"run of scene '{scene.name}' written to {out}")
-    _write_report(out)
+
+    def finish(run: Path) -> None:
+        print(f"run of scene '{scene.name}' written to {run}")
+        if not arguments.no_report:
+            _write_report(run)
+
+    summary = pipeline.run(scene, out, finish)
     print(summary_table(summary, RunFolder(out).read_record()))
     return 0
 
@@ -259,15 +265,12 @@ def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
     manager = _discover()
     pipeline = Pipeline(manager, _stage_choices(arguments, (stage,)), TerminalProgress(), _warn)
     if ENTRIES[stage].from_scene:
-        scene = _load_scene(arguments.scene, manager)
-        run = RunFolder(arguments.out)
-        if run.read_record().get("scene") != str(scene.root):
-            run.start(scene.root)
+        scene, target = _load_scene(arguments.scene, manager), arguments.out
     else:
-        run = RunFolder(arguments.run)
-        scene = _load_scene(run.scene_root(), manager)
-    figures = pipeline.run_stage(stage, scene, run)
-    print(f"{stage} written to {run.root}: {figures}")
+        target = arguments.run
+        scene = _load_scene(RunFolder(target).scene_root(), manager)
+    figures = pipeline.run_one(stage, scene, target)
+    print(f"{stage} written to {target}: {figures}")
     return 0
 
 
@@ -281,25 +284,70 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _command(arguments: argparse.Namespace) -> int:
+    if arguments.command == "plugins":
+        return _command_plugins()
+    if arguments.command == "run":
+        return _command_run(arguments)
+    if arguments.command == "simulate":
+        return _command_simulate(arguments)
+    if arguments.command == "report":
+        return _command_report(arguments)
+    return _command_stage(arguments, STAGE_COMMANDS[arguments.command])
+
+
+def _notes(error: BaseException) -> None:
+    for note in getattr(error, "__notes__", ()):
+        print(f"workbench: {note}", file=sys.stderr)
+
+
+def _report_bug(error: Exception) -> None:
+    """Say that a bug stopped the command and where its traceback is kept, then print it."""
+    attempt = getattr(error, "attempt", None)
+    if attempt is not None:
+        log = Path(attempt) / "error.log"
+    else:
+        log = Path(tempfile.gettempdir()) / f"workbench-error-{os.getpid()}.log"
+        log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
+    print(
+        f"workbench: internal error: {type(error).__name__} is a bug in the workbench or a "
+        f"plugin, not a problem with the input; please report it with its traceback, "
+        f"which follows and is kept in {log}",
+        file=sys.stderr,
+    )
+    traceback.print_exception(error)
+
+
+class Terminated(Exception):
+    """The process was asked to stop (SIGTERM): unwound like an interrupt."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `workbench` console script; returns the exit status."""
+    """Entry point of the `workbench` console script; returns the exit status: 0 done, 1 a
+    bug (its traceback printed), 2 bad input or a stage failure (one message), 130
+    interrupted, 143 terminated."""
     arguments = _build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        if arguments.command == "plugins":
-            return _command_plugins()
-        if arguments.command == "run":
-            return _command_run(arguments)
-        if arguments.command == "simulate":
-            return _command_simulate(arguments)
-        if arguments.command == "report":
-            return _command_report(arguments)
-        return _command_stage(arguments, STAGE_COMMANDS[arguments.command])
+        return _command(arguments)
     except WorkbenchError as error:
         print(f"workbench: error: {error}", file=sys.stderr)
+        _notes(error)
         return 2
-    except KeyboardInterrupt:
-        print("workbench: interrupted; every file written so far is whole", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, Terminated) as error:
+        stopped = "interrupted" if isinstance(error, KeyboardInterrupt) else "terminated"
+        print(f"workbench: {stopped}", file=sys.stderr)
+        _notes(error)
+        return 130 if isinstance(error, KeyboardInterrupt) else 143
+    except Exception as error:
+        _report_bug(error)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,12 @@ its output in the run folder (the work of each is in work.py).
 
 Re-running one stage removes the outputs of the stages that read its own, directly or through
 another (see `table.downstream`), with the summary and the report: a run folder never mixes
-the outputs of two runs of a stage.
+the outputs of two runs of a stage. A run into a folder, whole or of one stage, is a
+transaction (transaction.py): it lands whole or leaves the folder as it was.
+
+A failure a user can cause, raised inside a stage as a WorkbenchError, becomes one StageError
+naming the stage, the implementation and the demonstration; any other exception is a bug and
+propagates, noted with the stage and the implementation that raised it.
 """
 
 from __future__ import annotations
@@ -15,12 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import PluginError, SceneError
+from workbench.errors import PluginError, SceneError, StageError, WorkbenchError
 from workbench.framework import work
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import ParameterValue, Progress, StageImplementation, no_progress
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
+from workbench.framework.transaction import run_transaction
 from workbench.framework.work import Figures, StageJob, replay
 from workbench.io import write_json
 from workbench.model import Program
@@ -114,11 +120,20 @@ class Pipeline:
         """Run one stage on the run folder's saved inputs and record it in run.json, after
         removing the outputs its new ones make stale."""
         implementation, parameters = self._resolved(stage)
-        worker = implementation.factory(**parameters)
         self._remove_stale(stage, run)
         started = time.perf_counter()
         job = StageJob(scene, run, self.progress, implementation.inputs)
-        figures = getattr(work, ENTRIES[stage].work)(worker, job)
+        try:
+            worker = implementation.factory(**parameters)
+            figures = getattr(work, ENTRIES[stage].work)(worker, job)
+        except StageError:
+            raise
+        except WorkbenchError as error:
+            demo = getattr(error, "demo", None)
+            raise StageError(stage, implementation.name, str(error), demo) from error
+        except Exception as error:
+            error.add_note(f"raised in the {stage} stage by '{implementation.name}'")
+            raise
         run.record_stage(
             stage, implementation.name, parameters, time.perf_counter() - started, figures
         )
@@ -134,12 +149,33 @@ class Pipeline:
                 f"{', '.join(stale) or 'the report'} again to remake them"
             )
 
-    def run(self, scene: Scene, out_dir: Path) -> Figures:
-        """Run every stage in order on `scene`; returns and saves the headline figures."""
-        run = RunFolder(Path(out_dir))
-        run.start(scene.root)
-        summary = {"scene": scene.name}
-        for entry in STAGE_TABLE:
-            summary[entry.name] = self.run_stage(entry.name, scene, run)
-        write_json(run.summary_path, summary)
+    def run_one(self, stage: str, scene: Scene, target: Path) -> Figures:
+        """Run one stage into the run folder `target`, as a transaction. A stage starting
+        from the scene begins a new run unless `target` is a run of the same scene."""
+        same_scene = RunFolder(target).read_record().get("scene") == str(scene.root)
+        continues = same_scene or not ENTRIES[stage].from_scene
+        with run_transaction(Path(target), start_from_target=continues) as transaction:
+            run = RunFolder(transaction.staging)
+            if not continues:
+                run.start(scene.root)
+            figures = self.run_stage(stage, scene, run)
+            transaction.commit()
+        return figures
+
+    def run(
+        self, scene: Scene, target: Path, finish: Callable[[Path], None] | None = None
+    ) -> Figures:
+        """Run every stage in order on `scene` into the run folder `target`, as a transaction;
+        returns and saves the headline figures. `finish` is called with the committed folder
+        while its lock is still held (the command line writes the report)."""
+        with run_transaction(Path(target)) as transaction:
+            run = RunFolder(transaction.staging)
+            run.start(scene.root)
+            summary = {"scene": scene.name}
+            for entry in STAGE_TABLE:
+                summary[entry.name] = self.run_stage(entry.name, scene, run)
+            write_json(run.summary_path, summary)
+            transaction.commit()
+            if finish is not None:
+                finish(Path(target))
         return summary
