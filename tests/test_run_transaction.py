@@ -7,14 +7,18 @@ import os
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import pytest
 from scenes import write_scene
 from test_bad_input import snapshot, write_earlier_run
 
-from workbench.framework import transaction
+from workbench.api import StageImplementation
+from workbench.framework import cli, transaction
 from workbench.framework.cli import main
+from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
+from workbench.framework.plugins import PluginManager
 from workbench.framework.transaction import (
     RunFolderError,
     failed_attempt,
@@ -198,3 +202,34 @@ def test_without_an_atomic_exchange_the_commit_moves_the_earlier_run_aside(
         begun.commit()
     assert snapshot(target) == {"run.json": b"new"}
     assert sorted(path.name for path in tmp_path.iterdir()) == ["run"]
+
+
+class BuggyTracker:
+    def track(self, videos, markers, fps, progress):
+        return 1 / 0
+
+
+def buggy_plugin() -> types.ModuleType:
+    module = types.ModuleType("buggy_plugin")
+    module.WORKBENCH_HOOK_API = HOOK_API_VERSION
+    module.workbench_trackers = hookimpl(
+        lambda: [StageImplementation("buggy", BuggyTracker, "divides by zero")]
+    )
+    return module
+
+
+def test_a_bug_says_it_is_one_and_where_its_traceback_is_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    manager = PluginManager.discover()
+    manager.register(buggy_plugin(), "buggy", "workbench-buggy", "1.0")
+    monkeypatch.setattr(cli, "_discover", lambda: manager)
+    scene, out = write_scene(tmp_path / "scene"), tmp_path / "out"
+    assert main(["run", str(scene), "--out", str(out), "--tracker", "buggy"]) == 1
+    message = capsys.readouterr().err
+    log = failed_attempt(out) / "error.log"
+    assert "internal error: ZeroDivisionError is a bug" in message
+    assert f"kept in {log}" in message
+    assert "Traceback" in message and "raised in the tracker stage by 'buggy'" in message
+    assert "ZeroDivisionError: division by zero" in log.read_text()
+    assert not out.exists()

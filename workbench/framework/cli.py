@@ -24,6 +24,7 @@ from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.summary import summary_table
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
+from workbench.framework.transaction import recover, run_lock
 
 if TYPE_CHECKING:
     from workbench.framework.pipeline import StageChoice
@@ -236,7 +237,11 @@ def _write_report(run: Path) -> None:
 def _command_report(arguments: argparse.Namespace) -> int:
     from workbench.report.export import write_report
 
-    page = write_report(arguments.run, arguments.compare)
+    if not RunFolder(arguments.run).record_path.is_file():
+        raise WorkbenchError(f"{arguments.run}: not a run folder (no run.json)")
+    with run_lock(arguments.run):  # no run replaces the folder while its report is made
+        recover(arguments.run)
+        page = write_report(arguments.run, arguments.compare)
     print(f"report written to {page}")
     print(f"view it: python -m http.server --directory {page.parent} 8000, open localhost:8000")
     return 0
