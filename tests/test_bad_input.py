@@ -115,6 +115,78 @@ PARAMETER_CASES = [
     ),
 ]
 
+
+def write_config(text: str) -> Setup:
+    """A setup that writes `{root}/config.toml`."""
+    return lambda root: (root / "config.toml").write_text(text, encoding="utf-8")
+
+
+def run_with(*options: str) -> tuple[str, ...]:
+    return ("run", "{scene}", "--out", "{out}", *options)
+
+
+CONFIG = ("--config", "{root}/config.toml")
+
+PARAMETER_CASES += [
+    Case("parameter not a number", run_with("--set", "tracker.gate_sigma=nan"), ("gate_sigma",)),
+    Case("parameter infinite", run_with("--set", "reconstructor.max_residual_px=inf"), ("inf",)),
+    Case(
+        "integer parameter given a fraction",
+        run_with("--set", "reconstructor.min_markers=3.5"),
+        ("min_markers", "expects an integer", "3.5"),
+    ),
+    Case(
+        "boolean parameter given a word",
+        run_with("--set", "calibrator.refine=maybe"),
+        ("refine", "expects true or false", "maybe"),
+    ),
+    Case("set of an unknown stage", run_with("--set", "tracer.gate_sigma=4"), ("tracer",)),
+    Case("set without a value", run_with("--set", "tracker.gate_sigma"), ("STAGE.PARAM=VALUE",)),
+    Case("config file missing", run_with(*CONFIG), ("config.toml", "not found")),
+    Case(
+        "config not TOML",
+        run_with(*CONFIG),
+        ("config.toml", "not valid TOML"),
+        write_config("[tracker\nname = 1"),
+    ),
+    Case(
+        "config of an unknown stage",
+        run_with(*CONFIG),
+        ("config.toml", "tracer"),
+        write_config("[tracer]\nname = 'kalman-blob'\n"),
+    ),
+    Case(
+        "config parameter of the wrong type",
+        run_with(*CONFIG),
+        ("gate_sigma", "expects a float", "[4]"),
+        write_config("[tracker.parameters]\ngate_sigma = [4]\n"),
+    ),
+    Case(
+        "config boolean for a number",
+        run_with(*CONFIG),
+        ("gate_sigma", "True"),
+        write_config("[tracker.parameters]\ngate_sigma = true\n"),
+    ),
+    Case(
+        "config implementation name not a string",
+        run_with(*CONFIG),
+        ("config.toml", "tracker.name"),
+        write_config("[tracker]\nname = 3\n"),
+    ),
+    Case(
+        "config unknown implementation",
+        run_with(*CONFIG),
+        ("unknown planner 'nosuch'",),
+        write_config("[planner]\nname = 'nosuch'\n"),
+    ),
+    Case(
+        "config parameters not a table",
+        run_with(*CONFIG),
+        ("config.toml", "tracker.parameters"),
+        write_config("[tracker]\nparameters = 4\n"),
+    ),
+]
+
 CASES = [*PARAMETER_CASES]
 
 

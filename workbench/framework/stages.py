@@ -12,6 +12,7 @@ defers importing a stage's module until its object is built.
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, TypeVar
@@ -32,36 +33,72 @@ def no_progress(label: str, done: int, total: int) -> None:
 
 @dataclass(frozen=True)
 class Parameter:
-    """A tunable parameter of a stage implementation; `unit` is e.g. 'px', 'm', 'deg' or ''."""
+    """A tunable parameter of a stage implementation; `unit` is e.g. 'px', 'm', 'deg' or ''.
+    A number may declare the range it must lie in: `low` and `high`, inclusive."""
 
     name: str
     default: ParameterValue
     unit: str
     description: str
+    low: float | None = None
+    high: float | None = None
+
+    @property
+    def expected(self) -> str:
+        """What a value must be, in words: its type and declared range."""
+        kind = {int: "an integer", float: "a float", str: "a string"}.get(type(self.default))
+        bounds = [f">= {self.low:g}"] if self.low is not None else []
+        bounds += [f"<= {self.high:g}"] if self.high is not None else []
+        return f"{kind or 'true or false'}" + (f" {' and '.join(bounds)}" if bounds else "")
 
     def parse(self, text: str) -> ParameterValue:
-        """Convert a command-line string to this parameter's type."""
+        """Convert a command-line string to this parameter's type, checked (`check`)."""
         kind = type(self.default)
         if kind is bool:
             if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
                 raise ValueError(f"parameter '{self.name}' expects true or false, found '{text}'")
             return text.lower() in ("true", "1", "yes")
         try:
-            return kind(text)
+            value = kind(text)
         except ValueError:
             raise ValueError(
-                f"parameter '{self.name}' expects a {kind.__name__}, found '{text}'"
+                f"parameter '{self.name}' expects {self.expected}, found '{text}'"
             ) from None
+        return self.check(value)
+
+    def check(self, value: Any) -> ParameterValue:
+        """`value` (a string is parsed) as this parameter's type; a ValueError when it is of
+        another type, not finite or outside the declared range."""
+        if isinstance(value, str) and not isinstance(self.default, str):
+            return self.parse(value)
+        kind = type(self.default)
+        numeric = kind in (int, float) and not isinstance(value, bool)
+        if not (isinstance(value, kind) or (kind is float and numeric and isinstance(value, int))):
+            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
+        if kind in (int, float) and not (
+            math.isfinite(value)
+            and (self.low is None or value >= self.low)
+            and (self.high is None or value <= self.high)
+        ):
+            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
+        return kind(value)
 
 
 PARAMETER = "parameter"
 """The metadata key of a settings field that is a stage parameter: its (unit, description)."""
 
 
-def setting(default: ParameterValue, unit: str, description: str) -> Any:
+def setting(
+    default: ParameterValue,
+    unit: str,
+    description: str,
+    low: float | None = None,
+    high: float | None = None,
+) -> Any:
     """A field of a settings dataclass that its stage offers as a parameter: the default, the
-    unit ('' for none) and a one-line description, read by `parameters_of`."""
-    return field(default=default, metadata={PARAMETER: (unit, description)})
+    unit ('' for none), a one-line description and the range a number must lie in, read by
+    `parameters_of`."""
+    return field(default=default, metadata={PARAMETER: (unit, description, low, high)})
 
 
 def parameters_of(*settings: type) -> tuple[Parameter, ...]:
@@ -116,7 +153,7 @@ class StageImplementation:
             raise ValueError(f"unknown parameter {unknown} for '{self.name}'; valid: {valid}")
         values = {name: parameter.default for name, parameter in known.items()}
         for name, value in given.items():
-            values[name] = known[name].parse(value) if isinstance(value, str) else value
+            values[name] = known[name].check(value)
         return values
 
     def create(self, given: Mapping[str, ParameterValue] | None = None) -> Any:
