@@ -261,8 +261,21 @@ def test_parameters_resolve_with_defaults_and_types() -> None:
     }
     with pytest.raises(ValueError, match="expects true or false"):
         implementation.resolve_parameters({"refine": "maybe"})
-    with pytest.raises(ValueError, match="expects a int"):
+    with pytest.raises(ValueError, match="expects an integer"):
         implementation.resolve_parameters({"window": "4.5"})
+    with pytest.raises(ValueError, match="'gate' expects a float, found True"):
+        implementation.resolve_parameters({"gate": True})
+    assert implementation.resolve_parameters({"gate": 2})["gate"] == 2.0
+
+
+def test_a_declared_range_and_finiteness_are_checked() -> None:
+    gate = Parameter("gate", 3.0, "px", "", low=0.5, high=10)
+    assert gate.check(0.5) == 0.5 and gate.parse("10") == 10.0
+    for value in (0.4, 10.5, float("nan")):
+        with pytest.raises(ValueError, match=r"'gate' expects a float >= 0.5 and <= 10"):
+            gate.check(value)
+    with pytest.raises(ValueError, match="expects a float, found inf"):
+        Parameter("any", 1.0, "", "").parse("inf")
 
 
 def test_a_video_plugin_comes_before_the_builtin_reader(tmp_path: Path) -> None:
