@@ -187,7 +187,117 @@ PARAMETER_CASES += [
     ),
 ]
 
-CASES = [*PARAMETER_CASES]
+
+def write_in_run(name: str, content: bytes | str) -> Setup:
+    """A setup that writes `content` to `{run}/name` (a folder when content is None)."""
+
+    def setup(root: Path) -> None:
+        path = root / "run" / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.unlink(missing_ok=True)
+        if isinstance(content, bytes):
+            path.write_bytes(content)
+        else:
+            path.write_text(content, encoding="utf-8")
+
+    return setup
+
+
+def remove_scene_file(name: str) -> Setup:
+    return lambda root: (root / "scene" / name).unlink()
+
+
+OUTPUT_FOLDER_CASES = [
+    Case(
+        "out is a file",
+        ("run", "{scene}", "--out", "{scene}/scene.toml"),
+        ("scene.toml is a file",),
+    ),
+    Case(
+        "out under a file",
+        ("run", "{scene}", "--out", "{scene}/scene.toml/run"),
+        ("cannot make the run folder", "scene.toml is a file"),
+    ),
+    Case(
+        "out is the scene folder",
+        ("run", "{scene}", "--out", "{scene}"),
+        ("holds files but no run.json", "not a run folder"),
+    ),
+    Case(
+        "out holds other files",
+        ("run", "{scene}", "--out", "{root}"),
+        ("holds files but no run.json",),
+    ),
+    Case(
+        "out where nothing can be written",
+        ("run", "{scene}", "--out", "/sys/workbench-run"),
+        ("/sys", "Permission denied"),
+    ),
+    Case(
+        "a stage's out is a file",
+        ("track", "{scene}", "--out", "{scene}/scene.toml"),
+        ("scene.toml is a file",),
+    ),
+]
+
+RUN_FOLDER_CASES = [
+    Case("stage on a folder that is no run", ("segment", "{scene}"), ("no scene recorded",)),
+    Case("stage on a missing folder", ("plan", "{root}/nothing"), ("no scene recorded",)),
+    Case(
+        "run.json not JSON",
+        ("segment", "{run}"),
+        ("run.json", "not valid JSON"),
+        write_in_run("run.json", "{"),
+    ),
+    Case(
+        "run.json without the scene",
+        ("segment", "{run}"),
+        ("run.json", "no scene recorded"),
+        write_in_run("run.json", '{"stages": {}}'),
+    ),
+    Case(
+        "run.json naming a scene that is gone",
+        ("segment", "{run}"),
+        ("scene.toml not found",),
+        remove_scene_file("scene.toml"),
+    ),
+    Case(
+        "reconstruct before calibrate",
+        ("reconstruct", "{run}"),
+        ("reconstructor 'triangulate-kabsch'", "calibration.json: file not found"),
+    ),
+    Case(
+        "replay before plan",
+        ("replay", "{run}"),
+        ("executor 'pybullet'", "demo1/plan.json: file not found"),
+    ),
+    Case(
+        "calibration.json not JSON",
+        ("reconstruct", "{run}"),
+        ("calibration.json", "not valid JSON"),
+        write_in_run("calibration.json", "calibration"),
+    ),
+    Case(
+        "calibration.json of another shape",
+        ("bundle", "{run}"),
+        ("bundle_selector 'energy'", "calibration.json"),
+        write_in_run("calibration.json", '{"cameras": 3}'),
+    ),
+    Case(
+        "segments.json of another shape",
+        ("plan", "{run}"),
+        ("planner 'pick-push'",),
+        write_in_run("segments.json", "[1, 2]"),
+    ),
+    Case(
+        "poses.csv of other columns",
+        ("segment", "{run}"),
+        ("segmenter 'hough-plane'", "poses.csv"),
+        write_in_run("demo1/poses.csv", "frame,x,y\n0,1,2\n"),
+    ),
+]
+
+CASES = [*PARAMETER_CASES, *OUTPUT_FOLDER_CASES, *RUN_FOLDER_CASES]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])

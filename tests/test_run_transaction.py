@@ -233,3 +233,15 @@ def test_a_bug_says_it_is_one_and_where_its_traceback_is_kept(
     assert "Traceback" in message and "raised in the tracker stage by 'buggy'" in message
     assert "ZeroDivisionError: division by zero" in log.read_text()
     assert not out.exists()
+
+
+def test_a_stage_failure_names_the_run_folder_not_the_staging_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    write_scene(tmp_path / "scene")
+    run = write_earlier_run(tmp_path)
+    assert main(["plan", str(run)]) == 2
+    message = capsys.readouterr().err
+    assert f"planner 'pick-push': {run / 'calibration.json'}: file not found" in message
+    assert "staging" not in message
+    assert (failed_attempt(run) / "error.log").read_text().count("staging") == 0

@@ -202,6 +202,8 @@ def run_transaction(target: Path, start_from_target: bool = False) -> Iterator[R
         except BaseException as error:
             if transaction.committed:
                 raise
+            if isinstance(error, WorkbenchError):
+                _name_the_run_folder(error, transaction)
             with suppress(OSError):
                 kept = transaction.keep_attempt(describe(error))
                 error.attempt = kept  # type: ignore[attr-defined]
@@ -210,6 +212,15 @@ def run_transaction(target: Path, start_from_target: bool = False) -> Iterator[R
         finally:
             if not transaction.committed:
                 shutil.rmtree(transaction.staging, ignore_errors=True)
+
+
+def _name_the_run_folder(error: WorkbenchError, transaction: RunTransaction) -> None:
+    """The stages worked in the staging folder; the message names the run folder instead."""
+    staging, target = str(transaction.staging), str(transaction.target)
+    error.args = tuple(
+        argument.replace(staging, target) if isinstance(argument, str) else argument
+        for argument in error.args
+    )
 
 
 def describe(error: BaseException) -> str:
