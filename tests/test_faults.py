@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -133,3 +135,25 @@ def test_a_stage_run_killed_writing_its_file_leaves_the_run_as_it_was(
         assert subprocess.run(command, capture_output=True, timeout=300).returncode == 0
     assert untimed(snapshot(out)) == {k: v for k, v in uninterrupted.items() if k != "summary.json"}
     assert sorted(path.name for path in tmp_path.iterdir()) == ["run"]
+
+
+@pytest.mark.parametrize(("signal_number", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_run_says_so_and_leaves_the_earlier_run(
+    signal_number: int, status: int, uninterrupted_run: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(uninterrupted_run, out)
+    earlier = snapshot(out)
+    command = [sys.executable, "-m", "workbench.framework.cli", "run", str(SHORT_SCENE)]
+    child = subprocess.Popen([*command, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    while not list(tmp_path.glob(".run.staging-*/demo/tracks.npz")) and child.poll() is None:
+        time.sleep(0.02)
+    child.send_signal(signal_number)
+    _, message = child.communicate(timeout=120)
+    assert child.returncode == status
+    stopped = "interrupted" if signal_number == signal.SIGINT else "terminated"
+    assert f"workbench: {stopped}\n" in message and "Traceback" not in message
+    assert f"{out} was left as it was; this attempt is in {out}.failed" in message
+    assert snapshot(out) == earlier
+    assert (tmp_path / "run.failed" / "error.log").read_text() == f"{stopped}\n"
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["run", "run.failed"]

@@ -5,6 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 
+class Terminated(KeyboardInterrupt):
+    """The process was asked to stop (SIGTERM): unwound like an interrupt."""
+
+
 class WorkbenchError(Exception):
     """Base of every error the command line reports as one clear message."""
 

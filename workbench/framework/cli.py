@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import workbench
-from workbench.errors import WorkbenchError
+from workbench.errors import Terminated, WorkbenchError
 from workbench.framework.plugins import PluginManager, PluginWarning
 from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
@@ -323,10 +323,6 @@ def _report_bug(error: Exception) -> None:
     traceback.print_exception(error)
 
 
-class Terminated(Exception):
-    """The process was asked to stop (SIGTERM): unwound like an interrupt."""
-
-
 def _terminate(signum: int, frame: object) -> None:
     raise Terminated
 
@@ -343,11 +339,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"workbench: error: {error}", file=sys.stderr)
         _notes(error)
         return 2
-    except (KeyboardInterrupt, Terminated) as error:
-        stopped = "interrupted" if isinstance(error, KeyboardInterrupt) else "terminated"
-        print(f"workbench: {stopped}", file=sys.stderr)
+    except KeyboardInterrupt as error:
+        terminated = isinstance(error, Terminated)
+        print(f"workbench: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
         _notes(error)
-        return 130 if isinstance(error, KeyboardInterrupt) else 143
+        return 143 if terminated else 130
     except Exception as error:
         _report_bug(error)
         return 1

@@ -27,7 +27,7 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TextIO
 
-from workbench.errors import WorkbenchError
+from workbench.errors import Terminated, WorkbenchError
 from workbench.framework.runfolder import RunFolder
 
 AT_FDCWD, RENAME_EXCHANGE = -100, 2  # from <fcntl.h> and <linux/fs.h>
@@ -228,5 +228,5 @@ def describe(error: BaseException) -> str:
     if isinstance(error, WorkbenchError):
         return f"{error}\n"
     if isinstance(error, KeyboardInterrupt):
-        return "interrupted\n"
+        return "terminated\n" if isinstance(error, Terminated) else "interrupted\n"
     return "".join(traceback.format_exception(error))
