@@ -150,6 +150,17 @@ PARAMETER_CASES += [
         write_config("[tracker\nname = 1"),
     ),
     Case(
+        "config a folder",
+        run_with("--config", "{scene}"),
+        ("expected a configuration file, found a folder",),
+    ),
+    Case(
+        "config not UTF-8",
+        run_with(*CONFIG),
+        ("config.toml", "expected UTF-8 text"),
+        lambda root: (root / "config.toml").write_bytes(b"[tracker]\nname = '\xff'\n"),
+    ),
+    Case(
         "config of an unknown stage",
         run_with(*CONFIG),
         ("config.toml", "tracer"),

@@ -47,6 +47,12 @@ def load_config(path: Path) -> dict[str, StageChoice]:
         settings = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SceneError(path, "configuration file not found") from None
+    except IsADirectoryError:
+        raise SceneError(path, "expected a configuration file, found a folder") from None
+    except UnicodeDecodeError:
+        raise SceneError(path, "expected UTF-8 text, found other bytes") from None
+    except OSError as error:
+        raise SceneError(path, f"cannot be read ({error.strerror})") from None
     except tomllib.TOMLDecodeError as error:
         raise SceneError(path, f"not valid TOML ({error})") from None
     choices = {}
