@@ -211,16 +211,23 @@ def test_a_scene_without_hand_has_no_hand_markers(tmp_path: Path) -> None:
     assert scene.hand is None and scene.hand_markers == ()
 
 
+def arm_urdf(joints: int, link_m: float = 0.15) -> str:
+    """A chain of `joints` revolute joints, each `link_m` along z from the one before."""
+    links = "".join(f'<link name="l{i}"/>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0 0 {link_m}"/></joint>'
+        for i in range(joints)
+    )
+    return f'<robot name="arm">{links}{chain}</robot>'
+
+
 def test_urdf_is_found_in_the_given_model_folders(tmp_path: Path) -> None:
     models = tmp_path / "models"
     models.mkdir()
     settings = copy.deepcopy(SETTINGS)
     settings["robots"][0]["urdf"] = "arm.urdf"
-    (models / "arm.urdf").write_text(
-        '<robot name="arm">' + "".join(f'<joint name="j{i}" type="revolute"/>' for i in range(7))
-        + "</robot>",
-        encoding="utf-8",
-    )  # fmt: skip
+    (models / "arm.urdf").write_text(arm_urdf(7), encoding="utf-8")
     root = write_scene(tmp_path / "scene", settings)
     assert load_scene(root, urdf_folders=[models]).robots["left"].urdf == models / "arm.urdf"
     with pytest.raises(SceneError) as raised:

@@ -50,12 +50,29 @@ def write_json(path: Path, data: Any) -> None:
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
-def read_json(path: Path) -> Any:
-    """Read a JSON file, naming the file in the error when it is missing or malformed."""
+def read_text(path: Path) -> str:
+    """The UTF-8 text of a file (a byte order mark dropped); DataFileError naming the file
+    when it is missing, a folder, not UTF-8 or unreadable."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise DataFileError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise DataFileError(f"{path}: expected a file, found a folder") from None
+    except UnicodeDecodeError as error:
+        raise DataFileError(
+            f"{path}: expected UTF-8 text, found the byte {error.object[error.start]:#04x} "
+            f"at offset {error.start}: save it as UTF-8"
+        ) from None
+    except OSError as error:
+        raise DataFileError(f"{path}: cannot be read ({error.strerror or error})") from None
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON file, naming the file in the error when it is missing or malformed."""
+    text = read_text(path)
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as error:
         raise DataFileError(f"{path}: not valid JSON ({error})") from None
 
@@ -89,10 +106,9 @@ def write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]]) 
 def read_csv(path: Path, header: Sequence[str]) -> list[list[str]]:
     """Read a CSV whose first row must be exactly `header`; returns the data rows as strings."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataFileError(f"{path}: file not found") from None
-    rows = list(csv.reader(io.StringIO(text)))
+        rows = list(csv.reader(io.StringIO(read_text(path))))
+    except csv.Error as error:
+        raise DataFileError(f"{path}: not a readable CSV ({error})") from None
     if not rows or [name.strip() for name in rows[0]] != list(header):
         found = ",".join(rows[0]) if rows else "an empty file"
         raise DataFileError(f"{path}: expected the header '{','.join(header)}', found '{found}'")

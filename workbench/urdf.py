@@ -1,17 +1,74 @@
-"""Robot models: where a URDF named in scene.toml or a recipe is found, and its arm's joints.
+"""Robot models: where a URDF named in scene.toml or a recipe is found, what it declares, and
+how far its arm reaches.
 
 A name is looked up relative to the file that names it, then in each of the model folders
-(`urdf_folders`: pybullet_data's models, e.g. `franka_panda/panda.urdf`). The scene loader
-takes the folders as an argument, so it depends on no simulator package.
+(`urdf_folders`: pybullet_data's models, e.g. `franka_panda/panda.urdf`); a name that leaves
+its folder (an absolute path, `..` out of it) is not looked up. The scene loader takes the
+folders as an argument, so it depends on no simulator package.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+import os
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 ARM_JOINT_TYPES = ("revolute", "continuous")
+UNBOUNDED_JOINT_TYPES = ("floating", "planar")
+
+
+class UrdfError(ValueError):
+    """A file is not a readable URDF; the message says what was found instead."""
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """A joint: its type, the links it joins and its origin in the parent link (m); `travel_m`
+    is the farthest a prismatic joint moves (0 for the others)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin_m: tuple[float, float, float]
+    travel_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class UrdfModel:
+    """What the scene checks of a robot model: its links and joints."""
+
+    path: Path
+    links: tuple[str, ...]
+    joints: tuple[UrdfJoint, ...]
+
+    @property
+    def arm_joint_count(self) -> int:
+        """How many revolute (or continuous) joints the model declares."""
+        return sum(joint.type in ARM_JOINT_TYPES for joint in self.joints)
+
+    def reach_m(self, link: str | None = None) -> float:
+        """An upper bound (m) of how far `link` (None: any link) gets from the base link's
+        origin: the lengths of the joint origins on its way from the base, plus prismatic
+        travel; infinite with a floating or planar joint."""
+        if any(joint.type in UNBOUNDED_JOINT_TYPES for joint in self.joints):
+            return math.inf
+        links = self.links if link is None else (link,)
+        return max(self._chain_length_m(name) for name in links)
+
+    def _chain_length_m(self, link: str) -> float:
+        into = {joint.child: joint for joint in self.joints}
+        length, seen = 0.0, set()
+        while link in into and link not in seen:
+            seen.add(link)
+            joint = into[link]
+            length += math.dist(joint.origin_m, (0.0, 0.0, 0.0)) + joint.travel_m
+            link = joint.parent
+        return length
 
 
 def urdf_folders() -> tuple[Path, ...]:
@@ -21,8 +78,17 @@ def urdf_folders() -> tuple[Path, ...]:
     return (Path(pybullet_data.getDataPath()),)
 
 
+def stays_inside(name: str) -> bool:
+    """True when the relative path `name` leads to a file inside the folder it is looked up in
+    (not absolute, no `..` out of it)."""
+    return not Path(name).is_absolute() and not os.path.normpath(name).startswith("..")
+
+
 def find_urdf(name: str, first: Path, folders: Sequence[Path]) -> Path | None:
-    """The absolute path of the URDF `name` relative to `first` or to one of `folders`."""
+    """The absolute path of the URDF `name` inside `first` or one of `folders` (None when it
+    is in none of them, or leaves the folder it is looked up in)."""
+    if not stays_inside(name):
+        return None
     for folder in (first, *folders):
         candidate = Path(folder) / name
         if candidate.is_file():
@@ -30,10 +96,55 @@ def find_urdf(name: str, first: Path, folders: Sequence[Path]) -> Path | None:
     return None
 
 
-def arm_joint_count(urdf: Path) -> int | None:
-    """How many revolute joints the URDF declares (None when it is not readable XML)."""
+def read_urdf(path: Path) -> UrdfModel:
+    """The links and joints of the URDF at `path`; raises UrdfError when it is not readable
+    XML, its root is not `<robot>`, it has no `<link>` or a joint is malformed."""
     try:
-        root = ElementTree.parse(urdf).getroot()
-    except (ElementTree.ParseError, OSError):
-        return None
-    return sum(joint.get("type") in ARM_JOINT_TYPES for joint in root.iter("joint"))
+        stamp = path.stat()
+    except OSError as error:
+        raise UrdfError(f"cannot be read ({error.strerror})") from None
+    return _parsed(Path(path), stamp.st_mtime_ns, stamp.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed(path: Path, mtime_ns: int, size: int) -> UrdfModel:
+    """`read_urdf` of one version of a file (its modification time and size)."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as error:
+        raise UrdfError(f"is not XML ({error})") from None
+    except OSError as error:
+        raise UrdfError(f"cannot be read ({error.strerror or error})") from None
+    if root.tag != "robot":
+        raise UrdfError(f"is XML whose root element is <{root.tag}>, not <robot>")
+    links = tuple(link.get("name", "") for link in root.findall("link"))
+    if not links:
+        raise UrdfError("is a <robot> without any <link>")
+    return UrdfModel(path, links, tuple(_joint(element) for element in root.findall("joint")))
+
+
+def _joint(element: ElementTree.Element) -> UrdfJoint:
+    name = element.get("name", "?")
+    parent, child = element.find("parent"), element.find("child")
+    if parent is None or child is None or not parent.get("link") or not child.get("link"):
+        raise UrdfError(f"has a joint '{name}' without a <parent link> and a <child link>")
+    origin = element.find("origin")
+    text = "0 0 0" if origin is None else origin.get("xyz", "0 0 0")
+    try:
+        xyz = tuple(float(value) for value in text.split())
+    except ValueError:
+        xyz = ()
+    if len(xyz) != 3 or not all(map(math.isfinite, xyz)):
+        raise UrdfError(f"has a joint '{name}' whose origin xyz '{text}' is not 3 numbers")
+    kind = element.get("type", "")
+    return UrdfJoint(name, kind, parent.get("link"), child.get("link"), xyz, _travel(element, kind))
+
+
+def _travel(element: ElementTree.Element, kind: str) -> float:
+    limit = element.find("limit")
+    if kind != "prismatic" or limit is None:
+        return 0.0
+    try:
+        return max(abs(float(limit.get("lower", 0))), abs(float(limit.get("upper", 0))))
+    except ValueError:
+        return math.inf

@@ -1,13 +1,13 @@
 """The scene: a demonstration's folder read once, into validated spec objects."""
 
-from workbench.scene.load import (
+from workbench.scene.load import PLUGINS, Scene, load_scene
+from workbench.scene.names import run_folder_name
+from workbench.scene.recordings import (
     ROBOT_CSV_HEADER,
     CalibrationRecording,
     Recording,
     RobotPoints,
-    Scene,
     VideoOpener,
-    load_scene,
 )
 from workbench.scene.specs import (
     CellSpec,
@@ -21,6 +21,7 @@ from workbench.scene.specs import (
 )
 
 __all__ = [
+    "PLUGINS",
     "ROBOT_CSV_HEADER",
     "CalibrationRecording",
     "CellSpec",
@@ -36,4 +37,5 @@ __all__ = [
     "Scene",
     "VideoOpener",
     "load_scene",
+    "run_folder_name",
 ]

@@ -2,11 +2,14 @@
 malformed, raises the caller's error naming the file, the field and what was expected.
 
 Shared by the scene loader (scene.toml) and the simulator (recipes). Fields are named by their
-dotted path, list items by index: `object.markers[2].color`.
+dotted path, list items by index: `object.markers[2].color`. Every field a getter is asked for
+is recorded, so that once a file is read `refuse_unknown` finds the keys no reader knows (a
+typo, a field of another section) without a second schema to keep in step.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -38,6 +41,8 @@ class TomlFields:
     def __init__(self, file: Path, error: ErrorFactory) -> None:
         self.file = Path(file)
         self.error = error
+        self.known: dict[str, set[str]] = {}
+        """The keys asked for, by the path of their table (`""` the top level)."""
 
     def fail(self, field: str, expected: str, found: Any = UNSHOWN) -> Exception:
         """The error for `field`: `expected` is what it should be, `found` what it is."""
@@ -56,12 +61,30 @@ class TomlFields:
         default: Any = MISSING,
     ) -> Any:
         """`table[key]` when `ok` accepts it; `default` when absent (if given)."""
+        self.known.setdefault(where, set()).add(key)
         found = table.get(key, MISSING)
         if found is MISSING and default is not MISSING:
             return default
+        if found is MISSING and (spelt := _close_matches(key, table)):
+            expected += f" (is {spelt} a misspelling of '{key}'?)"
         if found is MISSING or not ok(found):
             raise self.fail(join(where, key), expected, found)
         return found
+
+    def refuse_unknown(self, data: Mapping[str, Any], free: tuple[str, ...] = ()) -> None:
+        """Raise the error for the first table of `data` holding a key no getter asked for at
+        its path (tables inside arrays at `path[i]`), naming the valid keys and the likely
+        intended ones; the tables at the paths `free` are not looked into."""
+        for where, table in _tables(data, "", free):
+            valid = self.known.get(where, set())
+            unknown = sorted(set(table) - valid)
+            if not unknown:
+                continue
+            place = "" if where else " at the top level"
+            found = f"{unknown}{_guesses(unknown, valid)}"
+            raise self.fail(
+                where or unknown[0], f"only fields among {sorted(valid)}{place}, found {found}"
+            )
 
     def table(
         self, table: Mapping[str, Any], key: str, where: str = "", default: Any = MISSING
@@ -197,3 +220,37 @@ class TomlFields:
                 default,
             )
         )
+
+
+def _tables(
+    data: Mapping[str, Any], where: str, free: tuple[str, ...]
+) -> list[tuple[str, Mapping[str, Any]]]:
+    """`data` and every table inside it, with their paths, outermost first; the tables at the
+    paths `free` and their contents are left out."""
+    if where in free:
+        return []
+    found = [(where, data)]
+    for key, value in data.items():
+        items = [(join(where, key), value)] if isinstance(value, Mapping) else []
+        if isinstance(value, list):
+            items = [(f"{join(where, key)}[{i}]", v) for i, v in enumerate(value)]
+        for path, item in items:
+            if isinstance(item, Mapping):
+                found += _tables(item, path, free)
+    return found
+
+
+def _close_matches(key: str, candidates: Any) -> str:
+    """The candidates spelt like `key`, quoted and joined by ' or ' (empty when none)."""
+    names = [name for name in candidates if isinstance(name, str) and name != key]
+    return " or ".join(f"'{name}'" for name in difflib.get_close_matches(key, names, n=2))
+
+
+def _guesses(unknown: list[str], valid: set[str]) -> str:
+    """ "; did you mean ...?" naming the valid keys spelt like the unknown ones (or nothing)."""
+    hints = {key: spelt for key in unknown if (spelt := _close_matches(key, valid))}
+    if not hints:
+        return ""
+    if len(unknown) == 1:
+        return f"; did you mean {hints[unknown[0]]}?"
+    return "; did you mean " + ", ".join(f"{s} for '{k}'" for k, s in hints.items()) + "?"

@@ -8,7 +8,7 @@ The optional `truth/` folder of synthetic scenes is never read here.
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,14 +18,26 @@ from scipy.spatial.transform import Rotation
 
 from workbench.errors import DataFileError, SceneError
 from workbench.geometry import transform_from_rotation_translation
-from workbench.io import read_csv
+from workbench.io import read_text
 from workbench.scene.fields import TomlFields
+from workbench.scene.names import is_plain_name
+from workbench.scene.recordings import (
+    CalibrationRecording,
+    Recording,
+    VideoOpener,
+    check_resolutions,
+    read_calibrations,
+    read_demonstrations,
+)
 from workbench.scene.sections import (
+    PLAIN_NAME_EXPECTED,
+    check_marker_names,
     read_calibration_marker,
     read_cell,
     read_hand,
     read_object,
     read_robots,
+    robot_reach_m,
 )
 from workbench.scene.specs import (
     CellSpec,
@@ -36,47 +48,21 @@ from workbench.scene.specs import (
     RobotSpec,
 )
 from workbench.urdf import urdf_folders as default_urdf_folders
-from workbench.vision.video import VideoSource, find_camera_video, open_video_file_or_folder
+from workbench.vision.video import open_video_file_or_folder
 
-ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
-VideoOpener = Callable[[Path], "VideoSource | None"]
-
-
-@dataclass(frozen=True)
-class Recording:
-    """One recording by every camera: the video of each camera and the common frame count."""
-
-    name: str
-    folder: Path
-    videos: dict[str, VideoSource]
-    frame_count: int
-
-
-@dataclass(frozen=True)
-class RobotPoints:
-    """Hand-marker positions a robot reported at its rest frames (its base frame, metres)."""
-
-    frames: np.ndarray
-    positions_m: np.ndarray
-
-
-@dataclass(frozen=True)
-class CalibrationRecording(Recording):
-    """A robot's calibration run: the videos and the positions the robot reported."""
-
-    robot_points: RobotPoints = field(
-        default_factory=lambda: RobotPoints(np.zeros(0), np.zeros((0, 3)))
-    )
+PLUGINS = "plugins"
+"""The table of scene.toml left to third-party plugins: `[plugins.<name>]`, never checked."""
 
 
 @dataclass(frozen=True)
 class Scene:
     """A validated scene folder: every section of scene.toml a stage uses, as spec objects.
 
-    `settings` is the parsed scene.toml, only for fields a third-party plugin adds (no default
-    stage reads it). `T_ref_from_demonstration` (4x4) maps points of the demonstration bench's
-    frame, in which its cameras are calibrated, into the reference robot's frame (identity: the
-    same frame).
+    `settings` is the parsed scene.toml, for the fields of a third-party plugin: its own table
+    `settings["plugins"][<name>]` (`[plugins.<name>]`, the one place the loader leaves
+    unchecked; no default stage reads it). `T_ref_from_demonstration` (4x4) maps points of the
+    demonstration bench's frame, in which its cameras are calibrated, into the reference
+    robot's frame (identity: the same frame).
     """
 
     root: Path
@@ -119,94 +105,14 @@ def _read_demonstration_frame(fields: TomlFields, settings: dict) -> np.ndarray:
     return transform_from_rotation_translation(rotation, translation)
 
 
-def _open_recording(
-    name: str, folder: Path, cameras: tuple[str, ...], open_video: VideoOpener
-) -> tuple[dict[str, VideoSource], int]:
-    if not folder.is_dir():
-        raise SceneError(folder, "recording folder not found")
-    videos = {}
-    for camera in cameras:
-        path = find_camera_video(folder, camera)
-        if path is None:
-            raise SceneError(
-                folder,
-                f"no video for camera '{camera}': expected {camera}.mp4 "
-                f"(or another video file) or a folder {camera}/ of PNG frames",
-            )
-        video = open_video(path)
-        if video is None:
-            raise SceneError(path, "no installed video reader can open this file")
-        videos[camera] = video
-    counts = {camera: video.frame_count for camera, video in videos.items()}
-    if len(set(counts.values())) > 1:
-        raise SceneError(folder, f"every camera must have the same frame count, found {counts}")
-    return videos, next(iter(counts.values()))
-
-
-def _read_robot_points(path: Path, frame_count: int) -> RobotPoints:
-    try:
-        rows = read_csv(path, ROBOT_CSV_HEADER)
-    except DataFileError as error:
-        raise SceneError(path, str(error).removeprefix(f"{path}: ")) from None
-    frames, positions = [], []
-    for line, row in enumerate(rows, start=2):
-        try:
-            frame, point = int(row[0]), [float(value) for value in row[1:]]
-        except ValueError:
-            raise SceneError(
-                path, f"line {line}: expected an integer frame and 3 numbers, found {row}"
-            ) from None
-        if not 0 <= frame < frame_count or not np.all(np.isfinite(point)):
-            raise SceneError(
-                path,
-                f"line {line}: expected a frame in 0..{frame_count - 1} "
-                f"and finite x, y, z, found {row}",
-            )
-        if frames and frame <= frames[-1]:
-            raise SceneError(
-                path, f"line {line}: frames must increase, found {frame} after {frames[-1]}"
-            )
-        frames.append(frame)
-        positions.append(point)
-    if not frames:
-        raise SceneError(path, "expected at least one rest frame, found none")
-    return RobotPoints(np.array(frames), np.array(positions))
-
-
-def _read_calibrations(
-    root: Path, robots: dict[str, RobotSpec], cameras: tuple[str, ...], open_video: VideoOpener
-) -> dict[str, CalibrationRecording]:
-    recordings = {}
-    for robot in robots:
-        folder = root / "calibration" / robot
-        videos, count = _open_recording(robot, folder, cameras, open_video)
-        points = _read_robot_points(folder / "robot.csv", count)
-        recordings[robot] = CalibrationRecording(robot, folder, videos, count, points)
-    return recordings
-
-
-def _read_demonstrations(
-    root: Path, cameras: tuple[str, ...], open_video: VideoOpener
-) -> dict[str, Recording]:
-    folder = root / "demonstrations"
-    names = (
-        sorted(path.name for path in folder.iterdir() if path.is_dir()) if folder.is_dir() else []
-    )
-    if not names:
-        raise SceneError(folder, "expected at least one demonstration folder, found none")
-    return {
-        name: Recording(
-            name, folder / name, *_open_recording(name, folder / name, cameras, open_video)
-        )
-        for name in names
-    }
-
-
 def _read_settings(file: Path) -> dict[str, Any]:
+    """The parsed scene.toml (UTF-8, a byte order mark allowed)."""
+    if not file.exists():
+        raise SceneError(file, "scene.toml not found: is this a scene folder?")
     try:
-        return tomllib.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SceneError(file, "scene.toml not found: is this a scene folder?") from None
+        return tomllib.loads(read_text(file))
+    except DataFileError as error:
+        raise SceneError(file, str(error).removeprefix(f"{file}: ")) from None
     except tomllib.TOMLDecodeError as error:
         raise SceneError(file, f"not valid TOML ({error})") from None
 
@@ -219,16 +125,37 @@ def load_scene(
     """Read and validate the scene folder `root`; raises SceneError on any problem.
 
     A robot's URDF is looked up relative to scene.toml, then in each of `urdf_folders`
-    (default: `workbench.urdf.urdf_folders()`, pybullet_data's models).
+    (default: `workbench.urdf.urdf_folders()`, pybullet_data's models). Every field of
+    scene.toml is checked first (an unknown one is refused too, except in `[plugins]`), then
+    the recordings.
     """
     root = Path(root)
     file = root / "scene.toml"
-    settings = _read_settings(file)
+    folders = default_urdf_folders() if urdf_folders is None else tuple(urdf_folders)
+    sections = _read_sections(file, _read_settings(file), root, folders)
+    reach = {
+        name: robot_reach_m(robot, sections["calibration_marker"])
+        for name, robot in sections["robots"].items()
+    }
+    calibrations = read_calibrations(root, reach, sections["camera_names"], open_video)
+    demonstrations = read_demonstrations(root, sections["camera_names"], open_video)
+    check_resolutions([*calibrations.values(), *demonstrations.values()])
+    return Scene(
+        root=root.resolve(),
+        calibrations=calibrations,
+        demonstrations=demonstrations,
+        **sections,
+    )
+
+
+def _read_sections(
+    file: Path, settings: dict[str, Any], root: Path, folders: tuple[Path, ...]
+) -> dict[str, Any]:
+    """Every section of scene.toml, as the `Scene` fields they fill; a key that no section
+    reads is refused once they are read."""
     fields = TomlFields(file, _scene_error)
     cameras_table = fields.table(settings, "cameras")
-    cameras = _read_camera_names(fields, cameras_table)
     calibration = fields.table(settings, "calibration")
-    folders = default_urdf_folders() if urdf_folders is None else tuple(urdf_folders)
     robots = read_robots(fields, settings, root, folders)
     reference = fields.value(
         calibration,
@@ -237,36 +164,41 @@ def load_scene(
         f"one of the robots {sorted(robots)}",
         lambda v: isinstance(v, str) and v in robots,
     )
-    return Scene(
-        root=root.resolve(),
+    sections = dict(
         name=fields.string(settings, "name"),
-        camera_names=cameras,
+        camera_names=_read_camera_names(fields, cameras_table),
         fps=fields.number(cameras_table, "fps", "cameras", positive=True),
         reference_robot=reference,
-        calibration_marker=read_calibration_marker(fields, calibration),
+        calibration_marker=read_calibration_marker(fields, calibration, robots),
         object=read_object(fields, settings),
         hand=read_hand(fields, settings),
         robots=robots,
         cell=read_cell(fields, settings, robots),
         T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
-        calibrations=_read_calibrations(root, robots, cameras, open_video),
-        demonstrations=_read_demonstrations(root, cameras, open_video),
         settings=settings,
     )
+    check_marker_names(fields, sections["object"], sections["hand"])
+    fields.table(settings, PLUGINS, default={})
+    fields.refuse_unknown(settings, free=(PLUGINS,))
+    return sections
 
 
 def _read_camera_names(fields: TomlFields, cameras: dict[str, Any]) -> tuple[str, ...]:
-    return tuple(
-        fields.value(
-            cameras,
-            "names",
-            "cameras",
-            "a list of at least 2 distinct camera names",
-            lambda v: (
-                isinstance(v, list)
-                and len(v) >= 2
-                and len(set(v)) == len(v)
-                and all(isinstance(name, str) and name for name in v)
-            ),
-        )
+    names = fields.value(
+        cameras,
+        "names",
+        "cameras",
+        "a list of at least 2 distinct camera names",
+        lambda v: (
+            isinstance(v, list)
+            and len(v) >= 2
+            and len(set(v)) == len(v)
+            and all(isinstance(name, str) and name for name in v)
+        ),
     )
+    for i, name in enumerate(names):
+        if not is_plain_name(name):
+            raise fields.fail(
+                f"cameras.names[{i}]", f"a camera name that is {PLAIN_NAME_EXPECTED}", name
+            )
+    return tuple(names)

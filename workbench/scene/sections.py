@@ -6,29 +6,43 @@ get their documented defaults (docs/scene-format.md).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workbench.scene import specs
 from workbench.scene.fields import MISSING, TomlFields
-from workbench.urdf import arm_joint_count, find_urdf
+from workbench.scene.names import is_plain_name
+from workbench.urdf import UrdfError, find_urdf, read_urdf, stays_inside
 
-GEOMETRY_FIELDS = {
-    "tip_marker_out": "tip_marker_out_m",
-    "tip_marker_up": "tip_marker_up_m",
-    "wrist_marker": "wrist_marker_m",
-    "finger_radius": "finger_radius_m",
-}
+URDF_EXPECTED = "a URDF (XML whose root is <robot>, with at least one <link>)"
+MARKER_SPREAD_M = 1e-3
+"""The least spread (m, second singular value of the centred positions) of object markers
+off one line."""
+PLAIN_NAME_EXPECTED = "a plain file name (letters, digits, '_', '.', '-'; not first '.' or '-')"
 
 
-def unique_names(fields: TomlFields, items: list[dict], path: str) -> list[str]:
-    """The `name` of each table of an array, refused when one repeats."""
+def unique_names(
+    fields: TomlFields, items: list[dict], path: str, plain: bool = False
+) -> list[str]:
+    """The `name` of each table of an array, refused when one repeats; when `plain`, each is
+    also a plain file name (it names a folder or a video)."""
     names = [fields.string(item, "name", f"{path}[{i}]") for i, item in enumerate(items)]
+    check_unique(fields, names, path)
+    for i, name in enumerate(names):
+        if plain and not is_plain_name(name):
+            raise fields.fail(f"{path}[{i}].name", PLAIN_NAME_EXPECTED, name)
+    return names
+
+
+def check_unique(fields: TomlFields, names: Sequence[str], path: str) -> None:
+    """Refuse `names` (of the field `path`) when one repeats."""
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise fields.fail(path, "unique names", f"{repeated} more than once")
-    return names
 
 
 def read_markers(
@@ -49,17 +63,25 @@ def read_markers(
 
 
 def read_calibration_marker(
-    fields: TomlFields, calibration: Mapping[str, Any]
+    fields: TomlFields, calibration: Mapping[str, Any], robots: Mapping[str, specs.RobotSpec]
 ) -> specs.RobotMarkerSpec:
-    """`[calibration] marker`: colour, and the optional offset in the hand link and radius."""
+    """`[calibration] marker`: colour, and the optional offset in the hand link, radius and
+    the hand link's name (a link of every robot's URDF)."""
     marker = fields.table(calibration, "marker", "calibration")
     where = "calibration.marker"
     default = specs.RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15))
+    link = fields.string(marker, "link", where, None)
+    for robot in robots.values():
+        links = read_urdf(robot.urdf).links
+        if link is not None and link not in links:
+            expected = f"a link of {robot.urdf_name} (robot '{robot.name}'), one of {list(links)}"
+            raise fields.fail(f"{where}.link", expected, link)
     return specs.RobotMarkerSpec(
         "calibration",
         fields.color(marker, "color", where),
         fields.vector(marker, "offset", where, 3, default=default.position_m),
         radius_m=fields.number(marker, "radius", where, default.radius_m, positive=True),
+        link=link,
     )
 
 
@@ -73,6 +95,7 @@ def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> specs.Object
     markers = read_markers(
         fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
     )
+    _check_spread(fields, markers)
     default = specs.ObjectSpec(shape, size, 1.0, markers)
     return specs.ObjectSpec(
         shape,
@@ -84,6 +107,15 @@ def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> specs.Object
             table, "marker_radius", "object", default.marker_radius_m, positive=True
         ),
     )
+
+
+def _check_spread(fields: TomlFields, markers: tuple[specs.MarkerSpec, ...]) -> None:
+    """Refuse object markers all on one line (or one point): they cannot fix a pose."""
+    positions = np.array([marker.position_m for marker in markers])
+    spread = np.linalg.svd(positions - positions.mean(axis=0), compute_uv=False)
+    if spread[1] < MARKER_SPREAD_M:
+        found = [list(marker.position_m) for marker in markers]
+        raise fields.fail("object.markers", "positions not all on one line", found)
 
 
 def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> specs.HandSpec | None:
@@ -100,9 +132,6 @@ def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> specs.HandSpec
 
 
 def _read_geometry(fields: TomlFields, table: Mapping[str, Any]) -> specs.HandGeometry:
-    unknown = sorted(set(table) - set(GEOMETRY_FIELDS))
-    if unknown:
-        raise fields.fail("hand.geometry", f"only fields among {list(GEOMETRY_FIELDS)}", unknown)
     default, where = specs.HandGeometry(), "hand.geometry"
     return specs.HandGeometry(
         tip_marker_out_m=fields.number(table, "tip_marker_out", where, default.tip_marker_out_m),
@@ -120,17 +149,30 @@ def read_robots(
     """`[[robots]]`: at least one, unique names, each URDF found beside scene.toml or in one
     of the model `folders`."""
     items = fields.tables(settings, "robots", "", 1)
-    names = unique_names(fields, items, "robots")
-    robots = {}
-    for i, (name, item) in enumerate(zip(names, items, strict=True)):
-        given = fields.string(item, "urdf", f"robots[{i}]")
-        urdf = find_urdf(given, root, folders)
-        if urdf is None:
-            places = ", ".join(str(folder) for folder in folders)
-            expected = f"a URDF path relative to {fields.file.name} or inside {places or '-'}"
-            raise fields.fail(f"robots[{i}].urdf", expected, given)
-        robots[name] = specs.RobotSpec(name, urdf, given)
-    return robots
+    names = unique_names(fields, items, "robots", plain=True)
+    return {
+        name: specs.RobotSpec(name, *_read_urdf(fields, item, f"robots[{i}]", root, folders))
+        for i, (name, item) in enumerate(zip(names, items, strict=True))
+    }
+
+
+def _read_urdf(
+    fields: TomlFields, item: Mapping[str, Any], where: str, root: Path, folders: Sequence[Path]
+) -> tuple[Path, str]:
+    """A robot's `urdf`: found inside the scene folder or a model folder, and a URDF."""
+    given = fields.string(item, "urdf", where)
+    places = f"{fields.file.name} or inside {', '.join(map(str, folders)) or '-'}"
+    if not stays_inside(given):
+        expected = f"a URDF path relative to {places}, not leaving it (no absolute path or '..')"
+        raise fields.fail(f"{where}.urdf", expected, given)
+    urdf = find_urdf(given, root, folders)
+    if urdf is None:
+        raise fields.fail(f"{where}.urdf", f"a URDF path relative to {places}", given)
+    try:
+        read_urdf(urdf)
+    except UrdfError as error:
+        raise fields.fail(f"{where}.urdf", f"{URDF_EXPECTED}; {urdf} {error}") from None
+    return urdf, given
 
 
 def read_cell(
@@ -181,8 +223,28 @@ def _joint_vector(
 ) -> tuple[float, ...]:
     """Angles (deg), one per arm joint of the robot's URDF; `default` when absent."""
     angles = fields.vector(table, key, where, None, default)
-    count = arm_joint_count(robot.urdf)
-    if angles and count is not None and len(angles) != count:
+    count = read_urdf(robot.urdf).arm_joint_count
+    if angles and len(angles) != count:
         expected = f"{count} angles (deg), one per arm joint of {robot.urdf_name}"
         raise fields.fail(f"{where}.{key}", expected, list(angles) if key in table else MISSING)
     return angles
+
+
+REACH_MARGIN = 1.1
+"""How far beyond a robot's reach a robot.csv position may be (a factor), for rounding."""
+
+
+def robot_reach_m(robot: specs.RobotSpec, marker: specs.RobotMarkerSpec) -> float:
+    """How far from its base (m) a robot can carry the calibration marker: its URDF's reach to
+    the marker's link (any link when not named), plus the marker's offset, with a margin."""
+    arm = read_urdf(robot.urdf).reach_m(marker.link)
+    return REACH_MARGIN * (arm + math.dist(marker.position_m, (0.0, 0.0, 0.0)))
+
+
+def check_marker_names(
+    fields: TomlFields, obj: specs.ObjectSpec, hand: specs.HandSpec | None
+) -> None:
+    """Refuse a hand marker named as an object marker (their tracks are kept by name)."""
+    shared = sorted({m.name for m in obj.markers} & {m.name for m in hand.markers} if hand else ())
+    if shared:
+        raise fields.fail("hand.markers", "names other than the object markers'", shared)

@@ -32,9 +32,11 @@ class MarkerSpec:
 @dataclass(frozen=True)
 class RobotMarkerSpec(MarkerSpec):
     """The calibration marker every robot's hand carries: `position_m` is its centre in the
-    hand link's frame (0.15 m along its z axis by default), `radius_m` its radius."""
+    hand link's frame (0.15 m along its z axis by default), `radius_m` its radius, `link` the
+    hand link's name in the robots' URDFs (None: not given)."""
 
     radius_m: float = 0.01
+    link: str | None = None
 
 
 @dataclass(frozen=True)
