@@ -18,7 +18,16 @@ from workbench.errors import SceneError
 from workbench.framework.cli import main
 from workbench.framework.plugins import PluginManager
 from workbench.model import Calibration, RobotCalibration
-from workbench.scene import HandGeometry, load_scene
+from workbench.scene import (
+    HandGeometry,
+    RobotMarkerSpec,
+    RobotSpec,
+    load_scene,
+    run_folder_name,
+)
+from workbench.scene.sections import robot_reach_m
+from workbench.simulation import RecipeError, load_recipe
+from workbench.urdf import read_urdf, urdf_folders
 
 SAMPLE_DATA = Path(__file__).parents[1] / "sample_data"
 
@@ -399,3 +408,117 @@ def test_bad_field_in_cli_run_writes_nothing(tmp_path: Path, capsys) -> None:
     assert main(["run", str(root), "--out", str(out)]) == 2
     assert "object.markers[0].color" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_every_shipped_scene_and_recipe_loads() -> None:
+    """The unknown-key, URDF, reach and resolution checks refuse none of the shipped inputs."""
+    scenes = sorted(path.parent for path in SAMPLE_DATA.glob("*/scene.toml"))
+    assert len(scenes) >= 5
+    for root in scenes:
+        assert load_scene(root).calibration_marker.link == "panda_hand"
+    for recipe in sorted((SAMPLE_DATA / "recipes").glob("*.toml")):
+        load_recipe(recipe)
+
+
+def test_plugin_tables_are_left_unchecked(tmp_path: Path) -> None:
+    """`[plugins.<name>]` may hold anything, kept in `Scene.settings`; a key beside it is
+    refused with the valid top-level keys."""
+    settings = copy.deepcopy(SETTINGS)
+    settings["plugins"] = {"my-tracker": {"anything": [1, {"deep": True}]}}
+    scene = load_scene(write_scene(tmp_path / "scene", settings))
+    assert scene.settings["plugins"]["my-tracker"]["anything"][1] == {"deep": True}
+    settings["my-tracker"] = {"anything": 1}
+    with pytest.raises(SceneError, match=r"at the top level, found \['my-tracker'\]$"):
+        load_scene(write_scene(tmp_path / "other", settings))
+
+
+UNKNOWN_KEYS = [
+    ("demonstration.translaton", [0.1, 0, 0], "demonstration", "did you mean 'translation'?"),
+    ("object.markers.2.colour", [1, 2, 3], "object.markers[2]", "did you mean 'color'?"),
+    ("cell.robots.left.bse_position", [0, 0, 0], "cell.robots.left", "'base_position'"),
+    ("calibration.marker.offst", [0, 0, 0], "calibration.marker", "did you mean 'offset'?"),
+    ("robots.0.urdff", "x.urdf", "robots[0]", "did you mean 'urdf'?"),
+    ("cameras.rate", 15, "cameras", "['fps', 'names']"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "field", "expected"), UNKNOWN_KEYS)
+def test_unknown_key_is_named_with_the_valid_ones(
+    tmp_path: Path, path: str, value: object, field: str, expected: str
+) -> None:
+    settings = copy.deepcopy(SETTINGS)
+    _setting(path, value)(settings)
+    with pytest.raises(SceneError) as raised:
+        load_scene(write_scene(tmp_path / "scene", settings))
+    assert raised.value.field == field
+    assert "expected only fields among" in str(raised.value) and expected in str(raised.value)
+
+
+def test_recipe_refuses_an_unknown_key() -> None:
+    recipe = SAMPLE_DATA / "recipes" / "push_pick_push.toml"
+    with pytest.raises(RecipeError, match=r"field 'video'.*\['widht'\]; did you mean 'width'"):
+        load_recipe(recipe, {"video.widht": 320})
+
+
+def test_panda_reach_and_joints_from_its_urdf() -> None:
+    """The reach is the sum of the joint origins' lengths from the base to the link (the
+    Panda's, as its URDF gives them), plus the marker's offset, with a margin."""
+    panda = urdf_folders()[0] / "franka_panda" / "panda.urdf"
+    model = read_urdf(panda)
+    hand_m = 0.333 + 0.316 + 0.0825 + np.hypot(0.0825, 0.384) + 0.088 + 0.107
+    assert model.arm_joint_count == 7
+    assert model.reach_m("panda_hand") == pytest.approx(hand_m)
+    assert model.reach_m() == pytest.approx(hand_m + 0.105)  # to the grasp target
+    marker = RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15), link="panda_hand")
+    robot = RobotSpec("left", panda, "franka_panda/panda.urdf")
+    assert robot_reach_m(robot, marker) == pytest.approx(1.1 * (hand_m + 0.15))
+
+
+def test_robot_csv_within_reach_loads_and_beyond_is_refused(scene_dir: Path) -> None:
+    robot_csv = scene_dir / "calibration" / "left" / "robot.csv"
+    robot_csv.write_text("\ufeffframe,x,y,z\n1,1.2,0.0,0.5\n", encoding="utf-8")  # with a BOM
+    assert load_scene(scene_dir).calibrations["left"].robot_points.positions_m[0, 0] == 1.2
+    robot_csv.write_text("frame,x,y,z\n1,1.7,0.0,0.6\n", encoding="utf-8")
+    with pytest.raises(SceneError, match=r"reach of 1\.73 m.*in the robot's base frame$"):
+        load_scene(scene_dir)
+
+
+def test_unreadable_scene_toml_is_one_error(scene_dir: Path, monkeypatch) -> None:
+    """A permission problem (not testable through chmod by root) is one SceneError."""
+
+    def refuse(path: Path, *args: object, **kwargs: object) -> str:
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(Path, "read_text", refuse)
+    with pytest.raises(SceneError, match=r"scene\.toml: cannot be read \(Permission denied\)"):
+        load_scene(scene_dir)
+
+
+def test_urdf_symlinked_into_the_scene_folder_is_followed(scene_dir: Path) -> None:
+    """A link placed inside the scene folder is the user's choice; only names leaving the
+    folder are refused."""
+    panda = urdf_folders()[0] / "franka_panda" / "panda.urdf"
+    (scene_dir / "arm.urdf").symlink_to(panda)
+    settings = tomllib.loads((scene_dir / "scene.toml").read_text(encoding="utf-8"))
+    settings["robots"][0]["urdf"] = "./models/../arm.urdf"
+    (scene_dir / "scene.toml").write_text(tomli_w.dumps(settings), encoding="utf-8")
+    assert load_scene(scene_dir).robots["left"].urdf == panda.resolve()
+
+
+HOSTILE_NAMES = ["", ".", "..", "../..", "/etc/passwd", "a/../../b", ".hidden", "a\\..\\b",
+                 " ", "\x00", "-rf", "...", "name.", "名前", "x" * 300, "a b/c"]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", HOSTILE_NAMES)
+def test_run_folder_name_stays_one_component_under_runs(name: str) -> None:
+    folder = run_folder_name(name)
+    assert folder and folder not in (".", "..") and not folder.startswith((".", "-"))
+    assert "/" not in folder and "\\" not in folder and "\x00" not in folder
+    assert len(folder) <= 64 and Path(folder).name == folder
+    assert (Path("runs") / folder).resolve().parent == Path("runs").resolve()
+
+
+def test_run_folder_name_keeps_a_plain_name() -> None:
+    assert run_folder_name("push_pick_push") == "push_pick_push"
+    assert run_folder_name("push pick/push") == "push-pick-push"
+    assert run_folder_name("..") == "scene"

@@ -90,7 +90,7 @@ def find_urdf(name: str, first: Path, folders: Sequence[Path]) -> Path | None:
     if not stays_inside(name):
         return None
     for folder in (first, *folders):
-        candidate = Path(folder) / name
+        candidate = Path(os.path.normpath(Path(folder) / name))  # as `stays_inside` reads it
         if candidate.is_file():
             return candidate.resolve()
     return None

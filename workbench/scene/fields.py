@@ -66,7 +66,8 @@ class TomlFields:
         if found is MISSING and default is not MISSING:
             return default
         if found is MISSING and (spelt := _close_matches(key, table)):
-            expected += f" (is {spelt} a misspelling of '{key}'?)"
+            hint = f"{expected}, found nothing; is {spelt} a misspelling of '{key}'?"
+            raise self.fail(join(where, key), hint)
         if found is MISSING or not ok(found):
             raise self.fail(join(where, key), expected, found)
         return found

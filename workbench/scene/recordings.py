@@ -109,7 +109,7 @@ def _check_reach(path: Path, line: int, point: list[float], reach_m: float) -> N
         return
     hint = (
         "; robot.csv is in metres: are these millimetres?"
-        if distance / 1000 <= reach_m
+        if 10 * reach_m < distance <= 1000 * reach_m
         else "; robot.csv is in metres, in the robot's base frame"
     )
     raise SceneError(

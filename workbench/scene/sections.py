@@ -42,7 +42,7 @@ def check_unique(fields: TomlFields, names: Sequence[str], path: str) -> None:
     """Refuse `names` (of the field `path`) when one repeats."""
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
-        raise fields.fail(path, "unique names", f"{repeated} more than once")
+        raise fields.fail(path, f"unique names, found {repeated} more than once")
 
 
 def read_markers(

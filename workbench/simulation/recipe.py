@@ -191,7 +191,8 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
         read, read.table(data, "calibration", ""), {spec.name: grid for spec, _, grid in robots}
     )
     obj, start = _object(read, read.table(data, "object", ""))
-    hand = _hand(read, data["hand"]) if "hand" in data else None
+    hand_table = read.table(data, "hand", "", None)
+    hand = _hand(read, hand_table) if hand_table is not None else None
     hand_markers = hand.markers if hand else ()
     marker_names = [m.name for m in (*obj.markers, *hand_markers)]
     _check_unique(read, marker_names, "object.markers and hand.markers", at_least=0)
@@ -202,7 +203,7 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
     _check_unique(read, [d.name for d in demos], "demonstrations", at_least=1)
     table = read.table(data, "table", "", {})
     _check_stock_table(read, table)
-    return Recipe(
+    recipe = Recipe(
         path=path,
         name=read.string(data, "name", ""),
         seed=read.integer(data, "seed", "", 0),
@@ -222,6 +223,8 @@ def parse_recipe(data: Mapping[str, Any], path: Path) -> Recipe:
         calibration=calibration,
         demonstrations=demos,
     )
+    read.refuse_unknown(data)
+    return recipe
 
 
 def _check_unique(read: TomlFields, names: list[str], field: str, at_least: int) -> None:
@@ -350,9 +353,7 @@ def _object(read: TomlFields, t: Mapping[str, Any]) -> tuple[specs.ObjectSpec, O
     )
 
 
-def _hand(read: TomlFields, t: Any) -> specs.HandSpec:
-    if not isinstance(t, Mapping):
-        raise read.fail("hand", "a table")
+def _hand(read: TomlFields, t: Mapping[str, Any]) -> specs.HandSpec:
     markers = tuple(
         specs.MarkerSpec(
             name=read.string(m, "name", f"hand.markers[{i}]", choices=HAND_MARKER_PLACES),

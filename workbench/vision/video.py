@@ -20,6 +20,7 @@ import numpy as np
 from workbench.errors import SceneError
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 class VideoSource(Protocol):
@@ -111,7 +112,16 @@ class PngFolder:
                 path, f"frame numbers must run from 0 without gaps; missing {missing[:5]}"
             )
         first = _read_png(files[0])
-        return cls(path, len(files), (first.shape[1], first.shape[0]), files)
+        size = (first.shape[1], first.shape[0])
+        for file in files[1:]:
+            if _png_size(file) != size:
+                width, height = _png_size(file)
+                raise SceneError(
+                    file,
+                    f"expected {size[0]}x{size[1]} px as the folder's first frame, "
+                    f"found {width}x{height} px: every frame of a video has one size",
+                )
+        return cls(path, len(files), size, files)
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
         """Read frames start..stop-1."""
@@ -123,6 +133,15 @@ def _frame_number(folder: Path, file: Path) -> int:
     if not file.stem.isdigit():
         raise SceneError(folder, f"PNG frame names must be frame indices, found '{file.name}'")
     return int(file.stem)
+
+
+def _png_size(file: Path) -> tuple[int, int]:
+    """A PNG's (width, height) from its header, without decoding it."""
+    with file.open("rb") as stream:
+        header = stream.read(24)
+    if len(header) < 24 or header[:8] != PNG_SIGNATURE or header[12:16] != b"IHDR":
+        raise SceneError(file, "not a readable PNG image")
+    return int.from_bytes(header[16:20], "big"), int.from_bytes(header[20:24], "big")
 
 
 def _read_png(file: Path) -> np.ndarray:
