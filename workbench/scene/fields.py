@@ -248,7 +248,8 @@ def _close_matches(key: str, candidates: Any) -> str:
 
 
 def _guesses(unknown: list[str], valid: set[str]) -> str:
-    """ "; did you mean ...?" naming the valid keys spelt like the unknown ones (or nothing)."""
+    """The hint naming the valid keys spelt like the unknown ones, `; did you mean ...?` (empty
+    when none is)."""
     hints = {key: spelt for key in unknown if (spelt := _close_matches(key, valid))}
     if not hints:
         return ""

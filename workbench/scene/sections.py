@@ -31,18 +31,13 @@ def unique_names(
     """The `name` of each table of an array, refused when one repeats; when `plain`, each is
     also a plain file name (it names a folder or a video)."""
     names = [fields.string(item, "name", f"{path}[{i}]") for i, item in enumerate(items)]
-    check_unique(fields, names, path)
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise fields.fail(path, f"unique names, found {repeated} more than once")
     for i, name in enumerate(names):
         if plain and not is_plain_name(name):
             raise fields.fail(f"{path}[{i}].name", PLAIN_NAME_EXPECTED, name)
     return names
-
-
-def check_unique(fields: TomlFields, names: Sequence[str], path: str) -> None:
-    """Refuse `names` (of the field `path`) when one repeats."""
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise fields.fail(path, f"unique names, found {repeated} more than once")
 
 
 def read_markers(
@@ -71,9 +66,9 @@ def read_calibration_marker(
     where = "calibration.marker"
     default = specs.RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15))
     link = fields.string(marker, "link", where, None)
-    for robot in robots.values():
+    for robot in robots.values() if link is not None else ():
         links = read_urdf(robot.urdf).links
-        if link is not None and link not in links:
+        if link not in links:
             expected = f"a link of {robot.urdf_name} (robot '{robot.name}'), one of {list(links)}"
             raise fields.fail(f"{where}.link", expected, link)
     return specs.RobotMarkerSpec(
@@ -245,6 +240,7 @@ def check_marker_names(
     fields: TomlFields, obj: specs.ObjectSpec, hand: specs.HandSpec | None
 ) -> None:
     """Refuse a hand marker named as an object marker (their tracks are kept by name)."""
-    shared = sorted({m.name for m in obj.markers} & {m.name for m in hand.markers} if hand else ())
+    hand_names = {marker.name for marker in hand.markers} if hand else set()
+    shared = sorted(hand_names & {marker.name for marker in obj.markers})
     if shared:
         raise fields.fail("hand.markers", "names other than the object markers'", shared)
