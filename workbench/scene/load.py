@@ -31,7 +31,7 @@ from workbench.scene.recordings import (
 )
 from workbench.scene.sections import (
     PLAIN_NAME_EXPECTED,
-    check_marker_names,
+    check_markers_apart,
     read_calibration_marker,
     read_cell,
     read_hand,
@@ -177,7 +177,7 @@ def _read_sections(
         T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
         settings=settings,
     )
-    check_marker_names(fields, sections["object"], sections["hand"])
+    check_markers_apart(fields, sections["object"], sections["hand"])
     fields.table(settings, PLUGINS, default={})
     fields.refuse_unknown(settings, free=(PLUGINS,))
     return sections

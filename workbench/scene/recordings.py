@@ -16,7 +16,7 @@ import numpy as np
 
 from workbench.errors import DataFileError, SceneError
 from workbench.io import read_csv
-from workbench.vision.video import VIDEO_SUFFIXES, VideoSource, find_camera_video
+from workbench.vision.video import VIDEO_SUFFIXES, VideoSource, camera_videos
 
 ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
 VideoOpener = Callable[[Path], "VideoSource | None"]
@@ -65,8 +65,11 @@ def _open_recording(
         raise SceneError(folder, "recording folder not found")
     videos = {}
     for camera in cameras:
-        path = find_camera_video(folder, camera)
-        if path is None:
+        paths = camera_videos(folder, camera)
+        if len(paths) > 1:
+            names = [path.name for path in paths]
+            raise SceneError(folder, f"expected one video for camera '{camera}', found {names}")
+        if not paths:
             raise SceneError(
                 folder,
                 f"no video for camera '{camera}': expected {camera}.mp4 "
@@ -74,11 +77,11 @@ def _open_recording(
                 f"found {_videos_in(folder) or 'no video'} (cameras.names in scene.toml: "
                 f"{list(cameras)})",
             )
-        video = open_video(path)
+        video = open_video(paths[0])
         if video is None:
-            raise SceneError(path, "no installed video reader can open this file")
+            raise SceneError(paths[0], "no installed video reader can open this file")
         if video.frame_count < 1:
-            raise SceneError(path, "expected a video of at least one frame, found none")
+            raise SceneError(paths[0], "expected a video of at least one frame, found none")
         videos[camera] = video
     counts = {camera: video.frame_count for camera, video in videos.items()}
     if len(set(counts.values())) > 1:

@@ -91,6 +91,7 @@ def read_object(fields: TomlFields, settings: Mapping[str, Any]) -> specs.Object
         fields, fields.tables(table, "markers", "object", 3), "object.markers", with_position=True
     )
     _check_spread(fields, markers)
+    _check_on_the_box(fields, markers, size)
     default = specs.ObjectSpec(shape, size, 1.0, markers)
     return specs.ObjectSpec(
         shape,
@@ -111,6 +112,20 @@ def _check_spread(fields: TomlFields, markers: tuple[specs.MarkerSpec, ...]) -> 
     if spread[1] < MARKER_SPREAD_M:
         found = [list(marker.position_m) for marker in markers]
         raise fields.fail("object.markers", "positions not all on one line", found)
+
+
+def _check_on_the_box(
+    fields: TomlFields, markers: tuple[specs.MarkerSpec, ...], size_m: specs.Vector3
+) -> None:
+    """Refuse a marker farther off the box's surface than the box's largest extent."""
+    for i, marker in enumerate(markers):
+        outside = np.maximum(np.abs(marker.position_m) - np.array(size_m) / 2, 0.0)
+        if np.linalg.norm(outside) > max(size_m):
+            expected = (
+                f"a position on or near the box of size {list(size_m)} (m, object frame; at most "
+                f"{max(size_m)} m off its surface)"
+            )
+            raise fields.fail(f"object.markers[{i}].position", expected, list(marker.position_m))
 
 
 def read_hand(fields: TomlFields, settings: Mapping[str, Any]) -> specs.HandSpec | None:
@@ -236,11 +251,20 @@ def robot_reach_m(robot: specs.RobotSpec, marker: specs.RobotMarkerSpec) -> floa
     return REACH_MARGIN * (arm + math.dist(marker.position_m, (0.0, 0.0, 0.0)))
 
 
-def check_marker_names(
+def check_markers_apart(
     fields: TomlFields, obj: specs.ObjectSpec, hand: specs.HandSpec | None
 ) -> None:
-    """Refuse a hand marker named as an object marker (their tracks are kept by name)."""
-    hand_names = {marker.name for marker in hand.markers} if hand else set()
-    shared = sorted(hand_names & {marker.name for marker in obj.markers})
+    """Refuse a hand marker named as an object marker (their tracks are kept by name), and two
+    markers of one colour (the trackers tell markers apart by colour)."""
+    hand_markers = hand.markers if hand else ()
+    shared = sorted({m.name for m in hand_markers} & {m.name for m in obj.markers})
     if shared:
         raise fields.fail("hand.markers", "names other than the object markers'", shared)
+    places = [(f"object.markers[{i}]", m) for i, m in enumerate(obj.markers)]
+    places += [(f"hand.markers[{i}]", m) for i, m in enumerate(hand_markers)]
+    colours: dict[specs.Color, str] = {}
+    for path, marker in places:
+        taken = colours.setdefault(marker.color_rgb, marker.name)
+        if taken != marker.name:
+            found = f"found {list(marker.color_rgb)}, the colour of '{taken}'"
+            raise fields.fail(f"{path}.color", f"a colour no other marker has, {found}")

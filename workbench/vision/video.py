@@ -203,7 +203,8 @@ def open_video_file_or_folder(path: Path) -> VideoSource | None:
     return None
 
 
-def find_camera_video(folder: Path, camera: str) -> Path | None:
-    """The recording of `camera` in `folder`: `<camera>/` or `<camera>.<video suffix>`."""
+def camera_videos(folder: Path, camera: str) -> list[Path]:
+    """The recordings of `camera` in `folder` that exist: `<camera>/`, `<camera>.<video
+    suffix>` (one, in a well-formed recording)."""
     candidates = [folder / camera] + [folder / f"{camera}{suffix}" for suffix in VIDEO_SUFFIXES]
-    return next((candidate for candidate in candidates if candidate.exists()), None)
+    return [candidate for candidate in candidates if candidate.exists()]
