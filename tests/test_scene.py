@@ -14,9 +14,10 @@ import tomli_w
 from paths_synthetic import carry_demonstration
 from scenes import CAMERAS, DEMO_FRAMES, SETTINGS, write_frames, write_scene
 
-from workbench.errors import SceneError
+from workbench.errors import DataFileError, SceneError
 from workbench.framework.cli import main
 from workbench.framework.plugins import PluginManager
+from workbench.io import read_csv, read_json
 from workbench.model import Calibration, RobotCalibration
 from workbench.scene import (
     HandGeometry,
@@ -522,3 +523,19 @@ def test_run_folder_name_keeps_a_plain_name() -> None:
     assert run_folder_name("push_pick_push") == "push_pick_push"
     assert run_folder_name("push pick/push") == "push-pick-push"
     assert run_folder_name("..") == "scene"
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [(None, "expected a file, found a folder"), (b"\xff\xfe{}", "expected UTF-8 text")],
+    ids=["folder", "UTF-16"],
+)
+def test_run_folder_readers_name_the_file(tmp_path: Path, content: bytes | None, expected) -> None:
+    """read_json and read_csv: one DataFileError naming the file, a byte order mark read past."""
+    for name in ("x.json", "x.csv"):
+        path = tmp_path / name
+        path.mkdir() if content is None else path.write_bytes(content)
+        with pytest.raises(DataFileError, match=f"{name}: {expected}"):
+            read_json(path) if name.endswith("json") else read_csv(path, ("a",))
+    (tmp_path / "bom.json").write_bytes(b"\xef\xbb\xbf[1]")
+    assert read_json(tmp_path / "bom.json") == [1]
