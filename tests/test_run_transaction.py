@@ -11,7 +11,7 @@ import types
 from pathlib import Path
 
 import pytest
-from scenes import write_scene
+from scenes import SETTINGS, write_scene
 from test_bad_input import snapshot, write_earlier_run
 
 from workbench.api import StageImplementation
@@ -245,3 +245,17 @@ def test_a_stage_failure_names_the_run_folder_not_the_staging_folder(
     assert f"planner 'pick-push': {run / 'calibration.json'}: file not found" in message
     assert "staging" not in message
     assert (failed_attempt(run) / "error.log").read_text().count("staging") == 0
+
+
+def test_the_default_run_folder_stays_under_runs_whatever_the_scene_is_called(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    settings = {**SETTINGS, "name": "../../a scene/..\\here"}
+    scene = write_scene(tmp_path / "work" / "scene", settings)
+    monkeypatch.chdir(tmp_path / "work")
+    assert main(["run", str(scene), "--no-report"]) == 2  # the tiny scene's tracker finds nothing
+    assert "runs/a-scene-..-here.failed" in capsys.readouterr().err
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["work"]
+    assert sorted(path.name for path in (tmp_path / "work" / "runs").iterdir()) == [
+        "a-scene-..-here.failed"
+    ]

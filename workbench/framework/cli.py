@@ -208,11 +208,12 @@ def _command_plugins() -> int:
 
 def _command_run(arguments: argparse.Namespace) -> int:
     from workbench.framework.pipeline import Pipeline
+    from workbench.scene import run_folder_name
 
     manager = _discover()
     pipeline = Pipeline(manager, _stage_choices(arguments, STAGES), TerminalProgress(), _warn)
     scene = _load_scene(arguments.scene or default_scene(), manager)
-    out = arguments.out or Path("runs") / scene.name
+    out = arguments.out or Path("runs") / run_folder_name(scene.name)
 
     def finish(run: Path) -> None:
         print(f"run of scene '{scene.name}' written to {run}")

@@ -20,7 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import PluginError, SceneError, StageError, WorkbenchError
+from workbench.errors import (
+    DataFileError,
+    PluginError,
+    SceneError,
+    StageError,
+    WorkbenchError,
+)
 from workbench.framework import work
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
@@ -28,7 +34,7 @@ from workbench.framework.stages import ParameterValue, Progress, StageImplementa
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
 from workbench.framework.transaction import run_transaction
 from workbench.framework.work import Figures, StageJob, replay
-from workbench.io import write_json
+from workbench.io import read_text, write_json
 from workbench.model import Program
 from workbench.scene import Scene, load_scene
 
@@ -44,15 +50,9 @@ class StageChoice:
 def load_config(path: Path) -> dict[str, StageChoice]:
     """Read a run configuration: one table per stage with `name` and `parameters`."""
     try:
-        settings = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SceneError(path, "configuration file not found") from None
-    except IsADirectoryError:
-        raise SceneError(path, "expected a configuration file, found a folder") from None
-    except UnicodeDecodeError:
-        raise SceneError(path, "expected UTF-8 text, found other bytes") from None
-    except OSError as error:
-        raise SceneError(path, f"cannot be read ({error.strerror})") from None
+        settings = tomllib.loads(read_text(path))
+    except DataFileError as error:
+        raise SceneError(path, str(error).removeprefix(f"{path}: ")) from None
     except tomllib.TOMLDecodeError as error:
         raise SceneError(path, f"not valid TOML ({error})") from None
     choices = {}
