@@ -29,6 +29,7 @@ from scenes import write_scene
 from workbench.framework.cli import main
 
 Setup = Callable[[Path], None]
+RECIPES = Path(__file__).parents[1] / "sample_data" / "recipes"
 
 
 def no_setup(root: Path) -> None:
@@ -264,7 +265,25 @@ OUTPUT_FOLDER_CASES = [
     Case(
         "out where nothing can be written",
         ("run", "{scene}", "--out", "/sys/workbench-run"),
-        ("/sys", "Permission denied"),
+        ("cannot write in /sys",),
+    ),
+    Case(
+        "a simulated scene under a file",
+        ("simulate", "{root}/recipe.toml", "{scene}/scene.toml/new"),
+        ("cannot make the scene folder", "scene.toml is a file"),
+        lambda root: shutil.copy(RECIPES / "push_pick_push.toml", root / "recipe.toml"),
+    ),
+    Case(
+        "a simulated scene where nothing can be written",
+        ("simulate", "{root}/recipe.toml", "/sys/new-scene"),
+        ("cannot write in /sys",),
+        lambda root: shutil.copy(RECIPES / "push_pick_push.toml", root / "recipe.toml"),
+    ),
+    Case(
+        "a simulated scene over an existing folder",
+        ("simulate", "{root}/recipe.toml", "{run}"),
+        ("already exists",),
+        lambda root: shutil.copy(RECIPES / "push_pick_push.toml", root / "recipe.toml"),
     ),
     Case(
         "a stage's out is a file",

@@ -24,7 +24,7 @@ from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.summary import summary_table
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
-from workbench.framework.transaction import recover, run_lock
+from workbench.framework.transaction import check_parents, recover, run_lock, writable_parent
 
 if TYPE_CHECKING:
     from workbench.framework.pipeline import StageChoice
@@ -285,6 +285,8 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
 
     if arguments.out.exists():
         raise WorkbenchError(f"{arguments.out} already exists; choose a new scene folder")
+    check_parents(arguments.out, "scene folder")
+    writable_parent(arguments.out)
     simulate_scene(arguments.recipe, arguments.out, progress=TerminalProgress())
     print(f"scene written to {arguments.out}")
     return 0

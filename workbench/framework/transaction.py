@@ -21,6 +21,7 @@ import errno
 import fcntl
 import os
 import shutil
+import tempfile
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
@@ -49,12 +50,17 @@ def failed_attempt(target: Path) -> Path:
     return target.with_name(target.name + FAILED_SUFFIX)
 
 
+def check_parents(target: Path, kind: str) -> None:
+    """Refuse a target (a `kind`, e.g. "run folder") that would lie under a file."""
+    for parent in reversed(target.parents):
+        if parent.exists() and not parent.is_dir():
+            raise RunFolderError(f"cannot make the {kind} {target}: {parent} is a file")
+
+
 def check_target(target: Path) -> None:
     """Refuse a target that is a file, lies under a file, or is a folder holding something
     other than a run (a run would replace it)."""
-    for parent in reversed(target.parents):
-        if parent.exists() and not parent.is_dir():
-            raise RunFolderError(f"cannot make the run folder {target}: {parent} is a file")
+    check_parents(target, "run folder")
     if target.exists() and not target.is_dir():
         raise RunFolderError(f"{target} is a file; the run folder must be a new or run folder")
     if target.is_dir() and any(target.iterdir()) and not RunFolder(target).record_path.is_file():
@@ -64,14 +70,18 @@ def check_target(target: Path) -> None:
         )
 
 
-def _writable_parent(target: Path) -> Path:
+def writable_parent(target: Path) -> Path:
+    """The target's parent folder, made if missing; RunFolderError when it cannot be made or
+    written in."""
     parent = target.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise RunFolderError(f"cannot make {parent}: {error.strerror}") from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise RunFolderError(f"cannot write in {parent}: permission denied")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".workbench-probe-", dir=parent))
+    except OSError as error:
+        raise RunFolderError(f"cannot write in {parent}: {error.strerror}") from None
     return parent
 
 
@@ -99,7 +109,7 @@ def _open_lock(path: Path) -> TextIO:
 @contextmanager
 def run_lock(target: Path) -> Iterator[None]:
     """Hold the run folder's lock for the block; refuse when another process holds it."""
-    _writable_parent(target)
+    writable_parent(target)
     path = sibling(target, "lock")
     while True:
         handle = _open_lock(path)
