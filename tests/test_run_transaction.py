@@ -259,3 +259,26 @@ def test_the_default_run_folder_stays_under_runs_whatever_the_scene_is_called(
     assert sorted(path.name for path in (tmp_path / "work" / "runs").iterdir()) == [
         "a-scene-..-here.failed"
     ]
+
+
+def test_a_run_through_a_link_lands_in_the_folder_it_points_to(tmp_path: Path) -> None:
+    target, link = tmp_path / "runs" / "real", tmp_path / "link"
+    target.mkdir(parents=True)
+    link.symlink_to(target)
+    with run_transaction(link) as begun:
+        (begun.staging / "run.json").write_text("new")
+        begun.commit()
+    assert link.is_symlink() and snapshot(target) == {"run.json": b"new"}
+    assert sorted(path.name for path in (tmp_path / "runs").iterdir()) == ["real"]
+
+
+def test_the_working_folder_is_never_the_run_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scene = write_scene(tmp_path / "scene")
+    (tmp_path / "here").mkdir()
+    monkeypatch.chdir(tmp_path / "here")
+    for out in (".", ".."):
+        assert main(["run", str(scene), "--out", out]) == 2
+        assert "holds the working folder" in capsys.readouterr().err
+    assert not any((tmp_path / "here").iterdir())

@@ -57,10 +57,21 @@ def check_parents(target: Path, kind: str) -> None:
             raise RunFolderError(f"cannot make the {kind} {target}: {parent} is a file")
 
 
+def run_folder_path(target: Path) -> Path:
+    """The absolute path of a run folder, through a symbolic link to it: its siblings (lock,
+    staging) lie beside the folder the run lands in."""
+    target = Path(os.path.abspath(target))
+    return target.resolve() if target.is_symlink() else target
+
+
 def check_target(target: Path) -> None:
-    """Refuse a target that is a file, lies under a file, or is a folder holding something
-    other than a run (a run would replace it)."""
+    """Refuse a target that is a file, lies under a file, is or holds the working folder, or
+    is a folder holding something other than a run (a run would replace it)."""
     check_parents(target, "run folder")
+    if Path.cwd().is_relative_to(target):
+        raise RunFolderError(
+            f"{target} holds the working folder, which a run would replace; run from elsewhere"
+        )
     if target.exists() and not target.is_dir():
         raise RunFolderError(f"{target} is a file; the run folder must be a new or run folder")
     if target.is_dir() and any(target.iterdir()) and not RunFolder(target).record_path.is_file():
@@ -109,6 +120,7 @@ def _open_lock(path: Path) -> TextIO:
 @contextmanager
 def run_lock(target: Path) -> Iterator[None]:
     """Hold the run folder's lock for the block; refuse when another process holds it."""
+    target = run_folder_path(target)
     writable_parent(target)
     path = sibling(target, "lock")
     while True:
@@ -140,6 +152,7 @@ def run_lock(target: Path) -> Iterator[None]:
 
 def recover(target: Path) -> None:
     """Clean up after runs killed while writing `target` (the caller holds its lock)."""
+    target = run_folder_path(target)
     previous = sibling(target, "previous")
     if previous.exists():
         if target.exists():
@@ -203,6 +216,7 @@ def run_transaction(target: Path, start_from_target: bool = False) -> Iterator[R
     of the target's run when `start_from_target`). The block calls `commit()` once its run is
     whole; if it raises before, the target is untouched and the attempt kept (`keep_attempt`),
     and the exception carries `attempt`, the kept folder, and a note saying where it is."""
+    target = run_folder_path(target)
     check_target(target)
     with run_lock(target):
         recover(target)
