@@ -20,6 +20,7 @@ from synthetic import (
     write_synthetic_scene,
 )
 
+from workbench.errors import StageError
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
@@ -192,8 +193,11 @@ def test_a_marker_of_the_wrong_colour_is_an_error(single, tmp_path: Path) -> Non
     settings = tomllib.loads((root / "scene.toml").read_text())
     settings["calibration"]["marker"]["color"] = [40, 200, 60]
     (root / "scene.toml").write_text(tomli_w.dumps(settings))
-    with pytest.raises(CalibrationInputError, match=r"not found in 54 of 54 rest frames .*'cam0'"):
+    with pytest.raises(
+        StageError, match=r"calibrator 'dlt': .*not found in 54 of 54 rest frames .*'cam0'"
+    ) as raised:
         run_stages(root, tmp_path / "run", "calibrator")
+    assert isinstance(raised.value.__cause__, CalibrationInputError)
     assert not (tmp_path / "run" / "calibration.json").exists()
 
 
@@ -215,8 +219,9 @@ def test_too_few_or_flat_grid_points_are_errors(single, tmp_path: Path, change, 
     root = tmp_path / "scene"
     shutil.copytree(single.root, root)
     _rewrite_robot_csv(root, change)
-    with pytest.raises(CalibrationInputError, match=message):
+    with pytest.raises(StageError, match=f"calibrator 'dlt': .*{message}") as raised:
         run_stages(root, tmp_path / "run", "calibrator")
+    assert isinstance(raised.value.__cause__, CalibrationInputError)
 
 
 def test_smoothing_keeps_rests_and_ramps_and_stops_at_gaps() -> None:
