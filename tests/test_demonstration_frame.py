@@ -14,7 +14,7 @@ import pytest
 from scenes import SETTINGS, write_scene
 from scipy.spatial.transform import Rotation
 
-from workbench.errors import SceneError
+from workbench.errors import SceneError, StageError
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
@@ -107,9 +107,10 @@ def test_the_dlt_calibrator_refuses_a_scene_filmed_at_a_bench(tmp_path: Path) ->
     scene = load_scene(_scene_with(tmp_path, {"translation": [0.3, -0.1, 0.0]}))
     folder = RunFolder(tmp_path / "run")
     folder.start(scene.root)
-    with pytest.raises(SceneError, match="separate bench") as raised:
+    with pytest.raises(StageError, match=r"calibrator 'dlt': .*separate bench") as raised:
         Pipeline(PluginManager.discover()).run_stage("calibrator", scene, folder)
-    assert raised.value.field == "demonstration"
+    assert isinstance(raised.value.__cause__, SceneError)
+    assert raised.value.__cause__.field == "demonstration"
     assert not folder.calibration_path.exists()
 
 

@@ -204,24 +204,31 @@ def test_report_exports_to_html_with_every_figure_and_the_metrics(run_dir: Path,
     assert "Stages: plugins and parameters" in text
 
 
-def test_workbench_run_writes_the_report_also_when_a_later_stage_is_missing(
+def test_a_failed_run_keeps_its_attempt_and_its_report_shows_what_is_missing(
     run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ):
     out = tmp_path / "run"
 
-    def stop_at_the_planner(pipeline: Pipeline, scene: Scene, out_dir: Path) -> None:
+    def stop_at_the_planner(pipeline: Pipeline, stage: str, scene: Scene, run: RunFolder):
         """The perception stages' files, as the pipeline writes them, then no planner."""
-        shutil.copytree(run_dir, out_dir, ignore=shutil.ignore_patterns("report"))
-        raise StageNotInstalledError("planner")
+        if stage == "planner":
+            raise StageNotInstalledError("planner")
+        shutil.copytree(
+            run_dir, run.root, ignore=shutil.ignore_patterns("report"), dirs_exist_ok=True
+        )
+        return {}
 
-    monkeypatch.setattr(Pipeline, "run", stop_at_the_planner)
+    monkeypatch.setattr(Pipeline, "run_stage", stop_at_the_planner)
     assert main(["run", str(SCENE), "--out", str(out)]) == 2
     assert "no implementation of stage 'planner'" in capsys.readouterr().err
-    page = (out / "report" / "index.html").read_text(encoding="utf-8")
+    assert not out.exists()
+    attempt = out.with_name("run.failed")
+    assert main(["report", str(attempt)]) == 0
+    page = (attempt / "report" / "index.html").read_text(encoding="utf-8")
     assert "figure: bundle envelope" in page and "Not in this run" in page
     assert "cdn.jsdelivr.net" not in page
-    assert (out / "report" / "assets").is_dir()
-    assert not list(out.glob(".report-*"))  # the temporary folder is gone
+    assert (attempt / "report" / "assets").is_dir()
+    assert not list(attempt.glob(".report-*"))  # the temporary folder is gone
 
 
 def test_report_of_a_folder_that_is_no_run(tmp_path: Path, capsys: pytest.CaptureFixture):

@@ -274,6 +274,9 @@ def test_a_declared_range_and_finiteness_are_checked() -> None:
     for value in (0.4, 10.5, float("nan")):
         with pytest.raises(ValueError, match=r"'gate' expects a float >= 0.5 and <= 10"):
             gate.check(value)
+    speed = Parameter("speed", 1.0, "m/s", "", above=0)
+    with pytest.raises(ValueError, match=r"'speed' expects a float > 0, found 0"):
+        speed.check(0)
     with pytest.raises(ValueError, match="expects a float, found inf"):
         Parameter("any", 1.0, "", "").parse("inf")
 

@@ -34,7 +34,8 @@ def no_progress(label: str, done: int, total: int) -> None:
 @dataclass(frozen=True)
 class Parameter:
     """A tunable parameter of a stage implementation; `unit` is e.g. 'px', 'm', 'deg' or ''.
-    A number may declare the range it must lie in: `low` and `high`, inclusive."""
+    A number may declare the range it must lie in: `low` and `high` inclusive, `above`
+    exclusive (`above=0`: positive)."""
 
     name: str
     default: ParameterValue
@@ -42,12 +43,14 @@ class Parameter:
     description: str
     low: float | None = None
     high: float | None = None
+    above: float | None = None
 
     @property
     def expected(self) -> str:
         """What a value must be, in words: its type and declared range."""
         kind = {int: "an integer", float: "a float", str: "a string"}.get(type(self.default))
-        bounds = [f">= {self.low:g}"] if self.low is not None else []
+        bounds = [f"> {self.above:g}"] if self.above is not None else []
+        bounds += [f">= {self.low:g}"] if self.low is not None else []
         bounds += [f"<= {self.high:g}"] if self.high is not None else []
         return f"{kind or 'true or false'}" + (f" {' and '.join(bounds)}" if bounds else "")
 
@@ -77,6 +80,7 @@ class Parameter:
             raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
         if kind in (int, float) and not (
             math.isfinite(value)
+            and (self.above is None or value > self.above)
             and (self.low is None or value >= self.low)
             and (self.high is None or value <= self.high)
         ):
@@ -94,11 +98,12 @@ def setting(
     description: str,
     low: float | None = None,
     high: float | None = None,
+    above: float | None = None,
 ) -> Any:
     """A field of a settings dataclass that its stage offers as a parameter: the default, the
     unit ('' for none), a one-line description and the range a number must lie in, read by
     `parameters_of`."""
-    return field(default=default, metadata={PARAMETER: (unit, description, low, high)})
+    return field(default=default, metadata={PARAMETER: (unit, description, low, high, above)})
 
 
 def parameters_of(*settings: type) -> tuple[Parameter, ...]:
