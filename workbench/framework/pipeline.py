@@ -60,10 +60,16 @@ def replay_program(
     executor: Any, program: Path, out: Path, manager: PluginManager, progress: Progress
 ) -> Figures:
     """Replay a program.json, graded against the demonstration of the run folder holding it
-    (RUN/<demo>/program.json); write the result to `out`."""
+    (RUN/<demo>/program.json); write the result to `out`. The program is checked first, its
+    fields (`Program.load`) and against its scene (robots, joint limits): nothing is
+    simulated or written for a program that does not fit."""
+    from workbench.robotics.joint_limits import check_program_for_scene
+
     loaded = Program.load(program)
+    loaded.check_scene_folder(program)
     demo, plan = loaded.demo, loaded.plan
     scene = load_scene(loaded.scene_root, open_video=manager.open_video)
+    check_program_for_scene(loaded, program, scene)
     job = StageJob(scene, RunFolder(program.parent.parent), progress)
     return replay(executor, job, plan, demo, out)
 

@@ -1,8 +1,17 @@
 """The robot-agnostic program: a plan as plain JSON any controller adapter can read, and its
-human-readable listing. Schema in docs/run-format.md ("program.json")."""
+human-readable listing. Schema in docs/planning.md ("The program file").
+
+`Program.load` checks every field before it builds the plan (`check_program_data`): a
+program file written by hand or by another tool gives one `DataFileError` naming the file,
+the field's path (`operations[2].waypoints[14].joints[3]`), what was expected and what was
+found. What needs the scene (its robots, their joint limits) is checked by the replay.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +24,8 @@ from workbench.model.plan import Operation, Plan
 
 SCHEMA = "workbench-program/1"
 UNITS = {"time": "s", "length": "m", "angle": "rad", "quaternion": "x, y, z, w"}
+POSE_VALUES = 7  # x, y, z, qx, qy, qz, qw
+_MISSING = object()
 
 
 def _waypoints(op: Operation) -> list[dict[str, Any]]:
@@ -65,18 +76,21 @@ class Program:
         write_json(path, self.data())
         write_text(path.with_suffix(".txt"), listing(self.plan))
 
+    def check_scene_folder(self, file: Path) -> None:
+        """Raise DataFileError (naming `file`, field `scene`) when the scene folder the
+        program names holds no scene.toml."""
+        if not (Path(self.scene_root) / "scene.toml").is_file():
+            expected = "the folder of the scene the program was made from, holding scene.toml"
+            raise field_error(file, "scene", expected, str(self.scene_root))
+
     @classmethod
     def load(cls, path: Path) -> Program:
-        """Read a program.json written by `save`."""
-        data = read_json(path)
-        if data.get("schema") != SCHEMA:
-            raise DataFileError(f"{path}: expected schema '{SCHEMA}', found {data.get('schema')!r}")
-        try:
-            operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
-            plan = Plan(data["reference_robot"], list(data["robots"]), operations)
-            return cls(Path(data["scene"]), data["demo"], plan)
-        except (KeyError, TypeError, ValueError, IndexError) as error:
-            raise DataFileError(f"{path}: malformed program ({error!r})") from None
+        """Read a program.json, every field checked first (`check_program_data`)."""
+        data = read_program_json(path)
+        check_program_data(data, path)
+        operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
+        plan = Plan(data["reference_robot"], list(data["robots"]), operations)
+        return cls(Path(data["scene"]), data["demo"], plan)
 
 
 def listing(plan: Plan) -> str:
@@ -88,6 +102,130 @@ def listing(plan: Plan) -> str:
             f"{op.description} ({len(op.times_s)} waypoints)"
         )
     return "\n".join(lines) + "\n"
+
+
+def read_program_json(path: Path) -> Any:
+    """The JSON data of a program file; a folder, a file that is not UTF-8 text or not JSON
+    is a DataFileError naming it."""
+    if Path(path).is_dir():
+        raise DataFileError(f"{path}: is a folder; expected a program.json file")
+    try:
+        return read_json(Path(path))
+    except UnicodeDecodeError as error:
+        raise DataFileError(
+            f"{path}: not UTF-8 text (byte {error.start}); expected a program.json file"
+        ) from None
+    except OSError as error:
+        raise DataFileError(f"{path}: cannot be read ({error.strerror})") from None
+
+
+def field_error(file: Path, field: str, expected: str, found: Any = _MISSING) -> DataFileError:
+    """One problem of a program file: the file, the field's path, what was expected and
+    (unless `found` is left out) what was found."""
+    shown = "" if found is _MISSING else f", found {_shown(found)}"
+    return DataFileError(f"{file}, field '{field}': expected {expected}{shown}")
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    text = json.dumps(value)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+class _Fields:
+    """Reads a program's JSON data field by field, naming the field's path in each error."""
+
+    def __init__(self, file: Path) -> None:
+        self.file = file
+
+    def get(self, table: Mapping[str, Any], key: str, path: str) -> Any:
+        if key not in table:
+            raise field_error(self.file, path, "a value; the field is missing")
+        return table[key]
+
+    def table(self, value: Any, path: str) -> Mapping[str, Any]:
+        if not isinstance(value, dict):
+            raise field_error(self.file, path, "an object", value)
+        return value
+
+    def text(self, value: Any, path: str, empty: bool = False) -> str:
+        if not isinstance(value, str) or not (value or empty):
+            raise field_error(self.file, path, "a string" if empty else "a non-empty string", value)
+        return value
+
+    def number(self, value: Any, path: str, at_least: float = -math.inf) -> float:
+        finite = isinstance(value, int | float) and not isinstance(value, bool)
+        if not finite or not math.isfinite(value):
+            raise field_error(self.file, path, "a finite number", value)
+        if value < at_least:
+            raise field_error(self.file, path, f"a number of at least {at_least:g}", value)
+        return float(value)
+
+    def items(self, value: Any, path: str, length: int | None = None) -> list[Any]:
+        if not isinstance(value, list) or not value:
+            raise field_error(self.file, path, "a non-empty list", value)
+        if length is not None and len(value) != length:
+            raise field_error(self.file, path, f"a list of {length} values", value)
+        return value
+
+    def numbers(self, value: Any, path: str, length: int | None = None) -> list[float]:
+        values = self.items(value, path, length)
+        return [self.number(item, f"{path}[{k}]") for k, item in enumerate(values)]
+
+
+def check_program_data(data: Any, file: Path) -> None:
+    """Check a program's JSON data against the schema (docs/planning.md): the schema name,
+    units, the scene, the demonstration, the robots, and per operation its robot, kind,
+    segment, description and at least one waypoint with finite numbers of the right count,
+    times not decreasing. Raises DataFileError on the first problem."""
+    fields = _Fields(file)
+    if not isinstance(data, dict):
+        raise DataFileError(
+            f'{file}: expected a JSON object with "schema": "{SCHEMA}" (a program.json), '
+            f"found {_shown(data)}"
+        )
+    if fields.get(data, "schema", "schema") != SCHEMA:
+        raise field_error(file, "schema", f"schema '{SCHEMA}'", data["schema"])
+    if data.get("units", UNITS) != UNITS:
+        raise field_error(file, "units", json.dumps(UNITS), data["units"])
+    for key in ("scene", "demo", "reference_robot"):
+        fields.text(fields.get(data, key, key), key)
+    robots = fields.items(fields.get(data, "robots", "robots"), "robots")
+    for k, robot in enumerate(robots):
+        fields.text(robot, f"robots[{k}]")
+    operations = fields.items(fields.get(data, "operations", "operations"), "operations")
+    for k, operation in enumerate(operations):
+        _check_operation(fields, operation, f"operations[{k}]", robots)
+
+
+def _check_operation(fields: _Fields, value: Any, path: str, robots: list[str]) -> None:
+    operation = fields.table(value, path)
+    robot = fields.text(fields.get(operation, "robot", f"{path}.robot"), f"{path}.robot")
+    if robot not in robots:
+        raise field_error(fields.file, f"{path}.robot", f"one of the robots {robots}", robot)
+    fields.text(fields.get(operation, "kind", f"{path}.kind"), f"{path}.kind")
+    description = fields.get(operation, "description", f"{path}.description")
+    fields.text(description, f"{path}.description", empty=True)
+    segment = fields.get(operation, "segment", f"{path}.segment")
+    if segment is not None and (not isinstance(segment, int) or isinstance(segment, bool)):
+        raise field_error(fields.file, f"{path}.segment", "a segment index or null", segment)
+    waypoints = fields.get(operation, "waypoints", f"{path}.waypoints")
+    previous_t, joints = -math.inf, None
+    for k, value in enumerate(fields.items(waypoints, f"{path}.waypoints")):
+        where = f"{path}.waypoints[{k}]"
+        waypoint = fields.table(value, where)
+        t = fields.number(fields.get(waypoint, "t", f"{where}.t"), f"{where}.t", previous_t)
+        given = fields.get(waypoint, "joints", f"{where}.joints")
+        joints = len(fields.numbers(given, f"{where}.joints", joints))
+        fields.number(fields.get(waypoint, "gripper", f"{where}.gripper"), f"{where}.gripper", 0)
+        fields.text(fields.get(waypoint, "phase", f"{where}.phase"), f"{where}.phase")
+        for key in ("tool", "object"):
+            pose = fields.get(waypoint, key, f"{where}.{key}")
+            fields.numbers(pose, f"{where}.{key}", POSE_VALUES)
+        previous_t = t
 
 
 def _operation(entry: dict[str, Any], demo: str) -> Operation:

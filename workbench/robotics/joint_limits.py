@@ -1,0 +1,95 @@
+"""The arm joints' limits as a robot's URDF declares them, and a program checked against the
+scene it names before it is replayed: its demonstration and robots exist there, and every
+joint angle is within the limits of its robot's URDF. The URDF is read as XML: no simulator
+is loaded."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.errors import DataFileError
+from workbench.model.program import Program, field_error
+from workbench.scene import Scene
+from workbench.urdf import ARM_JOINT_TYPES
+
+LIMIT_TOLERANCE_RAD = 1e-3
+"""How far a program's joint angle may lie beyond its URDF limit (rounding in a file)."""
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """The arm joints of a URDF in its order (revolute and continuous: the joints a
+    program's `joints` hold) and their limits in radians (infinite where none is declared:
+    a continuous joint)."""
+
+    urdf: Path
+    names: tuple[str, ...]
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+
+
+def _limits(joint: ElementTree.Element) -> tuple[float, float]:
+    limit = joint.find("limit")
+    if joint.get("type") == "continuous" or limit is None:
+        return -np.inf, np.inf
+    lower, upper = float(limit.get("lower", 0.0)), float(limit.get("upper", 0.0))
+    return (lower, upper) if lower <= upper else (-np.inf, np.inf)
+
+
+def urdf_joint_limits(urdf: Path) -> JointLimits:
+    """The arm joints' names and limits of `urdf`; DataFileError when it is not a URDF."""
+    try:
+        joints = [
+            joint
+            for joint in ElementTree.parse(urdf).getroot().iter("joint")
+            if joint.get("type") in ARM_JOINT_TYPES
+        ]
+        limits = np.array([_limits(joint) for joint in joints], float).reshape(-1, 2)
+    except (ElementTree.ParseError, OSError, ValueError) as error:
+        raise DataFileError(f"{urdf}: not a readable URDF ({error})") from None
+    names = tuple(str(joint.get("name")) for joint in joints)
+    return JointLimits(Path(urdf), names, limits[:, 0], limits[:, 1])
+
+
+def check_program_for_scene(
+    program: Program, file: Path, scene: Scene, tolerance_rad: float = LIMIT_TOLERANCE_RAD
+) -> None:
+    """Raise DataFileError (naming `file` and the field) when the program's demonstration or
+    one of its robots is not in `scene`, or a waypoint's joints do not fit its robot's URDF:
+    one angle per arm joint, each within the joint's limits (give or take `tolerance_rad`)."""
+    if program.demo not in scene.demonstrations:
+        found = ", ".join(scene.demonstrations)
+        raise field_error(file, "demo", f"a demonstration of {scene.root} ({found})", program.demo)
+    for k, robot in enumerate(program.plan.robots):
+        if robot not in scene.robots:
+            expected = f"a robot of {scene.root} ({', '.join(scene.robots)})"
+            raise field_error(file, f"robots[{k}]", expected, robot)
+    limits = {robot: urdf_joint_limits(scene.robots[robot].urdf) for robot in program.plan.robots}
+    for k, operation in enumerate(program.plan.operations):
+        _check_joints(
+            operation.joint_positions_rad, limits[operation.robot], file, k, tolerance_rad
+        )
+
+
+def _check_joints(
+    joints_rad: np.ndarray, limits: JointLimits, file: Path, operation: int, tolerance_rad: float
+) -> None:
+    path, model = f"operations[{operation}].waypoints", limits.urdf.name
+    if joints_rad.shape[1] != len(limits.names):
+        expected = f"{len(limits.names)} angles, one per arm joint of {model} ({limits.names})"
+        raise field_error(file, f"{path}[0].joints", expected, joints_rad[0].tolist())
+    outside = (joints_rad < limits.lower_rad - tolerance_rad) | (
+        joints_rad > limits.upper_rad + tolerance_rad
+    )
+    if outside.any():
+        waypoint, joint = (int(index) for index in np.argwhere(outside)[0])
+        expected = (
+            f"an angle within the limits of {limits.names[joint]} in {model}, "
+            f"[{limits.lower_rad[joint]:.4f}, {limits.upper_rad[joint]:.4f}] rad"
+        )
+        found = round(float(joints_rad[waypoint, joint]), 4)
+        raise field_error(file, f"{path}[{waypoint}].joints[{joint}]", expected, found)
