@@ -31,7 +31,13 @@ with app.setup:
         calibration_rows,
     )
     from workbench.report.drawing import markdown_table
-    from workbench.report.notebook import notes, open_run, show
+    from workbench.report.notebook import (
+        damaged_section,
+        notes,
+        open_run,
+        problem_notes,
+        show,
+    )
     from workbench.report.plan import plan_pictures, plan_rows
     from workbench.report.replay import (
         comparison_intro,
@@ -42,6 +48,8 @@ with app.setup:
     from workbench.report.runs import cli_path, load_run, missing_stages, stage_rows
     from workbench.report.segmentation import segment_pictures, segment_rows
     from workbench.report.tracking import tracking_pictures
+
+    PATH_STAGES = ("reconstructor", "segmenter")  # the object path's section
 
 
 @app.cell
@@ -73,7 +81,9 @@ def _(view):
     _table = markdown_table(stage_rows(view.record))
     _missing = ", ".join(f"`{stage}`" for stage in missing_stages(view.record))
     _note = f"\n\nNot in this run (no files, nothing shown): {_missing}." if _missing else ""
-    mo.md(f"## Stages: plugins and parameters\n\n{_table}{_note}")
+    mo.vstack(
+        [mo.md(f"## Stages: plugins and parameters\n\n{_table}{_note}"), problem_notes(mo, view)]
+    )
     return
 
 
@@ -102,7 +112,8 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(view.calibration is None or view.scene is None)
+    mo.stop(view.scene is None)
+    mo.stop(view.calibration is None, damaged_section(mo, "Calibration", view, "calibrator"))
     _grids = calibration_grids(view.calibration)
     mo.vstack(
         [
@@ -117,8 +128,9 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(not view.tracks or view.scene is None)
-    _parts = [mo.md("## Tracking")]
+    mo.stop(view.scene is None)
+    mo.stop(not view.tracks, damaged_section(mo, "Tracking", view, "tracker"))
+    _parts = [mo.md("## Tracking"), problem_notes(mo, view, "tracker")]
     for _demo, _tracks in view.tracks.items():
         _parts += [
             mo.md(f"### {_demo}: visible fraction {_tracks.visible.mean():.3f}"),
@@ -130,8 +142,8 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(not view.poses)
-    _parts = [mo.md("## Object path and segments")]
+    mo.stop(not view.poses, damaged_section(mo, "Object path and segments", view, *PATH_STAGES))
+    _parts = [mo.md("## Object path and segments"), problem_notes(mo, view, *PATH_STAGES)]
     for _demo in view.poses:
         _parts += [mo.md(f"### {_demo}"), show(mo, segment_pictures(view, _demo))]
         if _demo in view.segmentations:
@@ -143,7 +155,7 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(view.bundle is None)
+    mo.stop(view.bundle is None, damaged_section(mo, "Trajectory bundle", view, "bundle_selector"))
     mo.vstack(
         [
             mo.md(f"## Trajectory bundle: selected `{view.bundle.selected}`"),
@@ -171,8 +183,8 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(not view.plans)
-    _parts = [mo.md("## Plan")]
+    mo.stop(not view.plans, damaged_section(mo, "Plan", view, "planner"))
+    _parts = [mo.md("## Plan"), problem_notes(mo, view, "planner")]
     for _demo, _plan in view.plans.items():
         _parts += [
             mo.md(f"### {_demo}: robots {', '.join(_plan.robots)}"),
@@ -185,9 +197,8 @@ def _(view):
 
 @app.cell
 def _(view):
-    mo.stop(not view.replays and not view.problems)
-    _parts = [mo.md("## Replay")]
-    _parts += [mo.md(f"- `{path}`: {text}") for path, text in view.problems.items()]
+    mo.stop(not view.replays, damaged_section(mo, "Replay", view, "executor"))
+    _parts = [mo.md("## Replay"), problem_notes(mo, view, "executor")]
     for _demo, _replay in view.replays.items():
         _parts += [
             mo.md(f"### {_demo}"),

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from workbench.errors import DataFileError
+from workbench.framework.table import DEMO, ENTRIES, STAGE_TABLE
 from workbench.grading.truth import (
     DemoTruth,
     load_demo_truth,
@@ -202,10 +203,11 @@ def _reconstruction_rows(view: RunView, demo: str, truth: DemoTruth) -> list[Row
     ]
 
 
-TRUTH_GRADERS: tuple[Callable[[RunView, str, DemoTruth], list[Row]], ...] = (
-    _tracking_rows,
-    _reconstruction_rows,
+TRUTH_GRADERS: tuple[tuple[str, Callable[[RunView, str, DemoTruth], list[Row]]], ...] = (
+    ("tracker", _tracking_rows),
+    ("reconstructor", _reconstruction_rows),
 )
+"""Each grader against truth, with the stage whose figures it grades."""
 
 
 def truth_rows(view: RunView) -> list[Row]:
@@ -221,14 +223,59 @@ def truth_rows(view: RunView) -> list[Row]:
         except (OSError, KeyError, ValueError, DataFileError) as error:
             rows.append(note(f"truth/{demo}", f"cannot be read: {type(error).__name__} {error}"))
             continue
-        for grade in TRUTH_GRADERS:
-            rows += grade(view, demo, truth)
+        for stage, grade in TRUTH_GRADERS:
+            rows += withheld(grade(view, demo, truth), view, stage, demo)
     return rows
 
 
+def files_behind(stage: str, demo: str | None) -> set[str]:
+    """The run-folder files (relative paths) that `stage`'s figures for `demo` (None: figures
+    of no demonstration) rest on: the stage's own outputs and every input, through the
+    stages that wrote them."""
+    files: set[str] = set()
+    stages = [stage]
+    while stages:
+        entry = ENTRIES[stages.pop()]
+        for name in (*entry.writes, *entry.reads):
+            if name.startswith(DEMO) and demo is None:
+                continue
+            path = name.replace(DEMO, f"{demo}/", 1)
+            if path not in files:
+                files.add(path)
+                stages += [other.name for other in STAGE_TABLE if name in other.writes]
+    return files
+
+
+def withheld(rows: list[Row], view: RunView, stage: str, demo: str | None) -> list[Row]:
+    """`rows` (graded figures of `stage` for `demo`) with no pass or FAIL where a file they
+    rest on is missing or cannot be read: the result names that file instead."""
+    damaged = sorted(files_behind(stage, demo) & view.problems.keys())
+    if not damaged:
+        return rows
+    result = f"not graded: {', '.join(damaged)} missing or unreadable"
+    return [row | {"result": result} if row["result"] else row for row in rows]
+
+
+def problem_rows(view: RunView) -> list[Row]:
+    """A row per stage file that is missing or cannot be read."""
+    return [
+        {
+            "metric": f"file {path}",
+            "value": text,
+            "tolerance": "",
+            "result": "MISSING" if text.startswith("missing") else "UNREADABLE",
+            "source": path,
+        }
+        for path, text in view.problems.items()
+    ]
+
+
 def metric_rows(view: RunView) -> list[Row]:
-    """The run's headline figures, graded against the tolerances (truth/ where it exists)."""
-    rows = calibration_metric_rows(view) + recorded_figure_rows(view.record)
+    """The run's headline figures, graded against the tolerances (truth/ where it exists);
+    first, the stage files that are missing or cannot be read, and no figure resting on one
+    of those is graded."""
+    rows = problem_rows(view) + withheld(calibration_metric_rows(view), view, "calibrator", None)
+    rows += recorded_figure_rows(view.record)
     for demo, replay in view.replays.items():
-        rows += replay_metric_rows(demo, replay)
+        rows += withheld(replay_metric_rows(demo, replay), view, "executor", demo)
     return rows + truth_rows(view)

@@ -9,23 +9,32 @@ e.g. `python -m http.server --directory RUN/report`. The page says so in static 
 marimo's mount point, which the frontend replaces when it starts: opened with a double
 click, the page shows how to view it instead of a blank page.
 
-marimo runs as a subprocess: the package never imports it.
+marimo runs as a subprocess: the package never imports it. On Linux the subprocess is told
+to die with its parent (`prctl(PR_SET_PDEATHSIG, SIGKILL)`), so killing `workbench report` or
+`workbench run`, even with SIGKILL, stops the export too; on other systems an orphaned export
+ends by itself, within EXPORT_TIMEOUT_S at most. A report killed midway leaves its temporary
+folder, `RUN/.report-<pid>-*`; the next report of the run removes every such folder whose
+process is gone.
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib.util
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from html import escape as html_escape
 from pathlib import Path
 
-from workbench.errors import WorkbenchError
+from workbench.errors import DataFileError, WorkbenchError
 from workbench.framework.runfolder import RunFolder
+from workbench.io import read_json
 
 REPORT_FOLDER = "report"
 CDN_ASSETS = re.compile(r"https://cdn\.jsdelivr\.net/npm/@marimo-team/frontend@[^/\"'\s]+/dist/")
@@ -79,6 +88,25 @@ def export_environment() -> dict[str, str]:
     return environment
 
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent() -> Callable[[], None] | None:
+    """A `preexec_fn` that makes the child get SIGKILL when this process ends (Linux), or
+    None where the system has no such request."""
+    if not sys.platform.startswith("linux"):
+        return None
+    prctl = ctypes.CDLL(None, use_errno=True).prctl  # looked up before the fork
+    parent = os.getpid()
+
+    def request() -> None:
+        prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent:  # the parent ended before the request: end now
+            os._exit(1)
+
+    return request
+
+
 def export_html(run_dir: Path, html: Path, compare: Path | None = None) -> None:
     """Run report.py on `run_dir` with `marimo export html` (no code shown), writing `html`;
     with `compare`, the report compares the two runs.
@@ -91,13 +119,19 @@ def export_html(run_dir: Path, html: Path, compare: Path | None = None) -> None:
     if compare is not None:
         arguments += ["--compare", str(compare.resolve())]
     command = [sys.executable, "-m", "marimo", "export", "html", "--no-include-code", "-f"]
-    result = subprocess.run(
-        [*command, str(notebook), "-o", str(html), "--", *arguments],
-        env=export_environment(),
-        capture_output=True,
-        text=True,
-        timeout=EXPORT_TIMEOUT_S,
-    )
+    try:
+        result = subprocess.run(
+            [*command, str(notebook), "-o", str(html), "--", *arguments],
+            env=export_environment(),
+            capture_output=True,
+            text=True,
+            timeout=EXPORT_TIMEOUT_S,
+            preexec_fn=die_with_parent(),
+        )
+    except subprocess.TimeoutExpired:
+        raise WorkbenchError(
+            f"exporting {notebook} for {run_dir} took more than {EXPORT_TIMEOUT_S} s; stopped"
+        ) from None
     if result.returncode != 0 or not html.is_file():
         output = (result.stdout + result.stderr).strip()
         raise WorkbenchError(f"exporting {notebook} for {run_dir} failed:\n{output[-3000:]}")
@@ -128,24 +162,75 @@ def make_offline(html: Path, folder: Path) -> None:
 
 
 def _run_folder(path: Path) -> RunFolder:
-    """The run folder at `path`; raises WorkbenchError when it has no run.json."""
+    """The run folder at `path`; raises WorkbenchError when it is none: no folder, no
+    run.json, or a run.json that is not a JSON object with the scene and the stages."""
     run = RunFolder(Path(path))
+    if not run.root.is_dir():
+        raise WorkbenchError(f"{run.root}: no such run folder")
     if not run.record_path.is_file():
-        raise WorkbenchError(f"{run.root}: not a run folder (no run.json)")
+        raise WorkbenchError(
+            f"{run.root}: not a run folder (no run.json); `workbench run SCENE --out "
+            f"{run.root}` makes one"
+        )
+    record = read_json(run.record_path)
+    if not isinstance(record, dict) or not isinstance(record.get("stages"), dict):
+        raise DataFileError(
+            f'{run.record_path}: expected a JSON object with "scene" and "stages" (the '
+            "record `workbench run` writes)"
+        )
     return run
 
 
-def write_report(run_dir: Path, compare: Path | None = None) -> Path:
+def remove_stale_reports(run: RunFolder) -> list[Path]:
+    """Remove the temporary folders (`.report-<pid>-*`) of reports whose process is gone;
+    returns them."""
+    stale = []
+    for folder in run.root.glob(f".{REPORT_FOLDER}-*"):
+        pid = folder.name.split("-")[1]
+        if folder.is_dir() and not (pid.isdigit() and _running(int(pid))):
+            shutil.rmtree(folder, ignore_errors=True)
+            stale.append(folder)
+    return stale
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        pass
+    return True
+
+
+def warn(message: str) -> None:
+    """Print a warning of the report on standard error."""
+    print(f"workbench: warning: {message}", file=sys.stderr)
+
+
+def write_report(
+    run_dir: Path, compare: Path | None = None, notify: Callable[[str], None] = warn
+) -> Path:
     """Write RUN/report/ (index.html and marimo's frontend) for the run; the page's path.
 
     The report shows whatever stages the run has files for; with `compare` (another run of
-    the scene, another planner say) also a table comparing the two runs' replays. It is built
-    in a temporary folder and renamed when complete, replacing an earlier report.
+    the scene, another planner say) also a table comparing the two runs' replays. Stage files
+    that are missing or cannot be read are marked in the report and listed to `notify`, in
+    one line; the report is written all the same. It is built in a temporary folder and
+    renamed when complete, replacing an earlier report; temporary folders of killed reports
+    are removed first. Raises WorkbenchError when `run_dir` or `compare` is no run folder.
     """
+    from workbench.report.runs import load_run  # loads the model and the scene
+
     run = _run_folder(run_dir)
     other = None if compare is None else _run_folder(compare).root
+    remove_stale_reports(run)
+    problems = load_run(run.root).problems
+    if problems:
+        listing = "; ".join(f"{path} {text}" for path, text in problems.items())
+        notify(f"report of {run.root} marks {len(problems)} stage files: {listing}")
     target = run.root / REPORT_FOLDER
-    work = Path(tempfile.mkdtemp(prefix=f".{REPORT_FOLDER}-", dir=run.root))
+    work = Path(tempfile.mkdtemp(prefix=f".{REPORT_FOLDER}-{os.getpid()}-", dir=run.root))
     try:
         export_html(run.root, work / "index.html", other)
         make_offline(work / "index.html", target)

@@ -35,6 +35,32 @@ def notes(mo: Any, lines: Iterable[str]) -> Any:
     return mo.md("\n".join(f"- _{line}_" for line in lines))
 
 
+def file_problems(view: RunView, *stages: str) -> dict[str, str]:
+    """The missing or unreadable files of `stages` (all stages when none given), by path."""
+    if not stages:
+        return dict(view.problems)
+    return {path: text for stage in stages for path, text in view.stage_problems(stage).items()}
+
+
+def problem_notes(mo: Any, view: RunView, *stages: str) -> Any:
+    """A danger callout listing the missing or unreadable files of `stages` (all when none
+    given), each with what is wrong; nothing when there are none."""
+    problems = file_problems(view, *stages)
+    if not problems:
+        return mo.md("")
+    lines = "\n".join(f"- `{path}`: {text}" for path, text in problems.items())
+    title = "**Missing or unreadable files** (what rests on them is not shown or graded):"
+    return mo.callout(mo.md(f"{title}\n\n{lines}"), kind="danger")
+
+
+def damaged_section(mo: Any, title: str, view: RunView, *stages: str) -> Any:
+    """A section with nothing to draw: its heading and its stages' missing or unreadable
+    files; None (no output) when the stages have none, i.e. did not run."""
+    if not file_problems(view, *stages):
+        return None
+    return mo.vstack([mo.md(f"## {title}"), problem_notes(mo, view, *stages)])
+
+
 def run_field(mo: Any, default_scene: str) -> Any:
     """The run-folder text field, filled from `--run` on the command line."""
     return mo.ui.text(

@@ -12,15 +12,16 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from zipfile import BadZipFile
 
 import numpy as np
 
-from workbench.errors import DataFileError, WorkbenchError
+from workbench.errors import WorkbenchError
 from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Progress, no_progress
-from workbench.framework.table import STAGES
+from workbench.framework.table import DEMO, ENTRIES, STAGES
 from workbench.io import read_npz, write_json
 from workbench.model import (
     Calibration,
@@ -64,8 +65,9 @@ class ReplayFrames:
 
 @dataclass
 class RunView:
-    """Whatever a run folder holds, loaded with the model classes (missing files: absent;
-    unreadable replay files: a message in `problems`, by path)."""
+    """Whatever a run folder holds, loaded with the model classes. A file is absent when the
+    run has none; `problems` says, by path relative to the run folder, which files of the
+    stages run.json records are missing or cannot be read (those are absent too)."""
 
     root: Path
     record: dict[str, Any]
@@ -89,11 +91,21 @@ class RunView:
             return [demo for demo in self.scene.demonstrations if demo in found] or sorted(found)
         return sorted(found)
 
+    def stage_problems(self, stage: str) -> dict[str, str]:
+        """The problems of the files `stage` writes, by relative path."""
+        names = {name.rpartition("/")[2] for name in ENTRIES[stage].writes}
+        return {path: text for path, text in self.problems.items() if Path(path).name in names}
+
+
+UNREADABLE = (WorkbenchError, OSError, ValueError, KeyError, TypeError, EOFError, BadZipFile)
+"""What loading a damaged stage file raises (a truncated .npz: BadZipFile or EOFError)."""
+
 
 def load_run(root: Path) -> RunView:
-    """Load a run folder; raises WorkbenchError when it has no run.json."""
+    """Load a run folder; raises WorkbenchError when it has no run.json or an unreadable one.
+    A stage file that is missing or cannot be read is a problem of the view, not an error."""
     run = RunFolder(Path(root))
-    if not run.record_path.exists():
+    if not run.record_path.is_file():
         raise WorkbenchError(f"{run.root}: not a run folder (no run.json)")
     scene, problem = None, ""
     try:
@@ -101,48 +113,59 @@ def load_run(root: Path) -> RunView:
     except WorkbenchError as error:
         problem = str(error)
     view = RunView(run.root, run.read_record(), scene, problem)
-    if run.calibration_path.exists():
-        view.calibration = Calibration.load(run.calibration_path)
+    view.calibration = _read(view, run.calibration_path, Calibration.load)
     for folder in sorted(path for path in run.root.iterdir() if path.is_dir()):
         _load_demo(view, run, folder.name)
-    if run.segments_path.exists():
-        view.segmentations = Segmentations.load(run.segments_path)
-    if run.bundle_path.exists():
-        view.bundle = TrajectoryBundle.load(run.bundle_path)
+    view.segmentations = _read(view, run.segments_path, Segmentations.load) or {}
+    view.bundle = _read(view, run.bundle_path, TrajectoryBundle.load)
+    demos = list(scene.demonstrations) if scene is not None else view.demos
+    for path, stage in expected_files(view.record, demos).items():
+        if not (run.root / path).is_file() and path not in view.problems:
+            view.problems[path] = f"missing (run.json records the {stage} stage, which writes it)"
     return view
 
 
+def expected_files(record: Mapping[str, Any], demos: Iterable[str]) -> dict[str, str]:
+    """The files the stages that `record` (run.json) records write, by path relative to the
+    run folder ("<demo>/" names once per demonstration), each with its stage."""
+    expected = {}
+    for stage in record.get("stages", {}):
+        for name in ENTRIES[stage].writes if stage in ENTRIES else ():
+            file = name.removeprefix(DEMO)
+            paths = [f"{demo}/{file}" for demo in demos] if name.startswith(DEMO) else [name]
+            expected |= dict.fromkeys(paths, stage)
+    return expected
+
+
+def _read(view: RunView, path: Path, load: Callable[[Path], Any]) -> Any:
+    """`load(path)`, or None when the file is absent or cannot be read (then a problem)."""
+    if not path.exists():
+        return None
+    try:
+        return load(path)
+    except UNREADABLE as error:
+        view.problems[str(path.relative_to(view.root))] = f"cannot be read: {error}"
+        return None
+
+
 def _load_demo(view: RunView, run: RunFolder, demo: str) -> None:
-    """A demonstration's files, each when present."""
-    folder = run.root / demo
-    for name, load, loaded in (
-        ("tracks.npz", PixelTracks.load, view.tracks),
-        ("markers.csv", MarkerPath.load, view.markers),
-        ("poses.csv", PosePath.load, view.poses),
+    """A demonstration's files, each when present and readable."""
+    for path, load, loaded in (
+        (run.demo_path(demo, "tracks.npz"), PixelTracks.load, view.tracks),
+        (run.demo_path(demo, "markers.csv"), MarkerPath.load, view.markers),
+        (run.demo_path(demo, "poses.csv"), PosePath.load, view.poses),
+        (run.plan_path(demo), Plan.load, view.plans),
+        (run.replay_path(demo), ReplayResult.load, view.replays),
+        (run.demo_path(demo, REPLAY_FRAMES_FILE), _replay_frames, view.replay_frames),
     ):
-        if (folder / name).exists():
-            loaded[demo] = load(folder / name)
-    if run.plan_path(demo).exists():
-        view.plans[demo] = Plan.load(run.plan_path(demo))
-    _load_replay(view, run, demo)
+        found = _read(view, path, load)
+        if found is not None:
+            loaded[demo] = found
 
 
 def _replay_frames(path: Path) -> ReplayFrames:
     arrays = read_npz(path)
     return ReplayFrames(arrays["times_s"], arrays["frames"])
-
-
-def _load_replay(view: RunView, run: RunFolder, demo: str) -> None:
-    """A demonstration's replay.json and replay_frames.npz, each when present and readable."""
-    for path, load, loaded in (
-        (run.replay_path(demo), ReplayResult.load, view.replays),
-        (run.demo_path(demo, REPLAY_FRAMES_FILE), _replay_frames, view.replay_frames),
-    ):
-        if path.exists():
-            try:
-                loaded[demo] = load(path)
-            except (DataFileError, KeyError) as error:
-                view.problems[str(path)] = f"cannot be read: {error}"
 
 
 def hand_demos(view: RunView) -> list[str]:
