@@ -327,7 +327,66 @@ PROGRAM_CASES = [
 ]
 
 
-CASES = [*PARAMETER_CASES, *PROGRAM_CASES]
+# ---- Run folders (`workbench report RUN`) --------------------------------------------------
+
+
+def write_run_record(content: bytes) -> Setup:
+    """A setup replacing the earlier run's run.json with `content`."""
+    return lambda root: (root / "run" / "run.json").write_bytes(content)
+
+
+def run_record_folder(root: Path) -> None:
+    """The earlier run's run.json replaced by a folder of that name."""
+    (root / "run" / "run.json").unlink()
+    (root / "run" / "run.json").mkdir()
+
+
+REPORT_CASES = [
+    Case(
+        "report of a scene folder",
+        ("report", "{scene}"),
+        ("scene: not a run folder (no run.json)", "workbench run SCENE --out"),
+    ),
+    Case("report of no folder", ("report", "{root}/nosuch"), ("nosuch", "found nothing there")),
+    Case("report of a file", ("report", "{scene}/scene.toml"), ("scene.toml", "found a file")),
+    Case(
+        "report with run.json not JSON",
+        ("report", "{run}"),
+        ("run.json", "not valid JSON"),
+        write_run_record(b'{"scene": '),
+    ),
+    Case(
+        "report with run.json not UTF-8",
+        ("report", "{run}"),
+        ("run.json", "not UTF-8"),
+        write_run_record(b'{"scene": "\xff"}'),
+    ),
+    Case(
+        "report with run.json a list",
+        ("report", "{run}"),
+        ("run.json", 'expected a JSON object with "scene" and "stages"'),
+        write_run_record(b"[]"),
+    ),
+    Case(
+        "report with run.json stages not an object",
+        ("report", "{run}"),
+        ("run.json", 'expected a JSON object with "scene" and "stages"'),
+        write_run_record(b'{"scene": "x", "stages": []}'),
+    ),
+    Case(
+        "report with run.json a folder",
+        ("report", "{run}"),
+        ("not a run folder (no run.json)",),
+        run_record_folder,
+    ),
+    Case(
+        "report compared with a folder that is no run",
+        ("report", "{run}", "--compare", "{scene}"),
+        ("scene: not a run folder (no run.json)",),
+    ),
+]
+
+CASES = [*PARAMETER_CASES, *PROGRAM_CASES, *REPORT_CASES]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])

@@ -86,7 +86,7 @@ class Program:
     @classmethod
     def load(cls, path: Path) -> Program:
         """Read a program.json, every field checked first (`check_program_data`)."""
-        data = read_program_json(path)
+        data = read_json(Path(path))
         check_program_data(data, path)
         operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
         plan = Plan(data["reference_robot"], list(data["robots"]), operations)
@@ -102,21 +102,6 @@ def listing(plan: Plan) -> str:
             f"{op.description} ({len(op.times_s)} waypoints)"
         )
     return "\n".join(lines) + "\n"
-
-
-def read_program_json(path: Path) -> Any:
-    """The JSON data of a program file; a folder, a file that is not UTF-8 text or not JSON
-    is a DataFileError naming it."""
-    if Path(path).is_dir():
-        raise DataFileError(f"{path}: is a folder; expected a program.json file")
-    try:
-        return read_json(Path(path))
-    except UnicodeDecodeError as error:
-        raise DataFileError(
-            f"{path}: not UTF-8 text (byte {error.start}); expected a program.json file"
-        ) from None
-    except OSError as error:
-        raise DataFileError(f"{path}: cannot be read ({error.strerror})") from None
 
 
 def field_error(file: Path, field: str, expected: str, found: Any = _MISSING) -> DataFileError:

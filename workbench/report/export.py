@@ -166,7 +166,8 @@ def _run_folder(path: Path) -> RunFolder:
     run.json, or a run.json that is not a JSON object with the scene and the stages."""
     run = RunFolder(Path(path))
     if not run.root.is_dir():
-        raise WorkbenchError(f"{run.root}: no such run folder")
+        found = "a file" if run.root.exists() else "nothing there"
+        raise WorkbenchError(f"{run.root}: expected a run folder, found {found}")
     if not run.record_path.is_file():
         raise WorkbenchError(
             f"{run.root}: not a run folder (no run.json); `workbench run SCENE --out "
