@@ -4,11 +4,16 @@ chosen here, each result drawn.
     marimo edit notebooks/pipeline.py
     marimo run notebooks/pipeline.py -- --scene sample_data/bundle --out runs/mine
     python notebooks/pipeline.py [--scene SCENE_DIR] [--out DIR] [--stages tracker,calibrator]
+        [--tracker NAME --bundle-selector NAME ...]   (the plugins picked at the start)
 
 Every stage runs through `workbench.framework.pipeline.Pipeline.run_stage` into its own run folder
 under DIR/.stages (DIR defaults to runs/notebook-<scene>), named by a key of its plugin, its
 parameters and its inputs: a change re-runs only the stages that depend on it, and a setting
 tried before is not run again. The complete run is copied to DIR/latest.
+
+A stage that stops with a clear error (a WorkbenchError: no marker found, a plan that cannot
+be made, a plugin's malformed output) shows it in its own section, in red; the stages that
+need its output say so. Any other exception is a bug: marimo shows its traceback.
 """
 
 import marimo
@@ -18,11 +23,12 @@ app = marimo.App(width="medium", app_title="Teach-by-showing workbench")
 
 with app.setup:
     import shutil
+    from html import escape
     from pathlib import Path
 
     import marimo as mo
 
-    from workbench.errors import PlanningError
+    from workbench.errors import WorkbenchError
     from workbench.framework.pipeline import StageChoice
     from workbench.framework.plugins import PluginManager
     from workbench.framework.table import DEFAULT_NAMES, STAGES
@@ -70,11 +76,23 @@ with app.setup:
         "executor": ("planner",),
     }
 
-    def stage_picker(manager, stage):
-        """A dropdown of every installed implementation of `stage` (entry points)."""
+    def stage_picker(manager, stage, given=None):
+        """A dropdown of every installed implementation of `stage` (entry points), showing
+        `given` (from the command line) when installed, else the default."""
         names = list(manager.implementations(stage))
         default = DEFAULT_NAMES[stage] if DEFAULT_NAMES[stage] in names else names[0]
-        return mo.ui.dropdown(names, value=default, label=f"{stage} plugin")
+        value = given if given in names else default
+        return mo.ui.dropdown(names, value=value, label=f"{stage} plugin")
+
+    def stage_failure(stage, error):
+        """A stage's clear error (a WorkbenchError), in red in the stage's section."""
+        return mo.callout(
+            mo.Html(
+                f"<p><strong>{escape(TITLES.get(stage, stage))} failed:</strong> "
+                f"{escape(str(error))}</p>"
+            ),
+            kind="danger",
+        )
 
     def parameter_controls(implementation):
         """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
@@ -230,7 +248,13 @@ def _(out_arg, scene_pick, scene_text):
 
 @app.cell
 def _(manager):
-    pickers = mo.ui.dictionary({stage: stage_picker(manager, stage) for stage in STAGES})
+    _given = mo.cli_args()
+    pickers = mo.ui.dictionary(
+        {
+            stage: stage_picker(manager, stage, _given.get(stage.replace("_", "-")))
+            for stage in STAGES
+        }
+    )
     controls = mo.ui.dictionary(
         {
             stage: mo.ui.dictionary(
@@ -292,8 +316,8 @@ def _(
                         manager, scene, _stage, _choice, _upstream, base_dir / ".stages",
                         throttled_progress(lambda text: _spinner.update(subtitle=text)),
                     )  # fmt: skip
-            except PlanningError as error:
-                _parts.append(mo.md(f"**No {_stage} result:**\n\n```\n{error}\n```"))
+            except WorkbenchError as error:
+                _parts.append(stage_failure(_stage, error))
             else:
                 _view = load_run(stage_dirs[_stage])
                 _extra = [mo.hstack([track_demo, track_frame], widths=[1, 3])]

@@ -2,7 +2,8 @@
 
 - the report that `workbench report` writes renders with every network request refused, and
   opened as a file (no module scripts run there) says how to view it;
-- the workbench app served by `marimo run` re-runs a stage when its plugin dropdown changes.
+- the workbench app served by `marimo run` re-runs a stage when its plugin dropdown changes,
+  and shows a stage's clear error in that stage's section.
 
 Without Chromium these tests are skipped, saying why; with WORKBENCH_REQUIRE_BROWSER=1 (set by
 .ci/run, which installs Chromium) a missing Chromium is a failure. Screenshots go to
@@ -25,16 +26,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
+from scenes import write_scene
 
 from workbench.errors import DataFileError
 from workbench.framework.plugins import PluginManager
 from workbench.io import read_json
 
 if TYPE_CHECKING:  # imported where used: without Playwright only these tests fail
-    from playwright.sync_api import Browser, BrowserContext, Page, Route
+    from playwright.sync_api import Browser, BrowserContext, Locator, Page, Route
 
 REPO = Path(__file__).resolve().parent.parent
 SCENE = REPO / "sample_data" / "push_pick_push"
+FIXTURE_PLUGINS = REPO / "tests" / "fixtures" / "plugins"
 CHROMIUM = Path(os.environ.get("WORKBENCH_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = [
     "--no-sandbox",
@@ -200,17 +203,27 @@ def test_report_renders_its_figures_and_metrics_without_network(
     guard.context.close()
 
 
-@pytest.fixture
-def workbench_app(tmp_path: Path, server_environment: dict[str, str]) -> Iterator[tuple[str, Path]]:
-    """`marimo run notebooks/pipeline.py` on push_pick_push; its URL and output folder."""
+@contextlib.contextmanager
+def _workbench_served(
+    tmp_path: Path, environment: dict[str, str], scene: Path, *options: str
+) -> Iterator[tuple[str, Path]]:
+    """`marimo run notebooks/pipeline.py` on `scene` with the notebook's `options`; its URL and
+    output folder."""
     port, out = _free_port(), tmp_path / "out"
     notebook = ["run", str(REPO / "notebooks" / "pipeline.py"), "--headless", "--no-token"]
-    arguments = ["--", "--scene", str(SCENE), "--out", str(out)]
+    arguments = ["--", "--scene", str(scene), "--out", str(out), *options]
     command = [str(BIN / "marimo"), *notebook, "--port", str(port), *arguments]
     url = f"http://127.0.0.1:{port}"
     log = tmp_path / "marimo.log"
-    with _serving(command, f"{url}/", log, cwd=tmp_path, env=server_environment):
+    with _serving(command, f"{url}/", log, cwd=tmp_path, env=environment):
         yield url, out
+
+
+@pytest.fixture
+def workbench_app(tmp_path: Path, server_environment: dict[str, str]) -> Iterator[tuple[str, Path]]:
+    """`marimo run notebooks/pipeline.py` on push_pick_push; its URL and output folder."""
+    with _workbench_served(tmp_path, server_environment, SCENE) as served:
+        yield served
 
 
 def _latest_segmenter(out: Path, expected: str, timeout_s: float = 60) -> str:
@@ -253,3 +266,55 @@ def test_served_workbench_reruns_the_segmenter_chosen_in_its_dropdown(
     _screenshot(page, "workbench-velocity-breaks.png", tmp_path)
     assert guard.refused == []
     guard.context.close()
+
+
+@pytest.fixture
+def blind_tracker_app(
+    tmp_path: Path, server_environment: dict[str, str]
+) -> Iterator[tuple[str, Path]]:
+    """The workbench app on the tiny scene with the tracker of the fixture plugin
+    blind_tracker (pip-installed on PYTHONPATH), which finds no marker, picked."""
+    site = tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation"]
+    subprocess.run(
+        [*pip, "--target", str(site), str(FIXTURE_PLUGINS / "blind_tracker")],
+        check=True,
+        capture_output=True,
+        cwd=tmp_path,
+    )
+    paths = [str(site), *filter(None, [os.environ.get("PYTHONPATH")])]
+    environment = {**server_environment, "PYTHONPATH": os.pathsep.join(paths)}
+    scene = write_scene(tmp_path / "scene")
+    with _workbench_served(tmp_path, environment, scene, "--tracker", "blind") as served:
+        yield served
+
+
+def test_served_workbench_shows_a_stage_error_in_its_section(
+    browser: Browser, blind_tracker_app: tuple[str, Path], tmp_path: Path
+):
+    """A tracker that finds no marker: its clear error shows in red in the tracking section,
+    and the stages that need tracks say they did not run."""
+    url, _ = blind_tracker_app
+    guard = LocalOnly(browser, url)
+    page = guard.context.new_page()
+    page.goto(f"{url}/")
+    page.get_by_role("heading", name="The run").wait_for(timeout=APP_TIMEOUT_S * 1000)
+    tracking = _section(page, "1. Tracking", "2. Calibration")
+    failure = tracking.locator("marimo-callout-output[data-kind*='danger']")
+    assert failure.count() == 1  # the callout's text is in its shadow root: found by text
+    message = failure.get_by_text("no marker found in camera cam0")
+    assert message.is_visible()
+    assert "Tracking failed:" in message.inner_text()
+    assert "check the marker colours" in message.inner_text()
+    assert "finds no marker" in tracking.inner_text()  # the picked plugin's description
+    reconstruction = _section(page, "3. Reconstruction", "4. Segmentation")
+    assert "reconstructor not run: no tracker" in reconstruction.inner_text()
+    _screenshot(page, "workbench-stage-error.png", tmp_path)
+    assert guard.refused == []
+    guard.context.close()
+
+
+def _section(page: Page, heading: str, next_heading: str) -> Locator:
+    """The outermost element holding the stage heading `heading` but not the next one."""
+    holding = page.locator("div", has=page.get_by_role("heading", name=heading))
+    return holding.filter(has_not=page.get_by_role("heading", name=next_heading)).first
