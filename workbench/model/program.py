@@ -121,15 +121,17 @@ def _shown(value: Any) -> str:
 
 
 class _Fields:
-    """Reads a program's JSON data field by field, naming the field's path in each error."""
+    """Reads a program's JSON data field by field, naming the field's path in each error:
+    `at` finds a field (its value and path), the others check a value at a path."""
 
     def __init__(self, file: Path) -> None:
         self.file = file
 
-    def get(self, table: Mapping[str, Any], key: str, path: str) -> Any:
+    def at(self, table: Mapping[str, Any], parent: str, key: str) -> tuple[Any, str]:
+        path = f"{parent}.{key}" if parent else key
         if key not in table:
             raise field_error(self.file, path, "a value; the field is missing")
-        return table[key]
+        return table[key], path
 
     def table(self, value: Any, path: str) -> Mapping[str, Any]:
         if not isinstance(value, dict):
@@ -172,45 +174,40 @@ def check_program_data(data: Any, file: Path) -> None:
             f'{file}: expected a JSON object with "schema": "{SCHEMA}" (a program.json), '
             f"found {_shown(data)}"
         )
-    if fields.get(data, "schema", "schema") != SCHEMA:
-        raise field_error(file, "schema", f"schema '{SCHEMA}'", data["schema"])
+    schema, _ = fields.at(data, "", "schema")
+    if schema != SCHEMA:
+        raise field_error(file, "schema", f"schema '{SCHEMA}'", schema)
     if data.get("units", UNITS) != UNITS:
         raise field_error(file, "units", json.dumps(UNITS), data["units"])
     for key in ("scene", "demo", "reference_robot"):
-        fields.text(fields.get(data, key, key), key)
-    robots = fields.items(fields.get(data, "robots", "robots"), "robots")
+        fields.text(*fields.at(data, "", key))
+    robots = fields.items(*fields.at(data, "", "robots"))
     for k, robot in enumerate(robots):
         fields.text(robot, f"robots[{k}]")
-    operations = fields.items(fields.get(data, "operations", "operations"), "operations")
-    for k, operation in enumerate(operations):
+    for k, operation in enumerate(fields.items(*fields.at(data, "", "operations"))):
         _check_operation(fields, operation, f"operations[{k}]", robots)
 
 
 def _check_operation(fields: _Fields, value: Any, path: str, robots: list[str]) -> None:
     operation = fields.table(value, path)
-    robot = fields.text(fields.get(operation, "robot", f"{path}.robot"), f"{path}.robot")
+    robot = fields.text(*fields.at(operation, path, "robot"))
     if robot not in robots:
         raise field_error(fields.file, f"{path}.robot", f"one of the robots {robots}", robot)
-    fields.text(fields.get(operation, "kind", f"{path}.kind"), f"{path}.kind")
-    description = fields.get(operation, "description", f"{path}.description")
-    fields.text(description, f"{path}.description", empty=True)
-    segment = fields.get(operation, "segment", f"{path}.segment")
+    fields.text(*fields.at(operation, path, "kind"))
+    fields.text(*fields.at(operation, path, "description"), empty=True)
+    segment, where = fields.at(operation, path, "segment")
     if segment is not None and (not isinstance(segment, int) or isinstance(segment, bool)):
-        raise field_error(fields.file, f"{path}.segment", "a segment index or null", segment)
-    waypoints = fields.get(operation, "waypoints", f"{path}.waypoints")
+        raise field_error(fields.file, where, "a segment index or null", segment)
     previous_t, joints = -math.inf, None
-    for k, value in enumerate(fields.items(waypoints, f"{path}.waypoints")):
+    for k, value in enumerate(fields.items(*fields.at(operation, path, "waypoints"))):
         where = f"{path}.waypoints[{k}]"
         waypoint = fields.table(value, where)
-        t = fields.number(fields.get(waypoint, "t", f"{where}.t"), f"{where}.t", previous_t)
-        given = fields.get(waypoint, "joints", f"{where}.joints")
-        joints = len(fields.numbers(given, f"{where}.joints", joints))
-        fields.number(fields.get(waypoint, "gripper", f"{where}.gripper"), f"{where}.gripper", 0)
-        fields.text(fields.get(waypoint, "phase", f"{where}.phase"), f"{where}.phase")
+        previous_t = fields.number(*fields.at(waypoint, where, "t"), at_least=previous_t)
+        joints = len(fields.numbers(*fields.at(waypoint, where, "joints"), length=joints))
+        fields.number(*fields.at(waypoint, where, "gripper"), at_least=0)
+        fields.text(*fields.at(waypoint, where, "phase"))
         for key in ("tool", "object"):
-            pose = fields.get(waypoint, key, f"{where}.{key}")
-            fields.numbers(pose, f"{where}.{key}", POSE_VALUES)
-        previous_t = t
+            fields.numbers(*fields.at(waypoint, where, key), length=POSE_VALUES)
 
 
 def _operation(entry: dict[str, Any], demo: str) -> Operation:
