@@ -374,6 +374,12 @@ REPORT_CASES = [
         write_run_record(b'{"scene": "x", "stages": []}'),
     ),
     Case(
+        "report with a stage of run.json not an object",
+        ("report", "{run}"),
+        ("run.json, field 'stages.tracker'", "an object with the implementation's name"),
+        write_run_record(b'{"scene": "x", "stages": {"tracker": "kalman-blob"}}'),
+    ),
+    Case(
         "report with run.json a folder",
         ("report", "{run}"),
         ("not a run folder (no run.json)",),

@@ -21,6 +21,7 @@ from workbench.framework.cli import main
 from workbench.framework.runfolder import RunFolder
 from workbench.grading.metrics import metric_rows
 from workbench.report.export import remove_stale_reports
+from workbench.report.replay import comparison_rows
 from workbench.report.runs import load_run
 
 BIN = Path(sys.executable).parent
@@ -52,6 +53,8 @@ def test_a_deleted_plan_is_marked_and_the_replay_not_graded(damaged_run: Path) -
     replay = results(damaged_run, "replay demo")
     assert replay and all(r.startswith("not graded: demo/plan.json") for r in replay if r)
     assert "pass" in results(damaged_run, "calibration")  # calibration.json rests on no plan
+    (compared,) = comparison_rows({"this run": view})
+    assert compared["result"].startswith("not graded: demo/plan.json"), compared
 
 
 def test_truncated_tracks_and_a_corrupt_replay_are_unreadable(damaged_run: Path) -> None:

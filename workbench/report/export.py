@@ -179,6 +179,12 @@ def _run_folder(path: Path) -> RunFolder:
             f'{run.record_path}: expected a JSON object with "scene" and "stages" (the '
             "record `workbench run` writes)"
         )
+    for stage, entry in record["stages"].items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+            raise DataFileError(
+                f"{run.record_path}, field 'stages.{stage}': expected an object with the "
+                "implementation's name (and its parameters, seconds and figures)"
+            )
     return run
 
 

@@ -16,6 +16,7 @@ from workbench.grading.metrics import (
     events_text,
     goal_error,
     replay_passes,
+    withheld,
 )
 from workbench.model import GoalError, PosePath, ReplayResult, Segmentation
 from workbench.report.drawing import (
@@ -180,20 +181,22 @@ def _comparison_row(demo: str, label: str, view: RunView) -> dict[str, Any]:
     if replay is None:
         return row
     deviations = [1000 * d.mean_m for d in replay.segment_deviations]
-    return row | {
+    graded = row | {
         "vs true goal (mm / deg)": _goal_text(goal_error(replay, "truth")),
         "vs reconstructed goal (mm / deg)": _goal_text(goal_error(replay, "reconstructed")),
         "mean path deviation, worst segment (mm)": f"{max(deviations):.2f}" if deviations else "",
         "largest slip (mm)": f"{1000 * replay.max_slip_m:.2f}",
         "result": "pass" if replay_passes(replay) else "FAIL",
     }
+    return withheld([graded], view, "executor", demo)[0]
 
 
 def comparison_rows(runs: Mapping[str, RunView]) -> list[dict[str, Any]]:
     """Per demonstration, a row per run (by label): its planner (run.json), the final error
     against the true and the reconstructed goal, the worst segment's mean path deviation, the
     largest slip, the plan's duration, and pass or FAIL of the final error against the
-    tolerances (the true goal when known, else the reconstructed one)."""
+    tolerances (the true goal when known, else the reconstructed one; neither where a file
+    the replay rests on is missing or unreadable)."""
     demos = dict.fromkeys(demo for view in runs.values() for demo in view.demos)
     return [_comparison_row(demo, label, view) for demo in demos for label, view in runs.items()]
 
