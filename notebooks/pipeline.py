@@ -84,15 +84,10 @@ with app.setup:
         value = given if given in names else default
         return mo.ui.dropdown(names, value=value, label=f"{stage} plugin")
 
-    def stage_failure(stage, error):
-        """A stage's clear error (a WorkbenchError), in red in the stage's section."""
-        return mo.callout(
-            mo.Html(
-                f"<p><strong>{escape(TITLES.get(stage, stage))} failed:</strong> "
-                f"{escape(str(error))}</p>"
-            ),
-            kind="danger",
-        )
+    def failure(what, error):
+        """A clear error (a WorkbenchError) in red: "`what`: the message"."""
+        text = f"<p><strong>{escape(what)}:</strong> {escape(str(error))}</p>"
+        return mo.callout(mo.Html(text), kind="danger")
 
     def parameter_controls(implementation):
         """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
@@ -230,9 +225,12 @@ def _(out_arg, scene_pick, scene_text):
         if scene_text.value.strip()
         else sample_scenes(notebook_root(mo))[scene_pick.value]
     )
-    with mo.status.spinner(title=f"Reading the scene {_folder}"):
-        scene = load_scene(_folder)
-        manager = PluginManager.discover()
+    try:
+        with mo.status.spinner(title=f"Reading the scene {_folder}"):
+            scene = load_scene(_folder)
+            manager = PluginManager.discover()
+    except WorkbenchError as error:
+        mo.stop(True, failure("Scene not read", error))
     base_dir = out_arg or Path("runs") / f"notebook-{scene.name}"
     _problems = "\n".join(f"- {problem}" for problem in manager.problems)
     mo.output.replace(
@@ -317,7 +315,7 @@ def _(
                         throttled_progress(lambda text: _spinner.update(subtitle=text)),
                     )  # fmt: skip
             except WorkbenchError as error:
-                _parts.append(stage_failure(_stage, error))
+                _parts.append(failure(f"{TITLES.get(_stage, _stage)} failed", error))
             else:
                 _view = load_run(stage_dirs[_stage])
                 _extra = [mo.hstack([track_demo, track_frame], widths=[1, 3])]
