@@ -237,9 +237,9 @@ PROGRAM_CASES = [
             "field 'operations[0].waypoints[1].joints[3]'",
             "panda_joint4",
             "[-3.1416, 0.0000] rad",
-            "found -5.5",
+            "found 4.0",
         ),
-        write_program(joint_set(1, 3, -5.5)),
+        write_program(joint_set(1, 3, 4.0)),
     ),
     Case(
         "program with too few joints for the robot",
