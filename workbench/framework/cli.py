@@ -236,10 +236,9 @@ def _write_report(run: Path) -> None:
 
 
 def _command_report(arguments: argparse.Namespace) -> int:
-    from workbench.report.export import write_report
+    from workbench.report.export import checked_run_folder, write_report
 
-    if not RunFolder(arguments.run).record_path.is_file():
-        raise WorkbenchError(f"{arguments.run}: not a run folder (no run.json)")
+    checked_run_folder(arguments.run)
     with run_lock(arguments.run):  # no run replaces the folder while its report is made
         recover(arguments.run)
         page = write_report(arguments.run, arguments.compare)
