@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -47,9 +48,11 @@ OUTLIER_FLOOR_PX = 1.0  # when it is also more than this far off
 class FittedGrid:
     """The points of a robot's grid the fit uses: reported positions [G', 3] (its frame, m)
     and median pixels per camera, every one seen; `notes` name the points left out, and
-    `observed` keeps every grid point as seen (saved in calibration.json)."""
+    `observed` keeps every grid point as seen (saved in calibration.json). `source` is the
+    robot.csv the positions come from."""
 
     robot: str
+    source: Path
     points_m: np.ndarray
     pixels_px: dict[str, np.ndarray]
     notes: list[str]
@@ -123,7 +126,18 @@ class DltCalibrator:
         return self._assemble(scene, cameras, transforms, grids)
 
     def _cameras(self, grid: FittedGrid) -> dict[str, CameraCalibration]:
-        return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
+        """The cameras calibrated on the grid; a grid that cannot determine them (too few
+        points, or flat) is an error naming its robot.csv and what to check."""
+        try:
+            return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
+        except CalibrationInputError as error:
+            total = len(grid.observed.points_m)
+            raise CalibrationInputError(
+                f"{grid.source}: robot '{grid.robot}', {len(grid.points_m)} of its {total} grid "
+                f"points usable: {error}; check the grid in robot.csv (a 3x3x3 grid of 27 "
+                "points is best) and that every camera sees the marker at each point"
+                + (f" ({len(grid.notes)} left out, e.g. {grid.notes[0]})" if grid.notes else "")
+            ) from None
 
     def observe(
         self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
@@ -175,6 +189,7 @@ class DltCalibrator:
         frames = np.array([rest_frames[group[len(group) // 2]] for group in groups])
         return FittedGrid(
             recording.name,
+            recording.folder / "robot.csv",
             points[usable],
             {camera: found[usable] for camera, found in pixels.items()},
             notes,

@@ -27,7 +27,7 @@ from workbench.api import (
     PixelTracks,
     Progress,
     StageImplementation,
-    WorkbenchError,
+    StageInputError,
     hookimpl,
     parameters_of,
     setting,
@@ -50,7 +50,7 @@ COARSE = 4  # frame-wide searches find candidates in every this-many-th pixel of
 CANDIDATE_MARGIN = 2  # sampled pixels around a candidate region that its window also holds
 
 
-class TrackingError(WorkbenchError):
+class TrackingError(StageInputError):
     """A marker could not be tracked at all."""
 
 

@@ -9,9 +9,11 @@ docstring of its hook (workbench/framework/hookspecs.py). See docs/plugins.md.
 from workbench import model
 from workbench.errors import (
     DataFileError,
+    MalformedOutputError,
     PlanningError,
     PluginError,
     SceneError,
+    StageInputError,
     WorkbenchError,
 )
 from workbench.framework.hookspecs import HOOK_API_VERSION, hookimpl
@@ -49,6 +51,7 @@ __all__ = [
     "DataFileError",
     "HandGeometry",
     "HandSpec",
+    "MalformedOutputError",
     "MarkerSpec",
     "ObjectSpec",
     "Parameter",
@@ -63,6 +66,7 @@ __all__ = [
     "Scene",
     "SceneError",
     "StageImplementation",
+    "StageInputError",
     "VideoSource",
     "WorkbenchError",
     "hookimpl",

@@ -17,12 +17,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from workbench.api import MarkerPath, PosePath, Scene
+from workbench.api import MarkerPath, PosePath, Scene, StageInputError
 from workbench.robotics.hand import (
     HAND_MARKERS,
     GripperPath,
     gripper_path,
     hand_marker_positions,
+    missing_hand_markers,
 )
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.trajectory.align import energy_cost_m2, lost_frames
@@ -55,10 +56,12 @@ class HandEnergySelector(EnergySelector):
     def paths(self, scene: Scene, poses: Poses, markers: Markers | None) -> MemberPaths:
         """The hand's paths: each member's cost is its hand markers' summed energy, its
         verdict the robots' following its gripper-equivalent poses."""
-        if not markers or not scene.hand_markers:
-            raise ValueError(
+        missing = missing_hand_markers(marker.name for marker in scene.hand_markers)
+        if not markers or missing:
+            raise StageInputError(
                 "hand-energy bundles the demonstrator's hand: the scene needs [hand] markers "
-                f"{list(HAND_MARKERS)} and the demonstrations' reconstructed markers"
+                f"{list(HAND_MARKERS)} (it lacks {missing}) and the demonstrations' "
+                "reconstructed markers; check [hand] in scene.toml"
             )
         geometry = scene.hand.geometry
         names = list(markers)

@@ -28,7 +28,7 @@ from workbench.api import (
 )
 from workbench.geometry import pose_from_matrix
 from workbench.robotics.arm import Arm
-from workbench.robotics.hand import gripper_path
+from workbench.robotics.hand import gripper_path, missing_hand_markers
 from workbench.robotics.hand_events import carries
 from workbench.robotics.hand_tool import fingers_swapped, tool_poses
 from workbench.robotics.legs import Attempt, Leg, Samples, durations
@@ -45,10 +45,12 @@ def hand_carrier(
 ) -> HandCarrier:
     """The carrier that follows the hand markers (`markers`, the reconstructed ones); the
     plan's `carries` are the hand's carries the gripper followed."""
-    if markers is None or not scene.hand_markers:
+    missing = missing_hand_markers(marker.name for marker in scene.hand_markers)
+    if markers is None or missing:
         raise PlanningError(
             "hand-mimic follows the demonstrator's hand: the scene needs [hand] markers "
-            "wrist, thumb and index, and the planner the demonstration's markers"
+            f"wrist, thumb and index (it lacks {missing}), and the planner the demonstration's "
+            "markers; check [hand] in scene.toml"
         )
     gripper = gripper_path(markers, scene.hand.geometry)
     if np.count_nonzero(gripper.valid) < 2:

@@ -8,13 +8,16 @@ pipeline and a single stage re-run on a saved run do exactly the same work.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from workbench.errors import DataFileError, WorkbenchError, in_demonstration
+from workbench.framework import contracts
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Progress
 from workbench.grading.replay import graded_against_truth, world_of
@@ -26,6 +29,7 @@ from workbench.model import (
     PosePath,
     Program,
     ReplayResult,
+    Segmentation,
     Segmentations,
     TrajectoryBundle,
 )
@@ -33,6 +37,16 @@ from workbench.model.codec import encode
 from workbench.scene import Scene
 
 Figures = dict[str, Any]
+
+
+@contextmanager
+def demonstration(demo: str) -> Iterator[None]:
+    """Work on one demonstration: a WorkbenchError raised inside is marked with `demo`."""
+    try:
+        yield
+    except WorkbenchError as error:
+        in_demonstration(error, demo)
+        raise
 
 
 @dataclass(frozen=True)
@@ -46,7 +60,22 @@ class StageJob:
     inputs: tuple[str, ...] = ()
 
     def poses(self, demo: str) -> PosePath:
-        return PosePath.load(self.run.demo_path(demo, "poses.csv"))
+        """The demonstration's saved poses, at least one frame posed."""
+        path = self.run.demo_path(demo, "poses.csv")
+        with demonstration(demo):
+            return contracts.check_posed(PosePath.load(path), str(path))
+
+    def segmentation(self, segmentations: Segmentations, demo: str) -> Segmentation:
+        """The demonstration's segmentation of those read from segments.json."""
+        if demo not in segmentations:
+            raise in_demonstration(
+                DataFileError(
+                    f"{self.run.segments_path}: no segmentation of demonstration '{demo}' "
+                    f"(it holds {sorted(segmentations)}); run `workbench segment RUN` again"
+                ),
+                demo,
+            )
+        return segmentations[demo]
 
     def calibration(self) -> Calibration:
         return Calibration.load(self.run.calibration_path)
@@ -59,9 +88,12 @@ class StageJob:
 def track(tracker: Any, job: StageJob) -> Figures:
     scene = job.scene
     markers = [*scene.object.markers, *scene.hand_markers]
+    names = [marker.name for marker in markers]
     figures = {}
     for demo, recording in scene.demonstrations.items():
-        tracks = tracker.track(recording.videos, markers, scene.fps, job.progress)
+        with demonstration(demo):
+            found = tracker.track(recording.videos, markers, scene.fps, job.progress)
+            tracks = contracts.check_tracks(found, recording, names)
         tracks.save(job.run.demo_path(demo, "tracks.npz"))
         figures[demo] = {
             "frames": tracks.frame_count,
@@ -72,7 +104,13 @@ def track(tracker: Any, job: StageJob) -> Figures:
 
 def calibrate(calibrator: Any, job: StageJob) -> Figures:
     """The calibration's quality, its part common to every calibrator and its own extras."""
-    calibration = calibrator.calibrate(job.scene, job.progress)
+    scene = job.scene
+    calibration = contracts.check_calibration(
+        calibrator.calibrate(scene, job.progress),
+        scene.camera_names,
+        list(scene.robots),
+        scene.reference_robot,
+    )
     calibration.save(job.run.calibration_path)
     return encode(calibration.quality)
 
@@ -81,8 +119,10 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
     scene, calibration = job.scene, job.calibration()
     figures = {}
     for demo in scene.demonstrations:
-        tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
-        markers, poses = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
+        with demonstration(demo):
+            tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
+            found = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
+            markers, poses = contracts.check_reconstruction(found, tracks)
         if scene.demonstrated_at_a_bench:
             markers = markers.transformed(scene.T_ref_from_demonstration)
             poses = poses.transformed(scene.T_ref_from_demonstration)
@@ -94,10 +134,12 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
 
 def segment(segmenter: Any, job: StageJob) -> Figures:
     size = job.scene.object.size_m
-    segmentations = {
-        demo: segmenter.segment(job.poses(demo), size, job.progress)
-        for demo in job.scene.demonstrations
-    }
+    segmentations = {}
+    for demo in job.scene.demonstrations:
+        poses = job.poses(demo)
+        with demonstration(demo):
+            found = segmenter.segment(poses, size, job.progress)
+            segmentations[demo] = contracts.check_segmentation(found, poses)
     Segmentations(segmentations).save(job.run.segments_path)
     return {
         demo: [segment.kind for segment in found.segments] for demo, found in segmentations.items()
@@ -112,7 +154,8 @@ def select(selector: Any, job: StageJob) -> Figures:
     demos = job.scene.demonstrations
     poses = {demo: job.poses(demo) for demo in demos}
     extras = job.extras(markers=lambda: {demo: _markers(job.run, demo) for demo in demos})
-    bundle = selector.select(job.scene, job.calibration(), poses, job.progress, **extras)
+    found = selector.select(job.scene, job.calibration(), poses, job.progress, **extras)
+    bundle = contracts.check_bundle(found, list(demos))
     bundle.save(job.run.bundle_path)
     return {
         "selected": bundle.selected,
@@ -140,12 +183,18 @@ def plan(planner: Any, job: StageJob) -> Figures:
     bundle = saved_bundle(job.run)
     figures = {}
     for demo in scene.demonstrations:
+        segmentation = job.segmentation(segmentations, demo)
+        poses = job.poses(demo)
         extras = job.extras(
             markers=lambda demo=demo: _markers(job.run, demo), bundle=lambda: bundle
         )
-        found = planner.plan(
-            scene, calibration, demo, job.poses(demo), segmentations[demo], job.progress, **extras
-        )
+        with demonstration(demo):
+            found = planner.plan(
+                scene, calibration, demo, poses, segmentation, job.progress, **extras
+            )
+            found = contracts.check_plan(
+                found, demo, list(scene.robots), scene.reference_robot, segmentation
+            )
         found.save(job.run.plan_path(demo))
         Program(scene.root, demo, found).save(job.run.program_path(demo))
         figures[demo] = {
@@ -157,25 +206,23 @@ def plan(planner: Any, job: StageJob) -> Figures:
 
 
 def execute(executor: Any, job: StageJob) -> Figures:
-    return {
-        demo: replay(
-            executor,
-            job,
-            Plan.load(job.run.plan_path(demo)),
-            demo,
-            job.run.replay_path(demo),
-        )
-        for demo in job.scene.demonstrations
-    }
+    figures = {}
+    for demo in job.scene.demonstrations:
+        with demonstration(demo):
+            plan = Plan.load(job.run.plan_path(demo))
+            figures[demo] = replay(executor, job, plan, demo, job.run.replay_path(demo))
+    return figures
 
 
 def replay(executor: Any, job: StageJob, plan: Plan, demo: str, out: Path) -> Figures:
     """Replay one demonstration's plan in its world, graded against the run's poses and
     segments and, where the scene has it, against truth/; save the result to `out`."""
     poses = job.poses(demo)
-    segmentation = Segmentations.load(job.run.segments_path)[demo]
+    segmentation = job.segmentation(Segmentations.load(job.run.segments_path), demo)
     world = world_of(job.scene.root, demo, poses)
-    result = executor.execute(job.scene, plan, poses, segmentation, job.progress, world=world)
+    with demonstration(demo):
+        found = executor.execute(job.scene, plan, poses, segmentation, job.progress, world=world)
+        result = contracts.check_replay(found, demo, segmentation)
     result = graded_against_truth(dataclasses.replace(result, world=world), job.scene.root)
     result.save(out)
     return replay_figures(result)

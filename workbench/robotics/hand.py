@@ -20,6 +20,7 @@ gaps leave the frame without a gripper.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,13 @@ def gripper_from_hand(
     spread = np.linalg.norm(index_m - thumb_m, axis=1)
     opening = spread - 2 * (geometry.tip_marker_out_m + geometry.finger_radius_m)
     return tool, approach, closing, opening
+
+
+def missing_hand_markers(names: Iterable[str]) -> list[str]:
+    """The hand markers that following the hand needs and `names` (a scene's [hand] markers)
+    lack."""
+    given = set(names)
+    return [name for name in HAND_MARKERS if name not in given]
 
 
 def hand_marker_positions(markers: MarkerPath) -> tuple[np.ndarray, np.ndarray]:

@@ -374,6 +374,12 @@ def plan_segments(
     """Plan every moving segment of a demonstration in order (object poses [F, 4, 4]) and
     finish the plan in the calibration's reference frame."""
     moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
+    if not moving:
+        raise PlanningError(
+            f"every segment of demonstration '{builder.demo}' is a rest: the object never "
+            "moves, so there is nothing to plan; check the object's path (poses.csv) and its "
+            "segments (segments.json)"
+        )
     for done, index in enumerate(moving):
         progress(f"planning {builder.demo}", done, len(moving))
         path = segment_path(objects, segmentation.segments, index)

@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from workbench.errors import WorkbenchError
+from workbench.errors import StageInputError
 from workbench.io import write_text
 
 MIN_POINTS = 6
 COPLANARITY_LIMIT = 0.02  # smallest / largest spread of the points below this is "flat"
 
 
-class CalibrationInputError(WorkbenchError):
+class CalibrationInputError(StageInputError):
     """The points given cannot determine a camera (too few, coplanar, not seen)."""
 
 
