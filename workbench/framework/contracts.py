@@ -71,7 +71,8 @@ def _names(record: str, field: str, found: Sequence[str], expected: Sequence[str
 
 def _finite(record: str, field: str, values: np.ndarray, where: np.ndarray | None = None) -> None:
     """Refuse non-finite `values` [N, ...] (at the rows `where` holds, when given)."""
-    values = np.asarray(values, float).reshape(len(values), -1)
+    values = np.asarray(values, float)
+    values = values.reshape(len(values), int(np.prod(values.shape[1:])))
     rows = np.ones(len(values), bool) if where is None else np.asarray(where, bool)
     bad = np.flatnonzero(rows & ~np.all(np.isfinite(values), axis=1))
     if len(bad):
@@ -328,6 +329,8 @@ def check_plan(
     segment of the demonstration (or between segments), with finite samples, unit
     quaternions, openings >= 0, and times that never decrease from one operation to the
     next."""
+    for index, operation in enumerate(getattr(plan, "operations", [])):
+        checked_record(operation, Operation, f" as operation {index}")
     plan = checked_record(plan, Plan)
     if plan.reference_robot != reference:
         raise malformed(
@@ -342,7 +345,7 @@ def check_plan(
     joint_counts: dict[str, int] = {}
     last_time_s = -np.inf
     for index, found in enumerate(plan.operations):
-        operation = checked_record(found, Operation, f" as operation {index}")
+        operation = checked_record(found, Operation)
         _operation(operation, index, len(segmentation.segments))
         count = joint_counts.setdefault(operation.robot, operation.joint_positions_rad.shape[1])
         if operation.joint_positions_rad.shape[1] != count:
