@@ -115,7 +115,14 @@ PARAMETER_CASES = [
     ),
 ]
 
-CASES = [*PARAMETER_CASES]
+# ---- Plugin outputs and what a stage finds in the run folder ---------------------------------
+# A stage's failure on its input or its implementation's output is a case here once the stage
+# leaves the run folder as it was when it fails; until then tests/test_contracts.py checks
+# each message.
+
+PLUGIN_OUTPUT_CASES: list[Case] = []
+
+CASES = [*PARAMETER_CASES, *PLUGIN_OUTPUT_CASES]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])

@@ -424,3 +424,14 @@ def test_the_hand_plugins_refuse_a_scene_without_the_hand_markers(scene_dir: Pat
     selector = MANAGER.get("bundle_selector", "hand-energy").create()
     with pytest.raises(StageInputError, match=r"it lacks \['thumb', 'index'\]"):
         selector.paths(scene, {}, {"demo1": None})
+
+
+def test_tracks_of_a_camera_the_calibration_lacks_are_a_clear_error(
+    good: Good, tmp_path: Path
+) -> None:
+    job = _run_copy(good, tmp_path)
+    calibration = copy.deepcopy(good.calibration)
+    _without_cam1(calibration).save(job.run.calibration_path)
+    with pytest.raises(StageInputError, match=r"no calibration of the cameras \['cam1'\]") as e:
+        work.reconstruct(_stage("reconstructor"), job)
+    assert e.value.demo == DEMO

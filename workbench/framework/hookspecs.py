@@ -6,6 +6,11 @@ plugin provides for one stage; the plugin manager collects them all, so several 
 one is picked by name. The stage table (table.py) names each stage's hook. A plugin module
 declares the hook API it was written for as `WORKBENCH_HOOK_API = 1`. Every stage method
 takes `progress`, a callable `progress(label, done, total)` told how far long work has got.
+
+The pipeline checks each stage's output against the contract stated here before it passes
+it on (workbench/framework/contracts.py): output that breaks it is a MalformedOutputError. A
+stage method that cannot work on its input raises StageInputError (PlanningError for a
+planner that finds no feasible motion), saying what was found and what to check.
 """
 
 from __future__ import annotations
@@ -34,8 +39,10 @@ def workbench_trackers() -> Iterable[StageImplementation]:
 
     :param videos: (in ``track``) the recording's VideoSource per camera name.
     :param markers: MarkerSpec list (name, RGB colour) of the markers to follow.
-    :return: PixelTracks indexed [camera, marker, frame], pixels with the origin at the
-        image's top-left, integer coordinates at pixel centres.
+    :return: PixelTracks indexed [camera, marker, frame] of the recording's cameras and the
+        markers asked for, in order, and every frame; pixels with the origin at the image's
+        top-left, integer coordinates at pixel centres, finite where visible or predicted.
+        A camera that sees no marker in any frame is a StageInputError.
     """
 
 
@@ -45,7 +52,8 @@ def workbench_calibrators() -> Iterable[StageImplementation]:
 
     Input: each robot's calibration recording (videos, robot.csv positions in metres in that
     robot's frame). Output: 11 DLT coefficients per camera (pixels, top-left origin) and
-    every robot's 4x4 transform to the reference robot's frame (metres).
+    every robot's rigid 4x4 transform to the reference robot's frame (metres; the reference
+    robot's the identity).
     """
 
 
@@ -56,7 +64,8 @@ def workbench_reconstructors() -> Iterable[StageImplementation]:
 
     Input: PixelTracks of one demonstration and the Calibration. Output: 3D marker positions
     with their reprojection residuals (metres, pixels) and the object's pose per frame
-    (metres, quaternions x, y, z, w), in the reference robot's frame.
+    (metres, quaternions x, y, z, w), in the reference robot's frame, for every frame 0..F-1
+    of the tracks (finite where valid). No frame posed is a StageInputError.
     """
 
 
@@ -66,7 +75,8 @@ def workbench_segmenters() -> Iterable[StageImplementation]:
 
     Input: a PosePath (metres, seconds, reference robot frame) and the object's box extents
     (metres, along its x, y, z). Output: the ordered rest, constrained and unconstrained
-    segments (inclusive frame ranges) and the support planes [nx, ny, nz, d], n.x + d = 0.
+    segments (inclusive frame ranges covering frames 0..F-1, each after the one before) and
+    the support planes [nx, ny, nz, d], n.x + d = 0, unit normals.
     """
 
 
@@ -88,7 +98,8 @@ def workbench_planners() -> Iterable[StageImplementation]:
 
     Called once per demonstration. Output: operations per robot with gripper poses (metres,
     each robot's own frame), joint trajectories (radians), gripper openings (metres) and times
-    (seconds). Extra inputs (declare them in ``StageImplementation.inputs``): ``markers``, the
+    (seconds): at least one operation, robots of the scene only, times that never go back.
+    Extra inputs (declare them in ``StageImplementation.inputs``): ``markers``, the
     demonstration's MarkerPath; ``bundle``, the bundle selector's TrajectoryBundle (its
     ``selected`` the member chosen; None when the run has no bundle).
     """

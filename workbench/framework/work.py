@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import DataFileError, WorkbenchError, in_demonstration
+from workbench.errors import DataFileError, StageInputError, WorkbenchError, in_demonstration
 from workbench.framework import contracts
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Progress
@@ -121,6 +121,7 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
     for demo in scene.demonstrations:
         with demonstration(demo):
             tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
+            _check_calibrated(tracks, calibration, job.run)
             found = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
             markers, poses = contracts.check_reconstruction(found, tracks)
         if scene.demonstrated_at_a_bench:
@@ -130,6 +131,16 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
         poses.save(job.run.demo_path(demo, "poses.csv"))
         figures[demo] = {"valid_pose_fraction": round(float(np.mean(poses.valid)), 4)}
     return figures
+
+
+def _check_calibrated(tracks: PixelTracks, calibration: Calibration, run: RunFolder) -> None:
+    """Refuse tracks of a camera the run's calibration.json does not hold."""
+    if missing := [name for name in tracks.camera_names if name not in calibration.cameras]:
+        raise StageInputError(
+            f"{run.calibration_path}: no calibration of the cameras {missing} the tracks hold "
+            f"(it holds {sorted(calibration.cameras)}); run `workbench calibrate SCENE --out "
+            "RUN` again"
+        )
 
 
 def segment(segmenter: Any, job: StageJob) -> Figures:
