@@ -302,7 +302,9 @@ def test_a_camera_that_saw_no_marker_is_a_stage_input_error(good: Good) -> None:
 
 
 def test_a_reconstruction_that_posed_no_frame_is_a_stage_input_error(good: Good) -> None:
-    with pytest.raises(StageInputError, match="0 of 173 frames posed: check the tracker's"):
+    with pytest.raises(
+        StageInputError, match="0 of 173 frames posed: check the output of the tracker "
+    ):
         CHECKS["reconstruction"](_unposed(copy.deepcopy(good.reconstruction)), good)
 
 
@@ -382,7 +384,9 @@ def test_the_default_reconstructor_on_tracks_at_one_pixel_poses_no_frame(
     cut["pixels_px"][...] = [319.5, 207.5]
     cut["visible"][...], cut["predicted"][...] = True, False
     dataclasses.replace(tracks, **cut).save(path)
-    with pytest.raises(StageInputError, match="0 of 8 frames posed") as raised:
+    with pytest.raises(
+        StageInputError, match=r"0 of 8 frames posed: .* tracker 'kalman-blob'"
+    ) as raised:
         work.reconstruct(_stage("reconstructor"), job)
     assert raised.value.demo == DEMO
 

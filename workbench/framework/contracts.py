@@ -201,10 +201,12 @@ def _rigid(robot: str, transform: np.ndarray, identity: bool) -> None:
 # ---- reconstructor -------------------------------------------------------------------------
 
 
-def check_reconstruction(result: Any, tracks: PixelTracks) -> tuple[MarkerPath, PosePath]:
-    """A reconstructor's (MarkerPath, PosePath) of `tracks`: every marker tracked, every
-    frame, finite positions and unit quaternions where valid; no frame posed is a
-    StageInputError."""
+def check_reconstruction(
+    result: Any, tracks: PixelTracks, tracker: str | None = None
+) -> tuple[MarkerPath, PosePath]:
+    """A reconstructor's (MarkerPath, PosePath) of `tracks` (made by the tracker named
+    `tracker`, when known): every marker tracked, every frame, finite positions and unit
+    quaternions where valid; no frame posed is a StageInputError."""
     if not isinstance(result, tuple | list) or len(result) != 2:
         found = f"a {type(result).__name__}" + (
             f" of {len(result)}" if isinstance(result, tuple | list) else ""
@@ -220,8 +222,9 @@ def check_reconstruction(result: Any, tracks: PixelTracks) -> tuple[MarkerPath, 
     _frames("PosePath", poses.frames, tracks.frame_count)
     if not poses.valid.any():
         raise StageInputError(
-            f"0 of {len(poses.frames)} frames posed: check the tracker's output (tracks.npz: "
-            "each object marker seen in two cameras or more) and the calibration"
+            f"0 of {len(poses.frames)} frames posed: check the output of the tracker"
+            + (f" '{tracker}'" if tracker else "")
+            + " (tracks.npz: each object marker seen in two cameras or more) and the calibration"
         )
     return markers, poses
 

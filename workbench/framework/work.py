@@ -117,13 +117,14 @@ def calibrate(calibrator: Any, job: StageJob) -> Figures:
 
 def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
     scene, calibration = job.scene, job.calibration()
+    tracker = job.run.read_record().get("stages", {}).get("tracker", {}).get("name")
     figures = {}
     for demo in scene.demonstrations:
         with demonstration(demo):
             tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
             _check_calibrated(tracks, calibration, job.run)
             found = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
-            markers, poses = contracts.check_reconstruction(found, tracks)
+            markers, poses = contracts.check_reconstruction(found, tracks, tracker)
         if scene.demonstrated_at_a_bench:
             markers = markers.transformed(scene.T_ref_from_demonstration)
             poses = poses.transformed(scene.T_ref_from_demonstration)
