@@ -92,7 +92,9 @@ def good(replayed: Callable, run_dir: Path) -> Good:
 
 
 CHECKS: dict[str, Callable[[Any, Good], Any]] = {
-    "tracks": lambda r, g: contracts.check_tracks(r, g.recording, g.tracks.marker_names),
+    "tracks": lambda r, g: contracts.check_tracks(
+        r, g.recording, g.tracks.marker_names, g.scene.fps
+    ),
     "calibration": lambda r, g: contracts.check_calibration(
         r, g.scene.camera_names, list(g.scene.robots), g.scene.reference_robot
     ),
@@ -203,6 +205,7 @@ MALFORMED: list[tuple[str, str, Callable[[Any], Any], tuple[str, ...]]] = [
     ("tracks", "a marker missing", lambda t: dataclasses.replace(
         t, marker_names=t.marker_names[:-1], pixels_px=t.pixels_px[:, :-1],
         visible=t.visible[:, :-1], predicted=t.predicted[:, :-1]), ("marker_names",)),
+    ("tracks", "another fps", _set("fps", 30.0), ("fps 30.0", "the 15.0 it was given")),
     ("tracks", "a frame short", _fewer_frames, ("pixels_px 172 frames", "the recording's 173")),
     ("tracks", "NaN where visible", _item("pixels_px", np.s_[0, 0, 5], np.nan),
      ("pixels_px NaN or infinite",)),
@@ -439,3 +442,19 @@ def test_tracks_of_a_camera_the_calibration_lacks_are_a_clear_error(
     with pytest.raises(StageInputError, match=r"no calibration of the cameras \['cam1'\]") as e:
         work.reconstruct(_stage("reconstructor"), job)
     assert e.value.demo == DEMO
+
+
+def test_the_hand_planner_refuses_a_scene_without_the_hand_markers(
+    good: Good, scene_dir: Path
+) -> None:
+    planner = MANAGER.get("planner", "hand-mimic").create()
+    with pytest.raises(PlanningError, match=r"it lacks \['thumb', 'index'\].*check \[hand\]"):
+        planner.plan(
+            load_scene(scene_dir),
+            good.calibration,
+            DEMO,
+            good.poses,
+            good.segmentation,
+            no_progress,
+            markers=good.reconstruction[0],
+        )

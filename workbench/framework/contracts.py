@@ -114,11 +114,15 @@ def _increasing(record: str, field: str, values: np.ndarray) -> None:
 # ---- tracker -------------------------------------------------------------------------------
 
 
-def check_tracks(tracks: Any, recording: Recording, markers: Sequence[str]) -> PixelTracks:
-    """A tracker's PixelTracks of `recording`: every camera in order, the `markers` asked
-    for, every frame, finite pixels inside the image wherever a marker is visible or
-    predicted; a camera that saw no marker in any frame is a StageInputError."""
+def check_tracks(
+    tracks: Any, recording: Recording, markers: Sequence[str], fps: float
+) -> PixelTracks:
+    """A tracker's PixelTracks of `recording` filmed at `fps`: every camera in order, the
+    `markers` asked for, every frame, finite pixels inside the image wherever a marker is
+    visible or predicted; a camera that saw no marker in any frame is a StageInputError."""
     tracks = checked_record(tracks, PixelTracks)
+    if tracks.fps != fps:
+        raise malformed("PixelTracks", "fps", f"{tracks.fps!r}", f"the {fps!r} it was given")
     _names("PixelTracks", "camera_names", tracks.camera_names, list(recording.videos), "cameras")
     _names("PixelTracks", "marker_names", tracks.marker_names, markers, "the markers asked for")
     if tracks.frame_count != recording.frame_count:

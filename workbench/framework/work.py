@@ -93,7 +93,7 @@ def track(tracker: Any, job: StageJob) -> Figures:
     for demo, recording in scene.demonstrations.items():
         with demonstration(demo):
             found = tracker.track(recording.videos, markers, scene.fps, job.progress)
-            tracks = contracts.check_tracks(found, recording, names)
+            tracks = contracts.check_tracks(found, recording, names, scene.fps)
         tracks.save(job.run.demo_path(demo, "tracks.npz"))
         figures[demo] = {
             "frames": tracks.frame_count,
