@@ -50,17 +50,21 @@ def checked_record(value: Any, cls: type[R], what: str = "") -> R:
     """`value` as a `cls` record whose own field checks hold (a plugin may have changed its
     fields after it was made); `what` names it within a larger output."""
     if not isinstance(value, cls):
-        found = "None" if value is None else f"a {type(value).__name__}"
+        found = "None" if value is None else _a(type(value).__name__)
         raise MalformedOutputError(
-            f"returned {found}{what}, expected a {cls.__name__} (see the stage's hook docstring "
-            "in workbench/framework/hookspecs.py)"
+            f"returned {found}{what}, expected {_a(cls.__name__)} (see the stage's hook "
+            "docstring in workbench/framework/hookspecs.py)"
         )
     try:
         return dataclasses.replace(value)  # re-runs the record's coercion and checks
     except (ValueError, TypeError) as error:
         raise MalformedOutputError(
-            f"returned a {cls.__name__}{what} that is invalid: {error}"
+            f"returned {_a(cls.__name__)}{what} that is invalid: {error}"
         ) from None
+
+
+def _a(name: str) -> str:
+    return f"an {name}" if name[0].lower() in "aeiou" else f"a {name}"
 
 
 def _names(record: str, field: str, found: Sequence[str], expected: Sequence[str], of: str) -> None:
@@ -134,8 +138,18 @@ def check_tracks(
         )
     if np.any(tracks.visible & tracks.predicted):
         raise malformed("PixelTracks", "visible and predicted", "both True", "at most one")
-    placed = (tracks.visible | tracks.predicted).reshape(-1)
-    _finite("PixelTracks", "pixels_px", tracks.pixels_px.reshape(-1, 2), placed)
+    placed = tracks.visible | tracks.predicted
+    bad = np.argwhere(placed & ~np.all(np.isfinite(tracks.pixels_px), axis=-1))
+    if len(bad):
+        camera, marker, frame = bad[0]
+        raise malformed(
+            "PixelTracks",
+            "pixels_px",
+            f"NaN or infinite where visible or predicted ({len(bad)} pixels, first: camera "
+            f"'{tracks.camera_names[camera]}', marker '{tracks.marker_names[marker]}', frame "
+            f"{frame})",
+            "finite pixels there",
+        )
     for index, (camera, video) in enumerate(recording.videos.items()):
         _inside_image(tracks, index, camera, video.size_px)
         if not tracks.visible[index].any():
