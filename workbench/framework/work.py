@@ -65,15 +65,13 @@ class StageJob:
         with demonstration(demo):
             return contracts.check_posed(PosePath.load(path), str(path))
 
-    def segmentation(self, segmentations: Segmentations, demo: str) -> Segmentation:
-        """The demonstration's segmentation of those read from segments.json."""
+    def segmentation(self, demo: str) -> Segmentation:
+        """The demonstration's segmentation, from segments.json."""
+        segmentations = Segmentations.load(self.run.segments_path)
         if demo not in segmentations:
-            raise in_demonstration(
-                DataFileError(
-                    f"{self.run.segments_path}: no segmentation of demonstration '{demo}' "
-                    f"(it holds {sorted(segmentations)}); run `workbench segment RUN` again"
-                ),
-                demo,
+            raise DataFileError(
+                f"{self.run.segments_path}: no segmentation of demonstration '{demo}' (it "
+                f"holds {sorted(segmentations)}); run `workbench segment RUN` again"
             )
         return segmentations[demo]
 
@@ -191,16 +189,14 @@ def plan(planner: Any, job: StageJob) -> Figures:
     """Plan every demonstration; with a bundle, `selected` marks the bundle selector's choice
     (no demonstration when no single robot can follow any member)."""
     scene, calibration = job.scene, job.calibration()
-    segmentations = Segmentations.load(job.run.segments_path)
     bundle = saved_bundle(job.run)
     figures = {}
     for demo in scene.demonstrations:
-        segmentation = job.segmentation(segmentations, demo)
-        poses = job.poses(demo)
-        extras = job.extras(
-            markers=lambda demo=demo: _markers(job.run, demo), bundle=lambda: bundle
-        )
         with demonstration(demo):
+            segmentation, poses = job.segmentation(demo), job.poses(demo)
+            extras = job.extras(
+                markers=lambda demo=demo: _markers(job.run, demo), bundle=lambda: bundle
+            )
             found = planner.plan(
                 scene, calibration, demo, poses, segmentation, job.progress, **extras
             )
@@ -229,10 +225,9 @@ def execute(executor: Any, job: StageJob) -> Figures:
 def replay(executor: Any, job: StageJob, plan: Plan, demo: str, out: Path) -> Figures:
     """Replay one demonstration's plan in its world, graded against the run's poses and
     segments and, where the scene has it, against truth/; save the result to `out`."""
-    poses = job.poses(demo)
-    segmentation = job.segmentation(Segmentations.load(job.run.segments_path), demo)
-    world = world_of(job.scene.root, demo, poses)
     with demonstration(demo):
+        poses, segmentation = job.poses(demo), job.segmentation(demo)
+        world = world_of(job.scene.root, demo, poses)
         found = executor.execute(job.scene, plan, poses, segmentation, job.progress, world=world)
         result = contracts.check_replay(found, demo, segmentation)
     result = graded_against_truth(dataclasses.replace(result, world=world), job.scene.root)
