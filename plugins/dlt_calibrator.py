@@ -42,6 +42,8 @@ WORKBENCH_HOOK_API = 1
 MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another
 OUTLIER_FACTOR = 4.0  # a grid point reprojecting this many times the median error is dropped,
 OUTLIER_FLOOR_PX = 1.0  # when it is also more than this far off
+MIN_ROBOT_POINTS = 3  # a robot's frame is fitted to this many grid points or more
+COLLINEAR_RATIO = 0.02  # ... whose second spread is at least this fraction of the first
 
 
 @dataclass(frozen=True)
@@ -131,13 +133,7 @@ class DltCalibrator:
         try:
             return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
         except CalibrationInputError as error:
-            total = len(grid.observed.points_m)
-            raise CalibrationInputError(
-                f"{grid.source}: robot '{grid.robot}', {len(grid.points_m)} of its {total} grid "
-                f"points usable: {error}; check the grid in robot.csv (a 3x3x3 grid of 27 "
-                "points is best) and that every camera sees the marker at each point"
-                + (f" ({len(grid.notes)} left out, e.g. {grid.notes[0]})" if grid.notes else "")
-            ) from None
+            raise grid_error(grid, str(error)) from None
 
     def observe(
         self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
@@ -264,8 +260,28 @@ class DltCalibrator:
         return Calibration(scene.reference_robot, cameras, robots, quality, observed)
 
 
+def grid_error(grid: FittedGrid, problem: str) -> CalibrationInputError:
+    """The error for a grid that cannot calibrate: its robot.csv, how many points were usable,
+    the `problem` and what to check."""
+    total = len(grid.observed.points_m)
+    return CalibrationInputError(
+        f"{grid.source}: robot '{grid.robot}', {len(grid.points_m)} of its {total} grid points "
+        f"usable: {problem}; check the grid in robot.csv (a 3x3x3 grid of 27 points is best) "
+        "and that every camera sees the marker at each point"
+        + (f" ({len(grid.notes)} left out, e.g. {grid.notes[0]})" if grid.notes else "")
+    )
+
+
 def fit_robot(cameras: Mapping[str, CameraCalibration], grid: FittedGrid) -> np.ndarray:
-    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one."""
+    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one, from
+    three points or more not on one line."""
+    points = grid.points_m
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) if len(points) else []
+    if len(points) < MIN_ROBOT_POINTS or spread[1] <= COLLINEAR_RATIO * spread[0]:
+        raise grid_error(
+            grid,
+            f"its frame needs at least {MIN_ROBOT_POINTS} grid points not on one line",
+        )
     rotation, translation = kabsch(grid.points_m, triangulate(cameras, grid.pixels_px))
     return transform_from_rotation_translation(rotation, translation)
 

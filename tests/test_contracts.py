@@ -359,20 +359,29 @@ def test_the_default_tracker_on_a_black_camera_names_the_camera(tmp_path: Path) 
     assert e.value.demo == DEMO
 
 
-def test_the_default_calibrator_on_five_grid_points_names_robot_csv(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("scene", "robot", "count", "problem"),
+    [
+        ("push_pick_push", "left", 5, "expected at least 6 points, found 5"),
+        ("dual", "right", 2, "its frame needs at least 3 grid points not on one line"),
+    ],
+)
+def test_the_default_calibrator_on_too_few_grid_points_names_robot_csv(
+    scene: str, robot: str, count: int, problem: str, tmp_path: Path
+) -> None:
     scene_root = tmp_path / "scene"
-    shutil.copytree(SAMPLE, scene_root)
-    table = scene_root / "calibration" / "left" / "robot.csv"
+    shutil.copytree(SAMPLE.parent / scene, scene_root)
+    table = scene_root / "calibration" / robot / "robot.csv"
     rows = list(csv.reader(table.open(encoding="utf-8")))
     grid = [list(rows) for _, rows in itertools.groupby(rows[1:], key=lambda row: row[1:])]
     with table.open("w", newline="", encoding="utf-8") as file:
-        csv.writer(file).writerows([rows[0], *itertools.chain(*grid[:5])])
+        csv.writer(file).writerows([rows[0], *itertools.chain(*grid[:count])])
     job = StageJob(load_scene(scene_root), RunFolder(tmp_path / "run"), no_progress)
     with pytest.raises(StageInputError) as raised:
         work.calibrate(_stage("calibrator"), job)
     message = str(raised.value)
-    assert f"{table}: robot 'left', 5 of its 5 grid points usable" in message
-    assert "expected at least 6 points, found 5" in message
+    assert f"{table}: robot '{robot}', {count} of its {count} grid points usable" in message
+    assert problem in message
     assert "check the grid in robot.csv" in message
 
 
