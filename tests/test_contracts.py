@@ -467,3 +467,30 @@ def test_the_hand_planner_refuses_a_scene_without_the_hand_markers(
             no_progress,
             markers=good.reconstruction[0],
         )
+
+
+def _other_robot(plan: Plan) -> Plan:
+    plan.operations[0].robot = "right"
+    return dataclasses.replace(plan, robots=["left", "right"])
+
+
+def _five_joints(plan: Plan) -> Plan:
+    for operation in plan.operations:
+        operation.joint_positions_rad = operation.joint_positions_rad[:, :5]
+    return plan
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (_other_robot, "moves robot 'right', which the simulated cell does not hold"),
+        (_five_joints, "gives robot 'left' 5 joint angles per sample, its URDF has 7"),
+    ],
+)
+def test_the_default_executor_refuses_a_plan_made_for_other_robots(
+    change: Callable[[Plan], Plan], message: str, good: Good
+) -> None:
+    plan = change(copy.deepcopy(good.plan))
+    executor = _stage("executor")
+    with pytest.raises(StageInputError, match=message):
+        executor.execute(good.scene, plan, good.poses, good.segmentation, no_progress)

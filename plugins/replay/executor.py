@@ -16,6 +16,7 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from workbench.errors import StageInputError
 from workbench.framework.stages import Progress
 from workbench.geometry import kabsch, matrix_from_pose, transform_from_rotation_translation
 from workbench.model import (
@@ -203,6 +204,7 @@ class PyBulletExecutor:
         try:
             cell = build_cell(config, client)
             try:
+                check_plan_fits(cell, plan)
                 start = world or World.starting_at(poses, "reconstruction")
                 replay = Replay(cell, plan, start, self.settings)
                 replay.run(progress)
@@ -211,6 +213,26 @@ class PyBulletExecutor:
                 cell.close()
         finally:
             p.disconnect(client)
+
+
+def check_plan_fits(cell: Cell, plan: Plan) -> None:
+    """Refuse a plan that moves a robot the simulated cell does not hold, or gives a robot
+    another number of joint angles than its URDF has arm joints."""
+    for index, op in enumerate(plan.operations):
+        where = f"operation {index} ({op.kind}) of the plan"
+        if op.robot not in cell.robots:
+            raise StageInputError(
+                f"{where} moves robot '{op.robot}', which the simulated cell does not hold "
+                f"(its robots: {sorted(cell.robots)}); check [cell] robots in scene.toml and "
+                "that the plan was made for this scene"
+            )
+        joints = len(cell.robots[op.robot].kinematics.arm_joints)
+        if op.joint_positions_rad.shape[1] != joints:
+            raise StageInputError(
+                f"{where} gives robot '{op.robot}' {op.joint_positions_rad.shape[1]} joint "
+                f"angles per sample, its URDF has {joints} arm joints; check that the plan was "
+                "made for this scene's robots"
+            )
 
 
 class Replay:
