@@ -30,7 +30,8 @@ from workbench.model import (
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
 from workbench.robotics.kinematics import load_robot, tool_pose
-from workbench.robotics.settings import Limits
+from workbench.robotics.planbuilder import PlanBuilder
+from workbench.robotics.settings import Limits, Settings
 from workbench.scene import load_scene
 
 CARTON_M = np.array([0.05, 0.06, 0.08])
@@ -101,6 +102,14 @@ def test_waypoints_are_checked_by_forward_kinematics(arm: Arm) -> None:
     assert missed.value.check == "IK residual"
     with pytest.raises(WaypointFailure, match="table collision"):
         arm.solve(_down([0.5, 0.1, 0.002]), 0.08, arm.start_rad)
+
+
+def test_a_return_to_the_start_posture_out_of_reach_is_a_planning_error(arm: Arm) -> None:
+    settings = Settings.from_parameters({"safe_height_m": 2.0})
+    builder = PlanBuilder([arm], settings, CARTON_M, TABLE, "demo")
+    with pytest.raises(PlanningError, match="robot 'left' cannot lift to the safe height") as e:
+        builder._park(arm)
+    assert "at waypoint" in str(e.value) and "safe_height_m" in str(e.value)
 
 
 def test_a_path_out_of_reach_fails_naming_segment_robot_check_and_waypoint(replayed) -> None:

@@ -288,7 +288,14 @@ class PlanBuilder:
             state.opening_m,
             durations(lift, s.transit_speed_m_s, s.turn_speed_deg_s),
         )
-        joints = arm.follow(lift, np.full(len(lift), state.opening_m), state.joints_rad)
+        try:
+            joints = arm.follow(lift, np.full(len(lift), state.opening_m), state.joints_rad)
+        except WaypointFailure as error:
+            raise PlanningError(
+                f"robot '{arm.name}' cannot lift to the safe height to return to its start "
+                f"posture after its last operation: {error}; lower the planner's safe_height_m "
+                "or demonstrate within the robot's reach"
+            ) from None
         home = joint_steps(joints[-1], arm.start_rad, s.joint_step_rad)
         home_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, j) for j in home])
         samples.add(
