@@ -494,3 +494,13 @@ def test_the_default_executor_refuses_a_plan_made_for_other_robots(
     executor = _stage("executor")
     with pytest.raises(StageInputError, match=message):
         executor.execute(good.scene, plan, good.poses, good.segmentation, no_progress)
+
+
+def test_tracks_without_an_object_marker_are_a_clear_error(good: Good, tmp_path: Path) -> None:
+    job = _run_copy(good, tmp_path)
+    path = job.run.demo_path(DEMO, "tracks.npz")
+    tracks = PixelTracks.load(path)
+    names = ["other", *tracks.marker_names[1:]]
+    dataclasses.replace(tracks, marker_names=names).save(path)
+    with pytest.raises(StageInputError, match=r"no tracks of the object markers \['red'\]"):
+        work.reconstruct(_stage("reconstructor"), job)

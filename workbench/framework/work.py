@@ -119,8 +119,9 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
     figures = {}
     for demo in scene.demonstrations:
         with demonstration(demo):
-            tracks = PixelTracks.load(job.run.demo_path(demo, "tracks.npz"))
-            _check_calibrated(tracks, calibration, job.run)
+            path = job.run.demo_path(demo, "tracks.npz")
+            tracks = PixelTracks.load(path)
+            _check_tracks_input(tracks, path, scene, calibration, job.run)
             found = reconstructor.reconstruct(tracks, calibration, scene, job.progress)
             markers, poses = contracts.check_reconstruction(found, tracks, tracker)
         if scene.demonstrated_at_a_bench:
@@ -132,8 +133,17 @@ def reconstruct(reconstructor: Any, job: StageJob) -> Figures:
     return figures
 
 
-def _check_calibrated(tracks: PixelTracks, calibration: Calibration, run: RunFolder) -> None:
-    """Refuse tracks of a camera the run's calibration.json does not hold."""
+def _check_tracks_input(
+    tracks: PixelTracks, path: Path, scene: Scene, calibration: Calibration, run: RunFolder
+) -> None:
+    """Refuse saved tracks without the scene's object markers, or of a camera the run's
+    calibration.json does not hold."""
+    object_markers = [marker.name for marker in scene.object.markers]
+    if absent := [name for name in object_markers if name not in tracks.marker_names]:
+        raise StageInputError(
+            f"{path}: no tracks of the object markers {absent} (it holds "
+            f"{tracks.marker_names}); run `workbench track SCENE --out RUN` again"
+        )
     if missing := [name for name in tracks.camera_names if name not in calibration.cameras]:
         raise StageInputError(
             f"{run.calibration_path}: no calibration of the cameras {missing} the tracks hold "
