@@ -234,7 +234,8 @@ MALFORMED: list[tuple[str, str, Callable[[Any], Any], tuple[str, ...]]] = [
         pair[0], marker_names=list(reversed(pair[0].marker_names))), pair[1]),
      ("MarkerPath with marker_names",)),
     ("reconstruction", "frames from 1", lambda pair: (pair[0], dataclasses.replace(
-        pair[1], frames=pair[1].frames + 1)), ("PosePath with frames 173 frames (1..173)",)),
+        pair[1], frames=pair[1].frames + 1)),
+     ("PosePath with frames 1..173 (173)", "the recording's 173 frames 0..172")),
     ("reconstruction", "a NaN valid pose", _item("1.positions_m", np.s_[60], np.nan),
      ("PosePath with positions_m NaN or infinite at frames it marks valid",)),
     ("reconstruction", "a long quaternion", _item("1.quaternions_xyzw", np.s_[60], [0, 0, 0, 2.0]),

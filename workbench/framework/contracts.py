@@ -101,9 +101,7 @@ def _unit(record: str, field: str, vectors: np.ndarray, where: np.ndarray | None
 
 def _frames(record: str, frames: np.ndarray, count: int) -> None:
     if not np.array_equal(frames, np.arange(count)):
-        found = f"{len(frames)} frames" + (
-            f" ({int(frames[0])}..{int(frames[-1])})" if len(frames) else ""
-        )
+        found = f"{int(frames[0])}..{int(frames[-1])} ({len(frames)})" if len(frames) else "none"
         raise malformed(record, "frames", found, f"the recording's {count} frames 0..{count - 1}")
 
 
@@ -333,8 +331,7 @@ def check_bundle(bundle: Any, demos: Sequence[str]) -> TrajectoryBundle:
             "values from 0 to 1 that never decrease",
         )
     for field in ("member_positions_m", "mean_m", "envelope_m"):
-        values = getattr(bundle, field)
-        _finite("TrajectoryBundle", field, values.reshape(len(values), -1))
+        _finite("TrajectoryBundle", field, getattr(bundle, field))
     costs = np.array([member.cost_m2 for member in bundle.members], float)
     _finite("TrajectoryBundle", "members' cost_m2", costs)
     return bundle
@@ -351,7 +348,7 @@ def check_plan(
     quaternions, openings >= 0, and times that never decrease from one operation to the
     next."""
     for index, operation in enumerate(getattr(plan, "operations", [])):
-        checked_record(operation, Operation, f" as operation {index}")
+        checked_record(operation, Operation, f" as operation {index}")  # before Plan.check
     plan = checked_record(plan, Plan)
     if plan.reference_robot != reference:
         raise malformed(
@@ -365,8 +362,7 @@ def check_plan(
         raise malformed("Plan", "no operations", "", "at least one operation")
     joint_counts: dict[str, int] = {}
     last_time_s = -np.inf
-    for index, found in enumerate(plan.operations):
-        operation = checked_record(found, Operation)
+    for index, operation in enumerate(plan.operations):
         _operation(operation, index, len(segmentation.segments))
         count = joint_counts.setdefault(operation.robot, operation.joint_positions_rad.shape[1])
         if operation.joint_positions_rad.shape[1] != count:
