@@ -180,21 +180,15 @@ def _gap(segmentation: Segmentation) -> Segmentation:
     return segmentation
 
 
-def _ops(change: Callable[[list], Any]) -> Callable[[Plan], Plan]:
-    def changed(plan: Plan) -> Plan:
-        change(plan.operations)
-        return plan
-
-    return changed
+def _second_op_earlier(plan: Plan) -> Plan:
+    plan.operations[1].times_s = plan.operations[1].times_s - 1000.0
+    return plan
 
 
-def _second_op_earlier(operations: list) -> None:
-    operations[1].times_s = operations[1].times_s - 1000.0
-
-
-def _fewer_joints(operations: list) -> None:
-    operation = operations[1]
+def _fewer_joints(plan: Plan) -> Plan:
+    operation = plan.operations[1]
     operation.joint_positions_rad = operation.joint_positions_rad[:, :-1]
+    return plan
 
 
 MALFORMED: list[tuple[str, str, Callable[[Any], Any], tuple[str, ...]]] = [
@@ -262,9 +256,9 @@ MALFORMED: list[tuple[str, str, Callable[[Any], Any], tuple[str, ...]]] = [
      ("operation 0's segment 9", "0..6")),
     ("plan", "a NaN joint", _item("operations.1.joint_positions_rad", np.s_[3, 2], np.nan),
      ("operation 1's joint_positions_rad NaN",)),
-    ("plan", "an operation before the last ends", _ops(_second_op_earlier),
+    ("plan", "an operation before the last ends", _second_op_earlier,
      ("operation 1's times_s starting at", "no earlier than the operation before ends")),
-    ("plan", "a robot's joint count changes", _ops(_fewer_joints),
+    ("plan", "a robot's joint count changes", _fewer_joints,
      ("operation 1's joint_positions_rad 6 joints", "7, as robot 'left' has")),
     ("plan", "a negative opening", _item("operations.0.gripper_opening_m", np.s_[0], -0.01),
      ("operation 0's gripper_opening_m negative",)),
