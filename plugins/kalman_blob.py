@@ -471,9 +471,11 @@ class KalmanBlobTracker:
             listing = ", ".join(f"'{m.name}' (RGB {list(m.color_rgb)})" for m in never)
             paths = ", ".join(str(video.path) for video in videos.values())
             frames = next(iter(videos.values())).frame_count
+            check = "its colour" if len(never) == 1 else "their colours"
+            where = "it is" if len(never) == 1 else "they are"
             raise TrackingError(
                 f"marker {listing} never found in any of the {frames} frames of {paths}; "
-                "check its colour in scene.toml and that it is in view"
+                f"check {check} in scene.toml and that {where} in view"
             )
 
 
