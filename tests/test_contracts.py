@@ -217,6 +217,8 @@ MALFORMED: list[tuple[str, str, Callable[[Any], Any], tuple[str, ...]]] = [
      ("cameras ['cam0']", "['cam0', 'cam1']")),
     ("calibration", "NaN coefficients", lambda c: (c.cameras["cam0"].dlt.fill(np.nan), c)[1],
      ("cameras['cam0'].dlt NaN",)),
+    ("calibration", "a flat camera", lambda c: (c.cameras["cam0"].dlt.fill(0.0), c)[1],
+     ("cameras['cam0'].dlt a projection of rank 0",)),
     ("calibration", "a camera that is a dict", lambda c: (c.cameras.update(cam0={}), c)[1],
      ("returned a dict for camera 'cam0', expected a CameraCalibration",)),
     ("calibration", "a non-rigid transform", lambda c: (

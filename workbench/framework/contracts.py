@@ -196,6 +196,14 @@ def check_calibration(
     for camera, found in calibration.cameras.items():
         found = checked_record(found, CameraCalibration, f" for camera '{camera}'")
         _finite("Calibration", f"cameras['{camera}'].dlt", found.dlt[None])
+        rank = np.linalg.matrix_rank(np.append(found.dlt, 1.0).reshape(3, 4)[:, :3])
+        if rank < 3:
+            raise malformed(
+                "Calibration",
+                f"cameras['{camera}'].dlt",
+                f"a projection of rank {rank}",
+                "a camera's (L1..L3, L5..L7, L9..L11 of rank 3)",
+            )
     for robot, found in calibration.robots.items():
         transform = checked_record(found, RobotCalibration, f" for robot '{robot}'")
         _rigid(robot, transform.T_ref_from_robot, identity=robot == reference)
