@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -41,15 +42,19 @@ WORKBENCH_HOOK_API = 1
 MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another
 OUTLIER_FACTOR = 4.0  # a grid point reprojecting this many times the median error is dropped,
 OUTLIER_FLOOR_PX = 1.0  # when it is also more than this far off
+MIN_ROBOT_POINTS = 3  # a robot's frame is fitted to this many grid points or more
+COLLINEAR_RATIO = 0.02  # ... whose second spread is at least this fraction of the first
 
 
 @dataclass(frozen=True)
 class FittedGrid:
     """The points of a robot's grid the fit uses: reported positions [G', 3] (its frame, m)
     and median pixels per camera, every one seen; `notes` name the points left out, and
-    `observed` keeps every grid point as seen (saved in calibration.json)."""
+    `observed` keeps every grid point as seen (saved in calibration.json). `source` is the
+    robot.csv the positions come from."""
 
     robot: str
+    source: Path
     points_m: np.ndarray
     pixels_px: dict[str, np.ndarray]
     notes: list[str]
@@ -123,7 +128,12 @@ class DltCalibrator:
         return self._assemble(scene, cameras, transforms, grids)
 
     def _cameras(self, grid: FittedGrid) -> dict[str, CameraCalibration]:
-        return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
+        """The cameras calibrated on the grid; a grid that cannot determine them (too few
+        points, or flat) is an error naming its robot.csv and what to check."""
+        try:
+            return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
+        except CalibrationInputError as error:
+            raise grid_error(grid, str(error)) from None
 
     def observe(
         self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
@@ -175,6 +185,7 @@ class DltCalibrator:
         frames = np.array([rest_frames[group[len(group) // 2]] for group in groups])
         return FittedGrid(
             recording.name,
+            recording.folder / "robot.csv",
             points[usable],
             {camera: found[usable] for camera, found in pixels.items()},
             notes,
@@ -249,8 +260,28 @@ class DltCalibrator:
         return Calibration(scene.reference_robot, cameras, robots, quality, observed)
 
 
+def grid_error(grid: FittedGrid, problem: str) -> CalibrationInputError:
+    """The error for a grid that cannot calibrate: its robot.csv, how many points were usable,
+    the `problem` and what to check."""
+    total = len(grid.observed.points_m)
+    return CalibrationInputError(
+        f"{grid.source}: robot '{grid.robot}', {len(grid.points_m)} of its {total} grid points "
+        f"usable: {problem}; check the grid in robot.csv (a 3x3x3 grid of 27 points is best) "
+        "and that every camera sees the marker at each point"
+        + (f" ({len(grid.notes)} left out, e.g. {grid.notes[0]})" if grid.notes else "")
+    )
+
+
 def fit_robot(cameras: Mapping[str, CameraCalibration], grid: FittedGrid) -> np.ndarray:
-    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one."""
+    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one, from
+    three points or more not on one line."""
+    points = grid.points_m
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) if len(points) else []
+    if len(points) < MIN_ROBOT_POINTS or spread[1] <= COLLINEAR_RATIO * spread[0]:
+        raise grid_error(
+            grid,
+            f"its frame needs at least {MIN_ROBOT_POINTS} grid points not on one line",
+        )
     rotation, translation = kabsch(grid.points_m, triangulate(cameras, grid.pixels_px))
     return transform_from_rotation_translation(rotation, translation)
 

@@ -27,7 +27,7 @@ from workbench.api import (
     PixelTracks,
     Progress,
     StageImplementation,
-    WorkbenchError,
+    StageInputError,
     hookimpl,
     parameters_of,
     setting,
@@ -50,7 +50,7 @@ COARSE = 4  # frame-wide searches find candidates in every this-many-th pixel of
 CANDIDATE_MARGIN = 2  # sampled pixels around a candidate region that its window also holds
 
 
-class TrackingError(WorkbenchError):
+class TrackingError(StageInputError):
     """A marker could not be tracked at all."""
 
 
@@ -471,9 +471,11 @@ class KalmanBlobTracker:
             listing = ", ".join(f"'{m.name}' (RGB {list(m.color_rgb)})" for m in never)
             paths = ", ".join(str(video.path) for video in videos.values())
             frames = next(iter(videos.values())).frame_count
+            check = "its colour" if len(never) == 1 else "their colours"
+            where = "it is" if len(never) == 1 else "they are"
             raise TrackingError(
                 f"marker {listing} never found in any of the {frames} frames of {paths}; "
-                "check its colour in scene.toml and that it is in view"
+                f"check {check} in scene.toml and that {where} in view"
             )
 
 

@@ -269,32 +269,31 @@ def test_served_workbench_reruns_the_segmenter_chosen_in_its_dropdown(
 
 
 @pytest.fixture
-def blind_tracker_app(
+def centre_tracker_app(
     tmp_path: Path, server_environment: dict[str, str]
 ) -> Iterator[tuple[str, Path]]:
-    """The workbench app on the tiny scene with the tracker of the fixture plugin
-    blind_tracker (pip-installed on PYTHONPATH), which finds no marker, picked."""
-    site = tmp_path / "site"
+    """The workbench app on the tiny scene with the tracker of docs/plugins.md's example (the
+    fixture plugin centre_tracker, pip-installed on PYTHONPATH) picked: every marker at the
+    image centre, which poses nothing."""
+    site, source = tmp_path / "site", tmp_path / "centre_tracker"
+    shutil.copytree(FIXTURE_PLUGINS / "centre_tracker", source)
     pip = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation"]
     subprocess.run(
-        [*pip, "--target", str(site), str(FIXTURE_PLUGINS / "blind_tracker")],
-        check=True,
-        capture_output=True,
-        cwd=tmp_path,
+        [*pip, "--target", str(site), str(source)], check=True, capture_output=True, cwd=tmp_path
     )
     paths = [str(site), *filter(None, [os.environ.get("PYTHONPATH")])]
     environment = {**server_environment, "PYTHONPATH": os.pathsep.join(paths)}
     scene = write_scene(tmp_path / "scene")
-    with _workbench_served(tmp_path, environment, scene, "--tracker", "blind") as served:
+    with _workbench_served(tmp_path, environment, scene, "--tracker", "centre") as served:
         yield served
 
 
 def test_served_workbench_shows_a_stage_error_in_its_section(
-    browser: Browser, blind_tracker_app: tuple[str, Path], tmp_path: Path
+    browser: Browser, centre_tracker_app: tuple[str, Path], tmp_path: Path
 ):
-    """A tracker that finds no marker: its clear error shows in red in the tracking section,
-    and the stages that need tracks say they did not run."""
-    url, _ = blind_tracker_app
+    """The plugin example's tracker, whose markers all lie at one pixel: its clear error shows
+    in red in the tracking section, and the stages that need tracks say they did not run."""
+    url, _ = centre_tracker_app
     guard = LocalOnly(browser, url)
     page = guard.context.new_page()
     page.goto(f"{url}/")
@@ -302,11 +301,12 @@ def test_served_workbench_shows_a_stage_error_in_its_section(
     tracking = _section(page, "1. Tracking", "2. Calibration")
     failure = tracking.locator("marimo-callout-output[data-kind*='danger']")
     assert failure.count() == 1  # the callout's text is in its shadow root: found by text
-    message = failure.get_by_text("no marker found in camera cam0")
+    message = failure.get_by_text("is at one pixel in every frame")
     assert message.is_visible()
-    assert "Tracking failed:" in message.inner_text()
-    assert "check the marker colours" in message.inner_text()
-    assert "finds no marker" in tracking.inner_text()  # the picked plugin's description
+    text = message.inner_text()
+    assert "Tracking failed:" in text and "tracker 'centre', demonstration 'demo1'" in text
+    assert "check the tracker's output" in text
+    assert "every marker at the image centre" in tracking.inner_text()  # the plugin's line
     reconstruction = _section(page, "3. Reconstruction", "4. Segmentation")
     assert "reconstructor not run: no tracker" in reconstruction.inner_text()
     _screenshot(page, "workbench-stage-error.png", tmp_path)

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_bad_input import snapshot
+from bad_input.case import snapshot
 
 SHORT_SCENE = Path(__file__).parent / "fixtures" / "scenes" / "short_push"
 TIMED = ("started", "seconds")

@@ -33,7 +33,7 @@ from workbench.framework.stages import Parameter, StageImplementation, no_progre
 from workbench.framework.table import DEMO, ENTRIES, STAGE_TABLE, STAGES
 from workbench.grading.replay import graded_against_truth, world_of
 from workbench.grading.truth import load_true_poses
-from workbench.model import PixelTracks, Plan, PosePath, ReplayResult
+from workbench.model import Plan, PosePath, ReplayResult
 from workbench.scene import load_scene
 
 FIXTURES = Path(__file__).parent / "fixtures" / "plugins"
@@ -105,9 +105,11 @@ def test_plugins_lists_a_third_party_plugin_and_names_the_broken_one(plugin_site
     assert "Traceback" not in result.stderr
 
 
-def test_run_uses_the_chosen_third_party_tracker(
+def test_run_uses_the_chosen_third_party_tracker_and_refuses_its_useless_output(
     plugin_site: Path, scene_dir: Path, out: Path
 ) -> None:
+    """docs/plugins.md's example puts every marker at the image centre, shifted by its
+    parameter: the run uses it, and stops at its output in one sentence naming it."""
     result = workbench_on(
         plugin_site,
         "run",
@@ -118,33 +120,30 @@ def test_run_uses_the_chosen_third_party_tracker(
         "--set",
         "tracker.offset_px=2.5",
     )
-    # The tiny scene's noise frames hold no calibration marker, so a later stage stops the
-    # run: the folder is not made, and the attempt is kept beside it, tracks included.
-    assert not out.exists()
-    attempt = out.with_name(out.name + ".failed")
-    tracks = PixelTracks.load(attempt / "demo1" / "tracks.npz")
     width, height = 32, 24
-    np.testing.assert_array_equal(tracks.pixels_px[..., 0], (width - 1) / 2 + 2.5)
-    np.testing.assert_array_equal(tracks.pixels_px[..., 1], (height - 1) / 2)
-    assert tracks.marker_names == ["red", "green", "blue", "yellow", "wrist"]
-    record = json.loads((attempt / "run.json").read_text())
-    assert record["stages"]["tracker"]["name"] == "centre"
-    assert record["stages"]["tracker"]["parameters"] == {"offset_px": 2.5}
-    assert record["scene"] == str(scene_dir.resolve())
-    # The broken plugin is reported and the others run, until the stage that fails.
-    assert "plugin 'broken'" in result.stderr
-    assert f"{out} was left as it was; this attempt is in {attempt}" in result.stderr
+    centre = f"({(width - 1) / 2 + 2.5:.1f}, {(height - 1) / 2:.1f})"
     assert result.returncode == 2
-    assert "workbench: error: " in result.stderr
-    assert "Traceback" not in result.stderr
+    assert (
+        "workbench: error: tracker 'centre', demonstration 'demo1': every marker it found in "
+        f"camera 'cam0' is at one pixel in every frame (e.g. {centre} in frame 0)"
+    ) in result.stderr
+    assert result.stderr.count("workbench: error: ") == 1 and "Traceback" not in result.stderr
+    assert "plugin 'broken'" in result.stderr  # the broken plugin is named, the others run
+    attempt = out.with_name(out.name + ".failed")
+    assert f"{out} was left as it was; this attempt is in {attempt}" in result.stderr
+    assert not out.exists()
+    record = json.loads((attempt / "run.json").read_text())
+    assert record["scene"] == str(scene_dir.resolve()) and record["stages"] == {}
+    assert not (attempt / "demo1" / "tracks.npz").exists()  # refused output is never saved
 
 
-def test_stage_command_runs_the_tracker_alone(
+def test_stage_command_runs_the_tracker_alone_and_refuses_its_useless_output(
     plugin_site: Path, scene_dir: Path, out: Path
 ) -> None:
     result = workbench_on(plugin_site, "track", scene_dir, out, "--tracker", "centre")
-    assert result.returncode == 0, result.stderr
-    assert PixelTracks.load(out / "demo1" / "tracks.npz").frame_count == 5
+    assert result.returncode == 2
+    assert "tracker 'centre', demonstration 'demo1': every marker it found" in result.stderr
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

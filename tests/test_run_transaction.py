@@ -11,8 +11,8 @@ import types
 from pathlib import Path
 
 import pytest
+from bad_input.case import snapshot, write_earlier_run
 from scenes import SETTINGS, write_scene
-from test_bad_input import snapshot, write_earlier_run
 
 from workbench.api import StageImplementation
 from workbench.framework import cli, transaction

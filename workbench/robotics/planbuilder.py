@@ -288,7 +288,14 @@ class PlanBuilder:
             state.opening_m,
             durations(lift, s.transit_speed_m_s, s.turn_speed_deg_s),
         )
-        joints = arm.follow(lift, np.full(len(lift), state.opening_m), state.joints_rad)
+        try:
+            joints = arm.follow(lift, np.full(len(lift), state.opening_m), state.joints_rad)
+        except WaypointFailure as error:
+            raise PlanningError(
+                f"robot '{arm.name}' cannot lift to the safe height to return to its start "
+                f"posture after its last operation: {error}; lower the planner's safe_height_m "
+                "or demonstrate within the robot's reach"
+            ) from None
         home = joint_steps(joints[-1], arm.start_rad, s.joint_step_rad)
         home_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, j) for j in home])
         samples.add(
@@ -374,6 +381,12 @@ def plan_segments(
     """Plan every moving segment of a demonstration in order (object poses [F, 4, 4]) and
     finish the plan in the calibration's reference frame."""
     moving = [i for i, s in enumerate(segmentation.segments) if s.kind != "rest"]
+    if not moving:
+        raise PlanningError(
+            f"every segment of demonstration '{builder.demo}' is a rest: the object never "
+            "moves, so there is nothing to plan; check the object's path (poses.csv) and its "
+            "segments (segments.json)"
+        )
     for done, index in enumerate(moving):
         progress(f"planning {builder.demo}", done, len(moving))
         path = segment_path(objects, segmentation.segments, index)
