@@ -89,6 +89,15 @@ with app.setup:
         text = f"<p><strong>{escape(what)}:</strong> {escape(str(error))}</p>"
         return mo.callout(mo.Html(text), kind="danger")
 
+    def slider_range(parameter, step, widest):
+        """A slider's ends: from 0, or the parameter's declared lowest value (a step above an
+        exclusive bound), to `widest` or its declared highest."""
+        low = parameter.low if parameter.low is not None else 0
+        if parameter.above is not None:
+            low = max(low, parameter.above + step)
+        high = widest if parameter.high is None else min(widest, parameter.high)
+        return low, max(high, parameter.default)
+
     def parameter_controls(implementation):
         """A UI element per parameter: checkbox (bool), slider (number), text (str)."""
         controls = {}
@@ -98,13 +107,15 @@ with app.setup:
             if isinstance(default, bool):
                 controls[parameter.name] = mo.ui.checkbox(value=default, label=label)
             elif isinstance(default, int):
+                low, high = slider_range(parameter, 1, max(2 * default, 10))
                 controls[parameter.name] = mo.ui.slider(
-                    0, max(2 * default, 10), step=1, value=default, label=label,
+                    low, high, step=1, value=default, label=label,
                     show_value=True, include_input=True,
                 )  # fmt: skip
             elif isinstance(default, float) and default > 0:
+                low, high = slider_range(parameter, default / 20, 3 * default)
                 controls[parameter.name] = mo.ui.slider(
-                    0.0, 3 * default, step=default / 20, value=default, label=label,
+                    low, high, step=default / 20, value=default, label=label,
                     show_value=True, include_input=True,
                 )  # fmt: skip
             elif isinstance(default, float):

@@ -379,13 +379,14 @@ def refine_jointly(
 PARAMETERS = (
     Parameter("refine", True, "", "refine the linear DLT by least squares on reprojection error"),
     *COLOUR_PARAMETERS,
-    Parameter("min_area_px", 4, "px", "smallest blob taken for the marker (pixel count)"),
+    Parameter("min_area_px", 4, "px", "smallest blob taken for the marker (pixel count)", low=1),
     Parameter(
         "static_tolerance_px",
         2.0,
         "px",
         "a blob this close to one place at most grid points is static (another robot's "
         "marker) and left out",
+        above=0,
     ),
 )
 

@@ -61,27 +61,27 @@ class TrackerSettings:
     hue_tolerance_deg: float = ColourMatch.hue_tolerance_deg
     min_saturation: float = ColourMatch.min_saturation
     min_value: float = ColourMatch.min_value
-    min_area_px: int = setting(4, "px", "smallest blob taken for a marker (pixel count)")
-    measurement_sigma_px: float = setting(0.5, "px", "noise of a blob centroid")
+    min_area_px: int = setting(4, "px", "smallest blob taken for a marker (pixel count)", low=1)
+    measurement_sigma_px: float = setting(0.5, "px", "noise of a blob centroid", above=0)
     acceleration_sigma_px: float = setting(
-        4.0, "px", "per-frame change of a marker's image velocity"
+        4.0, "px", "per-frame change of a marker's image velocity", above=0
     )
     gate_sigma: float = setting(
-        5.0, "", "largest Mahalanobis distance of a blob from the prediction"
+        5.0, "", "largest Mahalanobis distance of a blob from the prediction", above=0
     )
-    window_min_px: float = setting(10.0, "px", "smallest half-width of the search window")
-    window_max_px: float = setting(80.0, "px", "largest half-width of the search window")
+    window_min_px: float = setting(10.0, "px", "smallest half-width of the search window", above=0)
+    window_max_px: float = setting(80.0, "px", "largest half-width of the search window", above=0)
     min_area_fraction: float = setting(
-        0.5, "", "a blob smaller than this fraction of the usual area is occluded"
+        0.5, "", "a blob smaller than this fraction of the usual area is occluded", low=0, high=1
     )
     peer_area_fraction: float = setting(
-        0.6, "", "a marker's usual area is at least this fraction of the others'"
+        0.6, "", "a marker's usual area is at least this fraction of the others'", low=0, high=1
     )
     reacquire_after: int = setting(
-        2, "frames", "missed frames before the marker is searched frame-wide"
+        2, "frames", "missed frames before the marker is searched frame-wide", low=1
     )
     frame_wide_every: int = setting(
-        2, "frames", "a lost marker is searched frame-wide every this many frames"
+        2, "frames", "a lost marker is searched frame-wide every this many frames", low=1
     )
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:

@@ -303,17 +303,37 @@ def pose_from_pixels(
 
 
 PARAMETERS = (
-    Parameter("pixel_sigma_px", 0.3, "px", "pixel noise assumed for the uncertainty estimate"),
-    Parameter("max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out"),
-    Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)"),
     Parameter(
-        "smoothing_frames", 7, "frames", "Savitzky-Golay window on object marker pixels (0: off)"
+        "pixel_sigma_px", 0.3, "px", "pixel noise assumed for the uncertainty estimate", above=0
+    ),
+    Parameter(
+        "max_residual_px", 3.0, "px", "a point reprojecting worse than this is left out", above=0
+    ),
+    Parameter("min_markers", 3, "", "fewest triangulated markers for an object pose (>= 3)", low=3),
+    Parameter(
+        "smoothing_frames",
+        7,
+        "frames",
+        "Savitzky-Golay window on object marker pixels (0: off)",
+        low=0,
     ),
     Parameter("refine_pose", True, "", "refine each pose by the reprojection error of all pixels"),
-    Parameter("robust_scale_px", 0.5, "px", "soft-L1 scale of the pose refinement (0: squares)"),
-    Parameter("max_pose_sigma_deg", 2.0, "deg", "a pose less determined by its pixels is left out"),
-    Parameter("max_pose_sigma_mm", 2.0, "mm", "a pose less determined by its pixels is left out"),
-    Parameter("outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)"),
+    Parameter(
+        "robust_scale_px", 0.5, "px", "soft-L1 scale of the pose refinement (0: squares)", low=0
+    ),
+    Parameter(
+        "max_pose_sigma_deg",
+        2.0,
+        "deg",
+        "a pose less determined by its pixels is left out",
+        above=0,
+    ),
+    Parameter(
+        "max_pose_sigma_mm", 2.0, "mm", "a pose less determined by its pixels is left out", above=0
+    ),
+    Parameter(
+        "outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)", low=0
+    ),
 )
 
 

@@ -502,3 +502,25 @@ def test_a_run_closes_with_where_it_was_written_then_its_report(third_party_run)
     lines = printed.splitlines()
     written = lines.index(f"run of scene 'push_pick_push' written to {out}")
     assert lines[written + 1] == f"report written to {out / 'report' / 'index.html'}"
+
+
+@pytest.mark.parametrize(("stage", "name"), INSTALLED_IMPLEMENTATIONS)
+def test_every_parameter_default_lies_in_its_declared_range(stage: str, name: str) -> None:
+    for parameter in INSTALLED.implementations(stage)[name].parameters:
+        assert parameter.check(parameter.default) == parameter.default, parameter
+
+
+def test_the_default_plugins_declare_a_range_for_every_number_but_a_signed_gap() -> None:
+    """A push's planned gap may be negative (pressing into the face); every other number of
+    the default plugins has a meaningful range."""
+    unbounded = {
+        (stage, name, parameter.name)
+        for stage in STAGES
+        for name, implementation in INSTALLED.implementations(stage).items()
+        for parameter in implementation.parameters
+        if type(parameter.default) in (int, float)
+        and (parameter.low, parameter.high, parameter.above) == (None, None, None)
+    }
+    assert unbounded == {
+        (s, n, "push_gap_m") for s, n in [("planner", "pick-push"), ("planner", "hand-mimic")]
+    }

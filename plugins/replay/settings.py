@@ -11,24 +11,32 @@ from workbench.api import parameters_of, setting
 class ReplaySettings:
     """Physics settings of the replay."""
 
-    finger_force_n: float = setting(40.0, "N", "force of each finger's motor when closing")
+    finger_force_n: float = setting(40.0, "N", "force of each finger's motor when closing", above=0)
     finger_friction: float = setting(
-        1.0, "", "lateral friction of the fingers (Bullet multiplies the two)"
+        1.0, "", "lateral friction of the fingers (Bullet multiplies the two)", low=0
     )
     carton_friction: float = setting(
-        1.0, "", "lateral friction of the carton (with the fingers: their product)"
+        1.0, "", "lateral friction of the carton (with the fingers: their product)", low=0
     )
     table_friction: float = setting(
-        0.3, "", "lateral friction of the table (with the carton: their product)"
+        0.3, "", "lateral friction of the table (with the carton: their product)", low=0
     )
-    settle_s: float = setting(1.0, "s", "simulated time after the last operation before grading")
+    settle_s: float = setting(
+        1.0, "s", "simulated time after the last operation before grading", low=0
+    )
     feedback: bool = setting(True, "", "pushes correct themselves from the carton's observed pose")
     feedback_gain: float = setting(
-        0.4, "", "share of the observed pose error corrected at each look"
+        0.4, "", "share of the observed pose error corrected at each look", low=0, high=1
     )
-    feedback_lead_s: float = setting(0.3, "s", "pushes aim at the planned pose this far ahead")
+    feedback_lead_s: float = setting(
+        0.3, "s", "pushes aim at the planned pose this far ahead", low=0
+    )
     feedback_recentre: float = setting(
-        0.15, "", "share of the drift of the contact from the plan undone at each look"
+        0.15,
+        "",
+        "share of the drift of the contact from the plan undone at each look",
+        low=0,
+        high=1,
     )
     regrasp_feedback: bool = setting(
         True,
@@ -40,7 +48,9 @@ class ReplaySettings:
         "",
         "a first pick-and-place carries the carton along the plan with the grasp as it is",
     )
-    sample_hz: float = setting(30.0, "Hz", "rate at which the carton's replayed path is recorded")
+    sample_hz: float = setting(
+        30.0, "Hz", "rate at which the carton's replayed path is recorded", above=0
+    )
 
 
 PARAMETERS = parameters_of(ReplaySettings)

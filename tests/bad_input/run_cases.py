@@ -60,6 +60,22 @@ PARAMETER_CASES += [
         run_with("--set", "calibrator.refine=maybe"),
         ("refine", "expects true or false", "maybe"),
     ),
+    Case(
+        "parameter below its range",
+        run_with("--set", "tracker.gate_sigma=-1"),
+        ("gate_sigma", "expects a float > 0, found -1.0"),
+    ),
+    Case(
+        "parameter above its range",
+        run_with("--set", "executor.feedback_gain=2"),
+        ("feedback_gain", "expects a float >= 0 and <= 1, found 2.0"),
+    ),
+    Case(
+        "config parameter out of its range",
+        run_with(*CONFIG),
+        ("min_markers", "expects an integer >= 3, found 2"),
+        write_config("[reconstructor.parameters]\nmin_markers = 2\n"),
+    ),
     Case("set of an unknown stage", run_with("--set", "tracer.gate_sigma=4"), ("tracer",)),
     Case("set without a value", run_with("--set", "tracker.gate_sigma"), ("STAGE.PARAM=VALUE",)),
     Case("config file missing", run_with(*CONFIG), ("config.toml", "not found")),

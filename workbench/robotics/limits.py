@@ -13,11 +13,17 @@ from workbench.framework.stages import setting
 class IKLimits:
     """An IK solution's tolerances, checked by forward kinematics, and how it is searched."""
 
-    position_tolerance_m: float = setting(0.001, "m", "largest IK position error (checked by FK)")
-    angle_tolerance_deg: float = setting(0.5, "deg", "largest IK orientation error (checked by FK)")
-    joint_margin_rad: float = setting(0.01, "rad", "a joint closer than this to a limit hits it")
-    max_iterations: int = setting(200, "", "IK iterations per pass")
-    residual_m: float = setting(1e-5, "m", "IK stops below this residual")
+    position_tolerance_m: float = setting(
+        0.001, "m", "largest IK position error (checked by FK)", above=0
+    )
+    angle_tolerance_deg: float = setting(
+        0.5, "deg", "largest IK orientation error (checked by FK)", above=0
+    )
+    joint_margin_rad: float = setting(
+        0.01, "rad", "a joint closer than this to a limit hits it", low=0
+    )
+    max_iterations: int = setting(200, "", "IK iterations per pass", low=1)
+    residual_m: float = setting(1e-5, "m", "IK stops below this residual", above=0)
 
 
 @dataclass(frozen=True)

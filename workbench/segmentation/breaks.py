@@ -32,7 +32,9 @@ from workbench.segmentation.profile import (
 )
 
 BREAK_PARAMETERS = (
-    Parameter("break_speed_m_per_s", 0.03, "m/s", "speed minima below this split a motion"),
+    Parameter(
+        "break_speed_m_per_s", 0.03, "m/s", "speed minima below this split a motion", above=0
+    ),
 )
 
 

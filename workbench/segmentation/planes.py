@@ -70,11 +70,13 @@ class HoughSettings:
     """The accumulator's resolution and the evidence a support plane needs."""
 
     normal_resolution_deg: float = setting(
-        2.0, "deg", "finest spacing of the accumulator's normals"
+        2.0, "deg", "finest spacing of the accumulator's normals", above=0
     )
-    offset_resolution_m: float = setting(0.005, "m", "width of the accumulator's offset bins")
-    min_plane_frames: int = setting(20, "frames", "votes a support plane needs")
-    max_planes: int = setting(3, "", "most support planes looked for")
+    offset_resolution_m: float = setting(
+        0.005, "m", "width of the accumulator's offset bins", above=0
+    )
+    min_plane_frames: int = setting(20, "frames", "votes a support plane needs", low=1)
+    max_planes: int = setting(3, "", "most support planes looked for", low=1)
 
 
 def sphere_normals(resolution_deg: float) -> np.ndarray:

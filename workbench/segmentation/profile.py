@@ -51,13 +51,23 @@ class MotionSettings:
     """The thresholds every segmenter here shares (see docs/segmentation.md)."""
 
     half_size_m: np.ndarray
-    smoothing_frames: float = setting(3.0, "frames", "most Gaussian smoothing of the path (sigma)")
-    rest_speed_m_per_s: float = setting(0.007, "m/s", "least rest speed threshold, smoothing aim")
-    rest_rate_deg_per_s: float = setting(2.0, "deg/s", "least rest turning-rate threshold")
-    noise_factor: float = setting(5.0, "", "rest thresholds in multiples of the speed noise")
-    min_run_frames: int = setting(5, "frames", "shorter runs join a neighbouring run")
-    plane_residual_m: float = setting(0.003, "m", "RMS height of the lowest points above a support")
-    tilt_tolerance_deg: float = setting(3.0, "deg", "tilt change allowed while sliding on a plane")
+    smoothing_frames: float = setting(
+        3.0, "frames", "most Gaussian smoothing of the path (sigma)", low=0
+    )
+    rest_speed_m_per_s: float = setting(
+        0.007, "m/s", "least rest speed threshold, smoothing aim", above=0
+    )
+    rest_rate_deg_per_s: float = setting(2.0, "deg/s", "least rest turning-rate threshold", above=0)
+    noise_factor: float = setting(
+        5.0, "", "rest thresholds in multiples of the speed noise", above=0
+    )
+    min_run_frames: int = setting(5, "frames", "shorter runs join a neighbouring run", low=1)
+    plane_residual_m: float = setting(
+        0.003, "m", "RMS height of the lowest points above a support", above=0
+    )
+    tilt_tolerance_deg: float = setting(
+        3.0, "deg", "tilt change allowed while sliding on a plane", above=0
+    )
 
 
 @dataclass

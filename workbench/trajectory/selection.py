@@ -172,37 +172,45 @@ def bundle(
 
 _LIMITS = FeasibilityLimits()
 PARAMETERS = (
-    Parameter("sample_count", 100, "", "progress samples of the aligned bundle"),
-    Parameter("alignment_step_m", 0.005, "m", "arc length measured between points this far apart"),
+    Parameter("sample_count", 100, "", "progress samples of the aligned bundle", low=2),
+    Parameter(
+        "alignment_step_m", 0.005, "m", "arc length measured between points this far apart", above=0
+    ),
     Parameter("any_robot", True, "", "try every calibrated robot, not only the reference one"),
     Parameter(
         "min_manipulability",
         _LIMITS.min_manipulability,
         "",
         "least Yoshikawa index sqrt(det(J J^T)) allowed along the path",
+        low=0,
     ),
     Parameter(
         "position_tolerance_m",
         _LIMITS.position_tolerance_m,
         "m",
         "largest IK position error accepted (checked by FK)",
+        above=0,
     ),
     Parameter(
         "angle_tolerance_deg",
         _LIMITS.angle_tolerance_deg,
         "deg",
         "largest IK orientation error accepted (checked by FK)",
+        above=0,
     ),
     Parameter(
         "joint_margin_rad",
         _LIMITS.joint_margin_rad,
         "rad",
         "a joint closer than this to a limit hits it",
+        low=0,
     ),
-    Parameter("max_iterations", _LIMITS.max_iterations, "", "IK iterations per pass"),
-    Parameter("residual_m", _LIMITS.residual_m, "m", "IK stops below this residual"),
-    Parameter("step_m", _LIMITS.step_m, "m", "check a grasp each time the object moved this far"),
-    Parameter("step_deg", _LIMITS.step_deg, "deg", "... or turned this far"),
+    Parameter("max_iterations", _LIMITS.max_iterations, "", "IK iterations per pass", low=1),
+    Parameter("residual_m", _LIMITS.residual_m, "m", "IK stops below this residual", above=0),
+    Parameter(
+        "step_m", _LIMITS.step_m, "m", "check a grasp each time the object moved this far", above=0
+    ),
+    Parameter("step_deg", _LIMITS.step_deg, "deg", "... or turned this far", above=0),
 )
 
 DESCRIPTION = (

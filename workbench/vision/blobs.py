@@ -10,14 +10,14 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import NamedTuple
 
 import cv2
 import numpy as np
 
-from workbench.framework.stages import Parameter
+from workbench.framework.stages import parameters_of, setting
 
 HUE_LEVELS = 256  # hue steps of an HSV_FULL image
 CENTRE_HUE = 128  # windows searched together have their hues turned to put the marker's here
@@ -28,9 +28,17 @@ class ColourMatch:
     """Which pixels count as a marker's colour (hue in degrees 0-360, others 0-1)."""
 
     hue_deg: float
-    hue_tolerance_deg: float = 14.0
-    min_saturation: float = 0.6
-    min_value: float = 0.2
+    hue_tolerance_deg: float = setting(
+        14.0, "deg", "largest hue difference of a marker pixel from the marker's colour", above=0
+    )
+    min_saturation: float = setting(
+        0.6,
+        "",
+        "saturation floor of marker pixels (0-1); the carton and skin stay below it",
+        low=0,
+        high=1,
+    )
+    min_value: float = setting(0.2, "", "brightness floor of marker pixels (0-1)", low=0, high=1)
 
     @classmethod
     def from_rgb(cls, rgb: tuple[int, int, int], **tolerances: float) -> ColourMatch:
@@ -105,18 +113,7 @@ def _within(hsv: np.ndarray, ranges: Sequence[HsvRange]) -> np.ndarray:
     return mask
 
 
-COLOUR_PARAMETERS = tuple(
-    Parameter(field.name, field.default, unit, description)
-    for field, (unit, description) in zip(
-        fields(ColourMatch)[1:],
-        [
-            ("deg", "largest hue difference of a marker pixel from the marker's colour"),
-            ("", "saturation floor of marker pixels (0-1); the carton and skin stay below it"),
-            ("", "brightness floor of marker pixels (0-1)"),
-        ],
-        strict=True,
-    )
-)
+COLOUR_PARAMETERS = parameters_of(ColourMatch)
 """The colour-match parameters every stage that detects markers offers."""
 
 
