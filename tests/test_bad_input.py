@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 from bad_input.case import Case, snapshot, write_earlier_run
+from bad_input.plugin_cases import PLUGIN_OUTPUT_CASES
 from bad_input.program_cases import PROGRAM_CASES, REPORT_CASES
 from bad_input.run_cases import (
     OUTPUT_FOLDER_CASES,
@@ -28,7 +30,9 @@ from bad_input.run_cases import (
 from bad_input.scene_cases import RECORDING_CASES, ROBOT_CSV_CASES, SCENE_CASES
 from scenes import write_scene
 
+from workbench.framework import cli
 from workbench.framework.cli import main
+from workbench.framework.plugins import PluginManager
 
 
 def run_command(words: list[str], capsys: pytest.CaptureFixture) -> tuple[int, str]:
@@ -49,6 +53,7 @@ CASES = [
     *OUTPUT_FOLDER_CASES,
     *RUN_FOLDER_CASES,
     *STAGE_FAILURE_CASES,
+    *PLUGIN_OUTPUT_CASES,
     *SCENE_CASES,
     *RECORDING_CASES,
     *ROBOT_CSV_CASES,
@@ -57,10 +62,19 @@ CASES = [
 ]
 
 
+def install(plugin: ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Have the command line find `plugin` beside the installed plugins."""
+    manager = PluginManager.discover()
+    manager.register(plugin, plugin.__name__, "workbench-test-plugins", "1.0")
+    monkeypatch.setattr(cli, "_discover", lambda: manager)
+
+
 @pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])
 def test_bad_input_is_one_clear_error_and_writes_nothing(
-    case: Case, tmp_path: Path, capsys: pytest.CaptureFixture
+    case: Case, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    if case.plugin is not None:
+        install(case.plugin, monkeypatch)
     write_scene(tmp_path / "scene")
     earlier = write_earlier_run(tmp_path)
     case.setup(tmp_path)

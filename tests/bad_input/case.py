@@ -7,6 +7,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 Setup = Callable[[Path], None]
 
@@ -19,13 +20,15 @@ def no_setup(root: Path) -> None:
 
 @dataclass(frozen=True)
 class Case:
-    """One bad input: `command` (placeholders as in the module docstring), the fragments its
-    message must hold, and the change `setup` makes to the case's folder first."""
+    """One bad input: `command` (placeholders as in tests/test_bad_input.py), the fragments
+    its message must hold, the change `setup` makes to the case's folder first, and a plugin
+    module to install beside the discovered ones for the command."""
 
     name: str
     command: tuple[str, ...]
     expected: tuple[str, ...]
     setup: Setup = no_setup
+    plugin: ModuleType | None = None
 
     def words(self, root: Path, out: Path) -> list[str]:
         places = {"scene": root / "scene", "out": out, "run": root / "run", "root": root}
