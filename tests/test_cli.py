@@ -74,8 +74,8 @@ def test_the_summary_reads_only_the_common_calibration_quality() -> None:
     ("setting", "expected"),
     [
         ("executor.nosuch=1", "executor 'pybullet': unknown parameter ['nosuch']"),
-        ("tracker.gate_sigma=abc", "parameter 'gate_sigma' expects a float, found 'abc'"),
-        ("planner.step_m=1.2.3", "parameter 'step_m' expects a float, found '1.2.3'"),
+        ("tracker.gate_sigma=abc", "parameter 'gate_sigma' expects a float > 0, found 'abc'"),
+        ("planner.step_m=1.2.3", "parameter 'step_m' expects a float > 0, found '1.2.3'"),
     ],
 )
 def test_a_bad_parameter_stops_the_run_before_any_stage_or_file(

@@ -21,7 +21,7 @@ PARAMETER_CASES = [
     Case(
         "parameter of the wrong type",
         ("run", "{scene}", "--out", "{out}", "--set", "tracker.gate_sigma=abc"),
-        ("gate_sigma", "expects a float, found 'abc'"),
+        ("gate_sigma", "expects a float > 0, found 'abc'"),
     ),
     Case(
         "set without a stage",
