@@ -99,11 +99,31 @@ def _build_parser() -> argparse.ArgumentParser:
 
     simulate = commands.add_parser(
         "simulate",
-        help="render a synthetic scene folder from a recipe",
-        description="Render a scene folder from a recipe TOML file.",
+        help="render a synthetic scene folder from a recipe, or a random family of them",
+        description="Render a scene folder from a recipe TOML file (RECIPE OUT), or, with "
+        "--random N, N random demonstrations into OUT/random-<seed>/ with their recipes in "
+        "OUT/recipes/ (scenes already rendered from the same recipe are kept).",
     )
-    simulate.add_argument("recipe", type=Path, help="recipe file, e.g. sample_data/recipes/*.toml")
-    simulate.add_argument("out", type=Path, help="scene folder to write (must not exist)")
+    simulate.add_argument(
+        "paths",
+        nargs="+",
+        type=Path,
+        metavar="[RECIPE] OUT",
+        help="a recipe file (e.g. sample_data/recipes/*.toml) and the scene folder to write "
+        "(must not exist); with --random, only the folder of the family",
+    )
+    simulate.add_argument(
+        "--random", type=int, metavar="N", help="render N seeded random demonstrations"
+    )
+    simulate.add_argument(
+        "--seed", type=int, default=0, help="seed of the first random demonstration (default 0)"
+    )
+    simulate.add_argument(
+        "--size", metavar="WxH", help="image size in pixels instead of the recipe's, e.g. 320x208"
+    )
+    simulate.add_argument(
+        "--no-shadows", action="store_true", help="render without shadows (about twice as fast)"
+    )
 
     report = commands.add_parser(
         "report",
@@ -279,15 +299,44 @@ def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
     return 0
 
 
+def _render_overrides(arguments: argparse.Namespace) -> dict[str, object]:
+    """Recipe overrides from --size and --no-shadows."""
+    overrides: dict[str, object] = {"lighting.shadow": False} if arguments.no_shadows else {}
+    if arguments.size:
+        width, times, height = arguments.size.partition("x")
+        if not (times and width.isdigit() and height.isdigit() and int(width) * int(height)):
+            raise WorkbenchError(
+                f"--size expects WIDTHxHEIGHT in pixels, e.g. 320x208; found '{arguments.size}'"
+            )
+        overrides |= {"video.width": int(width), "video.height": int(height)}
+    return overrides
+
+
 def _command_simulate(arguments: argparse.Namespace) -> int:
     from workbench.simulation import simulate_scene
+    from workbench.simulation.families import render_family
 
-    if arguments.out.exists():
-        raise WorkbenchError(f"{arguments.out} already exists; choose a new scene folder")
-    check_parents(arguments.out, "scene folder")
-    writable_parent(arguments.out)
-    simulate_scene(arguments.recipe, arguments.out, progress=TerminalProgress())
-    print(f"scene written to {arguments.out}")
+    expected = 1 if arguments.random is not None else 2
+    if len(arguments.paths) != expected:
+        usage = "--random N OUT" if expected == 1 else "RECIPE OUT (or --random N OUT)"
+        raise WorkbenchError(
+            f"workbench simulate expects {usage}; found {len(arguments.paths)} paths"
+        )
+    out, overrides = arguments.paths[-1], _render_overrides(arguments)
+    check_parents(out, "scene folder")
+    writable_parent(out)
+    if arguments.random is not None:
+        if arguments.random < 1:
+            raise WorkbenchError(
+                f"--random expects a count of at least 1, found {arguments.random}"
+            )
+        scenes = render_family(out, arguments.random, arguments.seed, TerminalProgress(), overrides)
+        print(f"{len(scenes)} random demonstrations written to {out}")
+        return 0
+    if out.exists():
+        raise WorkbenchError(f"{out} already exists; choose a new scene folder")
+    simulate_scene(arguments.paths[0], out, progress=TerminalProgress(), overrides=overrides)
+    print(f"scene written to {out}")
     return 0
 
 

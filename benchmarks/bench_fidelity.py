@@ -1,0 +1,175 @@
+"""Teaching fidelity on demonstrations nobody tuned for: seeded random demonstrations
+(`workbench simulate --random`), each taken from its videos through the whole pipeline, the
+replay's final pose graded against the true goal.
+
+Run twice per demonstration: with the carton starting where the scene's truth puts it, and
+with it starting at the reconstructed pose, as if no truth existed (a copy of the scene
+without truth/<demo>/poses.csv; the true goal is read from the original). Reports, per run,
+the distribution of the final error (median, 95th percentile, worst with its seed), the
+toppled cartons (the face it rests on is not the true goal's), the contact or grasp lost,
+the demonstrations refused (with the stage and the reason) and those failing otherwise.
+Targets (issue 17): every accepted demonstration within 5 mm and 3 deg of the true goal; the
+95th percentile within 3 mm and 2 deg; no carton toppled or dropped; at most 1 refusal in 30.
+
+Renders are cached in CACHE (default ~/.cache/workbench/fidelity) and reused while their
+recipes are unchanged; runs are redone each time.
+
+    python benchmarks/bench_fidelity.py [--count 30] [--seed 1000] [--cache DIR]
+        [--size 480x312] [--shadows] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from workbench.geometry import matrix_from_pose
+from workbench.grading.truth import load_true_poses
+from workbench.model import GoalError, PosePath
+from workbench.simulation.families import render_family
+
+DEMO = "demo"
+STARTS = ("truth", "reconstruction")
+TARGETS = {"every_mm": 5.0, "every_deg": 3.0, "p95_mm": 3.0, "p95_deg": 2.0}
+TOPPLED_DEG = 45.0  # the carton's up axis this far from the true goal's: another face down
+
+
+def run_pipeline(scene: Path, out: Path) -> tuple[int, str]:
+    """`workbench run SCENE --out OUT --no-report`; its exit status and error lines."""
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.rmtree(out.with_name(out.name + ".failed"), ignore_errors=True)
+    command = [sys.executable, "-m", "workbench.framework.cli", "run", str(scene)]
+    result = subprocess.run(
+        [*command, "--out", str(out), "--no-report"],
+        capture_output=True,
+        text=True,
+    )
+    errors = [line for line in result.stderr.splitlines() if line.startswith("workbench: ")]
+    return result.returncode, " ".join(errors)
+
+
+def without_true_start(scene: Path, copy: Path) -> Path:
+    """The scene without truth/<demo>/poses.csv (the executor then starts the carton at the
+    reconstructed pose); videos linked, not copied."""
+    shutil.rmtree(copy, ignore_errors=True)
+    shutil.copytree(scene, copy, copy_function=_link, ignore=shutil.ignore_patterns("poses.csv"))
+    return copy
+
+
+def _link(source: str, target: str) -> None:
+    Path(target).symlink_to(Path(source).resolve())
+
+
+def graded(scene: Path, run: Path) -> dict[str, object]:
+    """The replay's final pose against the true goal, toppling and lost contact."""
+    true = load_true_poses(scene, DEMO)
+    replayed = PosePath.load(run / DEMO / "replay_poses.csv")
+    T_final = matrix_from_pose(replayed.positions_m[-1], replayed.quaternions_xyzw[-1])
+    error = GoalError.of_final("truth", T_final, true)
+    last = int(np.flatnonzero(true.valid)[-1])
+    T_goal = matrix_from_pose(true.positions_m[last], true.quaternions_xyzw[last])
+    up_final, up_goal = np.linalg.inv(T_final[:3, :3])[:, 2], np.linalg.inv(T_goal[:3, :3])[:, 2]
+    tilt = float(np.degrees(np.arccos(np.clip(up_final @ up_goal, -1.0, 1.0))))
+    replay = json.loads((run / DEMO / "replay.json").read_text(encoding="utf-8"))
+    events = sorted({event["kind"] for event in replay["events"]})
+    return {
+        "position_mm": round(error.position_error_m * 1000, 2),
+        "orientation_deg": round(error.orientation_error_deg, 2),
+        "toppled": tilt > TOPPLED_DEG,
+        "dropped": "contact lost" in events,
+        "events": events,
+    }
+
+
+def refusal(message: str) -> str | None:
+    """The stage and reason of a planning refusal, None for another failure."""
+    planning = ("planner '", "bundle_selector '")
+    return message if any(stage in message for stage in planning) else None
+
+
+def measure(scenes: list[Path], cache: Path, start: str) -> list[dict[str, object]]:
+    rows = []
+    for scene in scenes:
+        runs = cache / f"runs-{start}"
+        source = (
+            scene if start == "truth" else without_true_start(scene, runs / "scenes" / scene.name)
+        )
+        status, message = run_pipeline(source, runs / scene.name)
+        row: dict[str, object] = {"scene": scene.name, "status": status}
+        if status == 0:
+            row |= graded(scene, runs / scene.name)
+        else:
+            row["refused" if refusal(message) else "failed"] = message
+        print(f"  {start:<14} {scene.name:<12} {_line(row)}", flush=True)
+        rows.append(row)
+    return rows
+
+
+def _line(row: dict[str, object]) -> str:
+    if "position_mm" in row:
+        flags = [flag for flag in ("toppled", "dropped") if row[flag]]
+        return f"{row['position_mm']:7.2f} mm {row['orientation_deg']:6.2f} deg {' '.join(flags)}"
+    return (
+        f"{'refused' if 'refused' in row else 'FAILED'}: {row.get('refused') or row.get('failed')}"
+    )
+
+
+def summary(rows: list[dict[str, object]]) -> dict[str, object]:
+    graded_rows = [row for row in rows if "position_mm" in row]
+    if not graded_rows:
+        return {"replayed": 0, "of": len(rows)}
+    mm = np.array([row["position_mm"] for row in graded_rows])
+    deg = np.array([row["orientation_deg"] for row in graded_rows])
+    worst = max(
+        graded_rows, key=lambda row: (row["position_mm"] / 5.0) + (row["orientation_deg"] / 3.0)
+    )
+    return {
+        "replayed": len(graded_rows),
+        "of": len(rows),
+        "median_mm": round(float(np.median(mm)), 2),
+        "median_deg": round(float(np.median(deg)), 2),
+        "p95_mm": round(float(np.percentile(mm, 95)), 2),
+        "p95_deg": round(float(np.percentile(deg, 95)), 2),
+        "worst": {key: worst[key] for key in ("scene", "position_mm", "orientation_deg")},
+        "within_5mm_3deg": int(np.sum((mm <= 5.0) & (deg <= 3.0))),
+        "toppled": sum(bool(row["toppled"]) for row in graded_rows),
+        "dropped": sum(bool(row["dropped"]) for row in graded_rows),
+        "refused": [row["scene"] for row in rows if "refused" in row],
+        "failed": [row["scene"] for row in rows if "failed" in row],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--count", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument(
+        "--cache", type=Path, default=Path.home() / ".cache" / "workbench" / "fidelity"
+    )
+    parser.add_argument("--size", default="480x312", help="image size of the renders")
+    parser.add_argument("--shadows", action="store_true", help="render shadows (twice as slow)")
+    parser.add_argument("--json", type=Path, help="write the rows and the summaries here")
+    arguments = parser.parse_args()
+    width, _, height = arguments.size.partition("x")
+    overrides = {"video.width": int(width), "video.height": int(height)}
+    if not arguments.shadows:
+        overrides["lighting.shadow"] = False
+    print(f"rendering (or reusing) {arguments.count} random demonstrations in {arguments.cache}")
+    scenes = render_family(arguments.cache, arguments.count, arguments.seed, overrides=overrides)
+    results = {start: measure(scenes, arguments.cache, start) for start in STARTS}
+    summaries = {start: summary(rows) for start, rows in results.items()}
+    for start, figures in summaries.items():
+        print(f"carton started at the {start}: {json.dumps(figures)}")
+    print(f"targets: {json.dumps(TARGETS)}; no toppled or dropped carton; at most 1 refusal in 30")
+    if arguments.json:
+        arguments.json.write_text(json.dumps({"rows": results, "summaries": summaries}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
