@@ -10,6 +10,7 @@ reference robot's frame.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ from workbench.simulation.cell import (
     build_cell,
 )
 from workbench.simulation.recipe import LightingSpec
+from workbench_plugins.replay.sensing import CartonSensor
 from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240
@@ -115,18 +117,21 @@ class PoseFeedback:
     contact is drawn back towards the planned one each look; a carry keeps its grasp as it
     is. Without `steer` the object is not steered by where it is seen but carried along the
     plan with the grasp as it is: only its pose in the hand is used, which the calibration's
-    error does not move. Inverse kinematics gives the commanded joints."""
+    error does not move. Inverse kinematics gives the commanded joints. `sensor` says what
+    is seen of the object."""
 
     def __init__(
         self,
         op: Operation,
         cell: Cell,
+        sensor: CartonSensor,
         settings: ReplaySettings,
         T_reported_from_true: np.ndarray,
         steer: bool = True,
     ) -> None:
         self.op = op
         self.cell = cell
+        self.sensor = sensor
         self.robot = cell.robots[op.robot]
         self.T_reported_from_world = T_reported_from_true @ np.linalg.inv(
             self.robot.T_world_from_robot
@@ -152,7 +157,7 @@ class PoseFeedback:
 
     def command(self, time_s: float, seed: np.ndarray) -> np.ndarray:
         """Commanded joints for the fingers' next placement."""
-        observed = self.T_reported_from_world @ self.cell.T_world_from_carton()
+        observed = self.T_reported_from_world @ self.sensor.T_world_from_carton(self.op.robot)
         tool = self.T_reported_from_world @ self.cell.T_world_from_hand(self.op.robot)
         tool = tool @ np.linalg.inv(self.T_tool_from_hand)
         ahead = min(
@@ -208,7 +213,9 @@ class PyBulletExecutor:
                 start = world or World.starting_at(poses, "reconstruction")
                 replay = Replay(cell, plan, start, self.settings)
                 replay.run(progress)
-                return replay.result(poses, segmentation)
+                sensing = self.settings.feedback_sensing if replay.feedbacks else "none"
+                result = replay.result(poses, segmentation)
+                return dataclasses.replace(result, feedback_sensing=sensing)
             finally:
                 cell.close()
         finally:
@@ -259,9 +266,20 @@ class Replay:
             for name, timeline in self.timelines.items()
         }
         self.joint_limits = {name: _arm_limits(cell, name) for name in cell.robots}
+        self.sensor = CartonSensor(
+            cell,
+            settings.feedback_sensing,
+            settings.sensing_seed,
+            T_world_from_ref=self.T_world_from_ref,
+        )
         self.feedbacks = [  # the operations corrected by what the cameras see of the carton
             PoseFeedback(
-                op, cell, settings, self.reported_from_true[op.robot], op.kind != "pick_place"
+                op,
+                cell,
+                self.sensor,
+                settings,
+                self.reported_from_true[op.robot],
+                op.kind != "pick_place",
             )
             for op in plan.operations
             if (op.kind == "push" and settings.feedback)
@@ -292,6 +310,7 @@ class Replay:
         held: dict[str, np.ndarray] = {}
         for step in range(steps + 1):
             time_s = step / PHYSICS_HZ
+            self.sensor.capture(time_s)
             for name, timeline in self.timelines.items():
                 joints, opening = timeline.at(time_s)
                 feedback = next(

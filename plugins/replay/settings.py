@@ -48,6 +48,13 @@ class ReplaySettings:
         "",
         "a first pick-and-place carries the carton along the plan with the grasp as it is",
     )
+    feedback_sensing: str = setting(
+        "exact",
+        "",
+        "what the feedback sees of the carton: 'vision' (the vision stage's measured noise, "
+        "latency and losses, docs/planning.md) or 'exact' (the simulator's pose)",
+    )
+    sensing_seed: int = setting(0, "", "seed of the vision sensing's noise and losses", low=0)
     sample_hz: float = setting(
         30.0, "Hz", "rate at which the carton's replayed path is recorded", above=0
     )

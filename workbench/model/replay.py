@@ -72,6 +72,8 @@ class ReplayResult(Record):
     of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
     `snapshots` [K, H, W, 3] are rendered RGB frames of the replay at `snapshot_times_s` [K].
     `world` is the world the replay was simulated in (where the object started).
+    `feedback_sensing` is what the feedback saw of the object: "vision", "exact" (the
+    simulator's pose, and what files written before it was recorded ran) or "none".
     """
 
     demo: str
@@ -85,6 +87,7 @@ class ReplayResult(Record):
     snapshot_times_s: np.ndarray = array_field(float, (-1,))
     snapshots: np.ndarray = array_field(np.uint8, (-1, -1, -1, 3))
     world: World | None = None
+    feedback_sensing: str = "exact"
 
     def save(self, path: Path) -> None:
         """Write replay.json and, beside it, the object path as replay_poses.csv and the
