@@ -136,12 +136,16 @@ def _replay(run: RunFolder, sensing: str) -> ReplayResult:
 def test_a_replay_steered_by_vision_reaches_the_true_goal(tmp_path: Path) -> None:
     """The short push replayed with vision sensing. Bound: the exact-sensing replay's error
     plus the sensed pose's 95th-percentile error (1.14 mm, 1.2 deg; the feedback can do no
-    better than it sees), within the goals (5 mm, 3 deg)."""
+    better than it sees), within the goals (5 mm, 3 deg): 0.50 mm, 0.35 deg (exact: 1.0 mm,
+    2.4 deg). Replayed again, the same path."""
     scene = load_scene(SHORT_SCENE)
     entry = StageCache().run(scene, (*PERCEPTION, "segmenter", "planner"), {})
     run = RunFolder(entry)
     vision, exact = _replay(run, "vision"), _replay(run, "exact")
     assert (vision.feedback_sensing, exact.feedback_sensing) == ("vision", "exact")
+    again = _replay(run, "vision").path
+    assert np.array_equal(again.positions_m, vision.path.positions_m)
+    assert np.array_equal(again.quaternions_xyzw, vision.path.quaternions_xyzw)
     seen = {error.goal: error for error in vision.goal_errors}["truth"]
     ideal = {error.goal: error for error in exact.goal_errors}["truth"]
     assert seen.position_error_m <= min(ideal.position_error_m + 1.14e-3, 0.005), seen
