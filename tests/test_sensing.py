@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -133,7 +134,7 @@ def _replay(run: RunFolder, sensing: str) -> ReplayResult:
     return graded_against_truth(dataclasses.replace(result, world=world), scene.root)
 
 
-def test_a_replay_steered_by_vision_reaches_the_true_goal(tmp_path: Path) -> None:
+def test_a_replay_steered_by_vision_reaches_the_true_goal_and_says_so(tmp_path: Path) -> None:
     """The short push replayed with vision sensing. Bound: the exact-sensing replay's error
     plus the sensed pose's 95th-percentile error (1.14 mm, 1.2 deg; the feedback can do no
     better than it sees), within the goals (5 mm, 3 deg): 0.50 mm, 0.35 deg (exact: 1.0 mm,
@@ -151,3 +152,9 @@ def test_a_replay_steered_by_vision_reaches_the_true_goal(tmp_path: Path) -> Non
     assert seen.position_error_m <= min(ideal.position_error_m + 1.14e-3, 0.005), seen
     assert seen.orientation_error_deg <= min(ideal.orientation_error_deg + 1.2, 3.0), seen
     assert not vision.events, vision.events
+    vision.save(tmp_path / "replay.json")
+    assert ReplayResult.load(tmp_path / "replay.json").feedback_sensing == "vision"
+    record = json.loads((tmp_path / "replay.json").read_text())
+    del record["feedback_sensing"]  # a file written before the sensing was recorded
+    (tmp_path / "replay.json").write_text(json.dumps(record))
+    assert ReplayResult.load(tmp_path / "replay.json").feedback_sensing == "exact"
