@@ -267,6 +267,15 @@ def test_parameters_resolve_with_defaults_and_types() -> None:
     assert implementation.resolve_parameters({"gate": 2})["gate"] == 2.0
 
 
+def test_a_string_parameter_with_choices_takes_only_those() -> None:
+    mode = Parameter("mode", "exact", "", "", choices=("vision", "exact"))
+    assert mode.parse("vision") == "vision"
+    with pytest.raises(
+        ValueError, match=r"'mode' expects one of \['vision', 'exact'\], found 'eyes'"
+    ):
+        mode.check("eyes")
+
+
 def test_a_declared_range_and_finiteness_are_checked() -> None:
     gate = Parameter("gate", 3.0, "px", "", low=0.5, high=10)
     assert gate.check(0.5) == 0.5 and gate.parse("10") == 10.0

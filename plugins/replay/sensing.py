@@ -21,8 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.api import PluginError
 from workbench.simulation.cell import Cell
-
-SENSING_MODES = ("vision", "exact")
+from workbench_plugins.replay.settings import SENSING_MODES
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 from workbench.api import parameters_of, setting
 
+SENSING_MODES = ("vision", "exact")  # what the feedback may see: see sensing.py
+
 
 @dataclass(frozen=True)
 class ReplaySettings:
@@ -53,6 +55,7 @@ class ReplaySettings:
         "",
         "what the feedback sees of the carton: 'vision' (the vision stage's measured noise, "
         "latency and losses, docs/planning.md) or 'exact' (the simulator's pose)",
+        choices=SENSING_MODES,
     )
     sensing_seed: int = setting(0, "", "seed of the vision sensing's noise and losses", low=0)
     sample_hz: float = setting(

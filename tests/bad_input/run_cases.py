@@ -76,6 +76,11 @@ PARAMETER_CASES += [
         ("min_markers", "expects an integer >= 3, found 2"),
         write_config("[reconstructor.parameters]\nmin_markers = 2\n"),
     ),
+    Case(
+        "parameter not among its choices",
+        run_with("--set", "executor.feedback_sensing=eyes"),
+        ("feedback_sensing", "expects one of ['vision', 'exact'], found 'eyes'"),
+    ),
     Case("set of an unknown stage", run_with("--set", "tracer.gate_sigma=4"), ("tracer",)),
     Case("set without a value", run_with("--set", "tracker.gate_sigma"), ("STAGE.PARAM=VALUE",)),
     Case("config file missing", run_with(*CONFIG), ("config.toml", "not found")),

@@ -35,7 +35,7 @@ def no_progress(label: str, done: int, total: int) -> None:
 class Parameter:
     """A tunable parameter of a stage implementation; `unit` is e.g. 'px', 'm', 'deg' or ''.
     A number may declare the range it must lie in: `low` and `high` inclusive, `above`
-    exclusive (`above=0`: positive)."""
+    exclusive (`above=0`: positive); a string the `choices` it must be one of."""
 
     name: str
     default: ParameterValue
@@ -44,10 +44,13 @@ class Parameter:
     low: float | None = None
     high: float | None = None
     above: float | None = None
+    choices: tuple[str, ...] = ()
 
     @property
     def expected(self) -> str:
         """What a value must be, in words: its type and declared range."""
+        if self.choices:
+            return f"one of {list(self.choices)}"
         kind = {int: "an integer", float: "a float", str: "a string"}.get(type(self.default))
         bounds = [f"> {self.above:g}"] if self.above is not None else []
         bounds += [f">= {self.low:g}"] if self.low is not None else []
@@ -78,6 +81,8 @@ class Parameter:
         numeric = kind in (int, float) and not isinstance(value, bool)
         if not (isinstance(value, kind) or (kind is float and numeric and isinstance(value, int))):
             raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
+        if self.choices and value not in self.choices:
+            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
         if kind in (int, float) and not (
             math.isfinite(value)
             and (self.above is None or value > self.above)
@@ -99,11 +104,14 @@ def setting(
     low: float | None = None,
     high: float | None = None,
     above: float | None = None,
+    choices: tuple[str, ...] = (),
 ) -> Any:
     """A field of a settings dataclass that its stage offers as a parameter: the default, the
-    unit ('' for none), a one-line description and the range a number must lie in, read by
-    `parameters_of`."""
-    return field(default=default, metadata={PARAMETER: (unit, description, low, high, above)})
+    unit ('' for none), a one-line description, and the range a number must lie in or the
+    choices of a string, read by `parameters_of`."""
+    return field(
+        default=default, metadata={PARAMETER: (unit, description, low, high, above, choices)}
+    )
 
 
 def parameters_of(*settings: type) -> tuple[Parameter, ...]:
