@@ -4,18 +4,21 @@ replay's final pose graded against the true goal.
 
 Run twice per demonstration: with the carton starting where the scene's truth puts it, and
 with it starting at the reconstructed pose, as if no truth existed (a copy of the scene
-without truth/<demo>/poses.csv; the true goal is read from the original). Reports, per run,
-the distribution of the final error (median, 95th percentile, worst with its seed), the
-toppled cartons (the face it rests on is not the true goal's), the contact or grasp lost,
-the demonstrations refused (with the stage and the reason) and those failing otherwise.
-Targets (issue 17): every accepted demonstration within 5 mm and 3 deg of the true goal; the
-95th percentile within 3 mm and 2 deg; no carton toppled or dropped; at most 1 refusal in 30.
+without truth/<demo>/poses.csv; the true goal is read from the original). Each run's plan is
+replayed three ways: with the feedback seeing what the cameras would ("vision", the
+executor's `feedback_sensing`), seeing the simulator's exact pose ("exact") and with every
+feedback off ("open loop"). Reports, per start and replay, the distribution of the final
+error (median, 95th percentile, worst with its seed), the toppled cartons (the face it rests
+on is not the true goal's), the contact or grasp lost, the demonstrations refused (with the
+stage and the reason) and those failing otherwise. Targets (issue 17), with vision: every
+accepted demonstration within 5 mm and 3 deg of the true goal; the 95th percentile within
+3 mm and 2 deg; no carton toppled or dropped; at most 1 refusal in 30.
 
 Renders are cached in CACHE (default ~/.cache/workbench/fidelity) and reused while their
 recipes are unchanged; runs are redone each time.
 
     python benchmarks/bench_fidelity.py [--count 30] [--seed 1000] [--cache DIR]
-        [--size 480x312] [--shadows] [--json FILE]
+        [--size 480x312] [--shadows] [--jobs 2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import json
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -36,22 +40,31 @@ from workbench.simulation.families import render_family
 
 DEMO = "demo"
 STARTS = ("truth", "reconstruction")
+REPLAYS = {
+    "vision": ("--set", "executor.feedback_sensing=vision"),
+    "exact": ("--set", "executor.feedback_sensing=exact"),
+    "open loop": tuple(
+        word
+        for feedback in ("feedback", "regrasp_feedback", "carry_feedback")
+        for word in ("--set", f"executor.{feedback}=false")
+    ),
+}
 TARGETS = {"every_mm": 5.0, "every_deg": 3.0, "p95_mm": 3.0, "p95_deg": 2.0}
 TOPPLED_DEG = 45.0  # the carton's up axis this far from the true goal's: another face down
 
 
-def run_pipeline(scene: Path, out: Path) -> tuple[int, str]:
-    """`workbench run SCENE --out OUT --no-report`; its exit status and error lines."""
-    shutil.rmtree(out, ignore_errors=True)
-    shutil.rmtree(out.with_name(out.name + ".failed"), ignore_errors=True)
-    command = [sys.executable, "-m", "workbench.framework.cli", "run", str(scene)]
-    result = subprocess.run(
-        [*command, "--out", str(out), "--no-report"],
-        capture_output=True,
-        text=True,
-    )
+def workbench(*words: str) -> tuple[int, str]:
+    """The workbench command; its exit status and its lines of errors and notes."""
+    command = [sys.executable, "-m", "workbench.framework.cli", *words]
+    result = subprocess.run(command, capture_output=True, text=True)
     errors = [line for line in result.stderr.splitlines() if line.startswith("workbench: ")]
     return result.returncode, " ".join(errors)
+
+
+def fresh(out: Path) -> Path:
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.rmtree(out.with_name(out.name + ".failed"), ignore_errors=True)
+    return out
 
 
 def without_true_start(scene: Path, copy: Path) -> Path:
@@ -93,21 +106,31 @@ def refusal(message: str) -> str | None:
     return message if any(stage in message for stage in planning) else None
 
 
-def measure(scenes: list[Path], cache: Path, start: str) -> list[dict[str, object]]:
-    rows = []
-    for scene in scenes:
-        runs = cache / f"runs-{start}"
-        source = (
-            scene if start == "truth" else without_true_start(scene, runs / "scenes" / scene.name)
-        )
-        status, message = run_pipeline(source, runs / scene.name)
-        row: dict[str, object] = {"scene": scene.name, "status": status}
+def measure(scenes: list[Path], cache: Path, start: str, jobs: int) -> dict[str, list[dict]]:
+    """Each scene through the pipeline, then its plan replayed each way of `REPLAYS`; `jobs`
+    scenes at a time (each in its own processes)."""
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        per_scene = list(pool.map(lambda scene: measure_scene(scene, cache, start), scenes))
+    return {replay: [rows[replay] for rows in per_scene] for replay in REPLAYS}
+
+
+def measure_scene(scene: Path, cache: Path, start: str) -> dict[str, dict[str, object]]:
+    runs = cache / f"runs-{start}"
+    source = scene if start == "truth" else without_true_start(scene, runs / "scenes" / scene.name)
+    planned = fresh(runs / scene.name)
+    status, message = workbench("run", str(source), "--out", str(planned), "--no-report")
+    rows = {}
+    for replay, options in REPLAYS.items():
+        row: dict[str, object] = {"scene": scene.name}
         if status == 0:
-            row |= graded(scene, runs / scene.name)
+            out = fresh(runs / f"{scene.name}-{replay.replace(' ', '-')}")
+            shutil.copytree(planned, out)
+            replayed, problem = workbench("replay", str(out), *options)
+            row |= graded(scene, out) if replayed == 0 else {"failed": problem}
         else:
             row["refused" if refusal(message) else "failed"] = message
-        print(f"  {start:<14} {scene.name:<12} {_line(row)}", flush=True)
-        rows.append(row)
+        print(f"  {start:<14} {replay:<9} {scene.name:<12} {_line(row)}", flush=True)
+        rows[replay] = row
     return rows
 
 
@@ -155,6 +178,7 @@ def main() -> None:
     parser.add_argument("--size", default="480x312", help="image size of the renders")
     parser.add_argument("--shadows", action="store_true", help="render shadows (twice as slow)")
     parser.add_argument("--json", type=Path, help="write the rows and the summaries here")
+    parser.add_argument("--jobs", type=int, default=1, help="scenes run at a time")
     arguments = parser.parse_args()
     width, _, height = arguments.size.partition("x")
     overrides = {"video.width": int(width), "video.height": int(height)}
@@ -162,10 +186,14 @@ def main() -> None:
         overrides["lighting.shadow"] = False
     print(f"rendering (or reusing) {arguments.count} random demonstrations in {arguments.cache}")
     scenes = render_family(arguments.cache, arguments.count, arguments.seed, overrides=overrides)
-    results = {start: measure(scenes, arguments.cache, start) for start in STARTS}
-    summaries = {start: summary(rows) for start, rows in results.items()}
-    for start, figures in summaries.items():
-        print(f"carton started at the {start}: {json.dumps(figures)}")
+    results = {start: measure(scenes, arguments.cache, start, arguments.jobs) for start in STARTS}
+    summaries = {
+        start: {replay: summary(rows) for replay, rows in replays.items()}
+        for start, replays in results.items()
+    }
+    for start, replays in summaries.items():
+        for replay, figures in replays.items():
+            print(f"carton started at the {start}, {replay}: {json.dumps(figures)}")
     print(f"targets: {json.dumps(TARGETS)}; no toppled or dropped carton; at most 1 refusal in 30")
     if arguments.json:
         arguments.json.write_text(json.dumps({"rows": results, "summaries": summaries}, indent=2))
