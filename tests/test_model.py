@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from workbench.model import (
     Segmentation,
     Segmentations,
     SegmentDeviation,
+    Shortfall,
     TrajectoryBundle,
 )
 
@@ -198,7 +200,15 @@ def replay_results(draw) -> ReplayResult:
         demo=draw(NAMES),
         goal_errors=[GoalError(draw(NAMES), draw(FLOATS), draw(FLOATS))],
         segment_deviations=[
-            SegmentDeviation(draw(st.integers(0, 9)), "push", draw(FLOATS), draw(FLOATS))
+            SegmentDeviation(draw(st.integers(0, 9)), "push", draw(FLOATS), draw(FLOATS)),
+            SegmentDeviation(
+                draw(st.integers(0, 9)),
+                "constrained",
+                *(draw(FLOATS) for _ in range(4)),
+                end_frame=draw(st.integers(-1, 99)),
+                end_time_s=draw(FLOATS),
+                end_errors=[GoalError(draw(NAMES), draw(FLOATS), draw(FLOATS))],
+            ),
         ],
         events=[ReplayEvent(draw(FINITE), draw(NAMES), draw(st.none() | NAMES), draw(st.text()))],
         max_slip_m=draw(FLOATS),
@@ -207,6 +217,10 @@ def replay_results(draw) -> ReplayResult:
         path=draw(pose_paths()),
         snapshot_times_s=draw(float_arrays(2)),
         snapshots=np.arange(2 * 3 * 4 * 3, dtype=np.uint8).reshape(2, 3, 4, 3),
+        shortfalls=[
+            Shortfall(draw(st.integers(0, 9)), "push", draw(FLOATS), draw(FLOATS), draw(st.text()))
+            for _ in range(draw(st.integers(0, 2)))
+        ],
     )
 
 
@@ -315,3 +329,39 @@ def test_malformed_files_name_the_file(tmp_path: Path) -> None:
         Calibration.load(calibration)
     with pytest.raises(DataFileError, match="file not found"):
         PixelTracks.load(tmp_path / "absent.npz")
+
+
+def test_a_replay_written_before_segment_end_errors_and_shortfalls_loads(tmp_path: Path) -> None:
+    """replay.json without the orientation deviations, end pose errors and shortfalls (as
+    written before they were recorded) loads with them unmeasured."""
+    path = tmp_path / "replay.json"
+    frames = np.arange(2)
+    ReplayResult(
+        demo="demo",
+        goal_errors=[GoalError("reconstructed", 0.001, 0.5)],
+        segment_deviations=[SegmentDeviation(1, "constrained", 0.002, 0.003)],
+        events=[],
+        max_slip_m=0.0,
+        feedback_used=True,
+        uncalibrated_error_m=0.0,
+        path=PosePath(
+            frames,
+            0.1 * frames,
+            np.zeros((2, 3)),
+            np.tile([0, 0, 0, 1.0], (2, 1)),
+            np.ones(2, bool),
+        ),
+        snapshot_times_s=np.zeros(0),
+        snapshots=np.zeros((0, 1, 1, 3), np.uint8),
+    ).save(path)
+    data = json.loads(path.read_text())
+    del data["shortfalls"]
+    data["segment_deviations"] = [
+        {key: data["segment_deviations"][0][key] for key in ("segment", "kind", "mean_m", "max_m")}
+    ]
+    path.write_text(json.dumps(data))
+    loaded = ReplayResult.load(path)
+    (deviation,) = loaded.segment_deviations
+    assert loaded.shortfalls == [] and deviation.mean_m == 0.002
+    assert np.isnan(deviation.mean_deg) and np.isnan(deviation.end_time_s)
+    assert deviation.end_frame == -1 and deviation.end_error("reconstructed") is None

@@ -27,7 +27,6 @@ from workbench.model import (
     ReplayEvent,
     ReplayResult,
     Segmentation,
-    SegmentDeviation,
     World,
 )
 from workbench.scene import Scene
@@ -40,6 +39,7 @@ from workbench.simulation.cell import (
     build_cell,
 )
 from workbench.simulation.recipe import LightingSpec
+from workbench_plugins.replay.segments import Trace, segment_deviation, shortfalls_of
 from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240
@@ -252,6 +252,7 @@ class Replay:
         self.times_s: list[float] = []
         self.carton_ref: list[np.ndarray] = []
         self.slip_m = 0.0
+        self.segment_slips_m: dict[int, float] = {}  # the largest slip per carried segment
         self.snapshots: list[np.ndarray] = []
         self.snapshot_times_s: list[float] = []
         self.reported_from_true = {
@@ -336,7 +337,12 @@ class Replay:
         if index not in grip:
             grip[index] = relative
             return
-        self.slip_m = max(self.slip_m, float(np.linalg.norm(relative[:3, 3] - grip[index][:3, 3])))
+        slip_m = float(np.linalg.norm(relative[:3, 3] - grip[index][:3, 3]))
+        self.slip_m = max(self.slip_m, slip_m)
+        if op.segment is not None:
+            self.segment_slips_m[op.segment] = max(
+                self.segment_slips_m.get(op.segment, 0.0), slip_m
+            )
         robot = self.cell.robots[op.robot]
         touching = p.getContactPoints(
             robot.body, self.cell.carton, physicsClientId=self.cell.client
@@ -371,15 +377,24 @@ class Replay:
         return worst
 
     def result(self, poses: PosePath, segmentation: Segmentation) -> ReplayResult:
-        """Goal errors, path deviations per segment, events and the replayed path."""
+        """Goal errors, deviations and end pose errors per segment, the segments whose end pose
+        was not reached, events and the replayed path."""
         final = self.carton_ref[-1]
         errors = [GoalError.of_final("reconstructed", final, poses)]
         path = _pose_path(np.array(self.times_s), np.array(self.carton_ref))
         deviations = [
-            _deviation(index, segment.kind, poses, segment.start, segment.end, path, self.plan)
+            segment_deviation(index, segment, poses, path, self.plan)
             for index, segment in enumerate(segmentation.segments)
             if segment.kind != "rest"
         ]
+        trace = Trace(self.plan, poses, path, self.events, self.segment_slips_m)
+        shortfalls = shortfalls_of(
+            deviations,
+            segmentation.segments,
+            trace,
+            self.settings.segment_tolerance_mm / 1000,
+            self.settings.segment_tolerance_deg,
+        )
         return ReplayResult(
             demo=self.plan.operations[0].demo,
             goal_errors=errors,
@@ -391,6 +406,7 @@ class Replay:
             path=path,
             snapshot_times_s=np.array(self.snapshot_times_s),
             snapshots=np.array(self.snapshots),
+            shortfalls=shortfalls,
         )
 
 
@@ -441,20 +457,3 @@ def _pose_path(times_s: np.ndarray, transforms: np.ndarray) -> PosePath:
         Rotation.from_matrix(transforms[:, :3, :3]).as_quat(),
         np.ones(len(times_s), bool),
     )
-
-
-def _deviation(
-    index: int, kind: str, poses: PosePath, start: int, end: int, path: PosePath, plan: Plan
-) -> SegmentDeviation:
-    """Distance from each demonstrated position of the segment to the nearest replayed one
-    while the segment's operations ran: mean and max."""
-    spans = [(op.times_s[0], op.times_s[-1]) for op in plan.operations if op.segment == index]
-    during = np.zeros(len(path.times_s), bool)
-    for first, last in spans:
-        during |= (path.times_s >= first) & (path.times_s <= last)
-    demonstrated = poses.positions_m[start : end + 1][poses.valid[start : end + 1]]
-    replayed = path.positions_m[during]
-    if len(demonstrated) == 0 or len(replayed) == 0:
-        return SegmentDeviation(index, kind, float("nan"), float("nan"))
-    distances = np.linalg.norm(demonstrated[:, None] - replayed[None], axis=2).min(axis=1)
-    return SegmentDeviation(index, kind, float(distances.mean()), float(distances.max()))

@@ -51,6 +51,19 @@ class ReplaySettings:
     sample_hz: float = setting(
         30.0, "Hz", "rate at which the carton's replayed path is recorded", above=0
     )
+    segment_tolerance_mm: float = setting(
+        3.0,
+        "mm",
+        "a segment ending farther than this from its demonstrated pose falls short",
+        above=0,
+    )
+    segment_tolerance_deg: float = setting(
+        2.0,
+        "deg",
+        "a segment ending turned more than this from its demonstrated pose falls short",
+        above=0,
+        high=180,
+    )
 
 
 PARAMETERS = parameters_of(ReplaySettings)

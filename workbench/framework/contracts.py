@@ -443,7 +443,8 @@ def _operation(operation: Operation, index: int, segments: int) -> None:
 
 def check_replay(result: Any, demo: str, segmentation: Segmentation) -> ReplayResult:
     """An executor's ReplayResult of `demo`: its error from the reconstructed goal, deviations
-    of the demonstration's segments, a replayed path ending in a finite pose, finite
+    of the demonstration's segments with finite end pose errors, shortfalls of those segments
+    with a cause, a replayed path ending in a finite pose, finite
     figures, one snapshot per snapshot time."""
     result = checked_record(result, ReplayResult)
     if result.demo != demo:
@@ -462,6 +463,10 @@ def check_replay(result: Any, demo: str, segmentation: Segmentation) -> ReplayRe
                 f"segment {deviation.segment}",
                 f"segment indices 0..{segments - 1}",
             )
+    ends = [[e.position_error_m, e.orientation_error_deg] for d in result.segment_deviations
+            for e in d.end_errors]  # fmt: skip
+    _finite("ReplayResult", "segment_deviations end_errors", np.array(ends).reshape(-1, 2))
+    _check_shortfalls(result, segments)
     _finite("ReplayResult", "max_slip_m", np.array([result.max_slip_m]))
     _finite("ReplayResult", "event times", np.array([e.time_s for e in result.events]))
     path = checked_record(result.path, PosePath, " as the replayed path")
@@ -477,3 +482,19 @@ def check_replay(result: Any, demo: str, segmentation: Segmentation) -> ReplayRe
             f"one per snapshot time ({len(result.snapshot_times_s)})",
         )
     return result
+
+
+def _check_shortfalls(result: ReplayResult, segments: int) -> None:
+    """Each shortfall names a segment of the demonstration, how far (finite) and a cause."""
+    for shortfall in result.shortfalls:
+        if not 0 <= shortfall.segment < segments:
+            raise malformed(
+                "ReplayResult",
+                "shortfalls",
+                f"segment {shortfall.segment}",
+                f"segment indices 0..{segments - 1}",
+            )
+        if not shortfall.cause:
+            raise malformed("ReplayResult", "shortfalls", "an empty cause", "a cause")
+    misses = [[s.position_error_m, s.orientation_error_deg] for s in result.shortfalls]
+    _finite("ReplayResult", "shortfalls", np.array(misses).reshape(-1, 2))

@@ -83,9 +83,11 @@ def _replay(figures: Mapping[str, Any]) -> str:
         else "no operation follows a demonstrated segment"
     )
     events = f", events: {', '.join(figures['events'])}" if figures["events"] else ""
+    short = figures.get("shortfalls")  # absent from figures recorded before shortfalls
+    shortfalls = f"; short of the demonstration: {'; '.join(short)}" if short else ""
     return (
         f"{goal['position_mm']:.1f} mm, {goal['orientation_deg']:.1f} deg from the {which} goal; "
-        f"{path}{events}"
+        f"{path}{events}{shortfalls}"
     )
 
 

@@ -246,8 +246,8 @@ def replay(executor: Any, job: StageJob, plan: Plan, demo: str, out: Path) -> Fi
 
 
 def replay_figures(result: ReplayResult) -> Figures:
-    """The headline figures of a replay: goal errors, path deviations, slip, events, and where
-    the carton started."""
+    """The headline figures of a replay: goal errors, path deviations, slip, the segments that
+    fell short of their demonstrated end pose, events, and where the carton started."""
     return {
         **{
             f"{error.goal}_goal": {
@@ -261,6 +261,7 @@ def replay_figures(result: ReplayResult) -> Figures:
             for d in result.segment_deviations
         },
         "max_slip_mm": round(result.max_slip_m * 1000, 2),
+        "shortfalls": [shortfall.text() for shortfall in result.shortfalls],
         "events": [f"{event.kind} ({event.robot})" for event in result.events],
         "world": result.world.source if result.world else None,
     }

@@ -85,9 +85,15 @@ def events_text(replay: ReplayResult) -> str:
     )
 
 
+def shortfalls_text(replay: ReplayResult) -> str:
+    """The segments whose end pose the replay did not reach, in one line."""
+    return "; ".join(shortfall.text() for shortfall in replay.shortfalls)
+
+
 def replay_metric_rows(demo: str, replay: ReplayResult) -> list[Row]:
     """A replay graded against the tolerances: the final pose against the demonstrated goal
-    (truth when present), the mean path deviation per segment, the slip; events noted."""
+    (truth when present), the mean path deviation per segment, the slip; events and the
+    segments short of their demonstrated end pose noted."""
     goal = demonstrated_goal(replay)
     source = f"{demo}/replay.json"
     rows = []
@@ -120,6 +126,9 @@ def replay_metric_rows(demo: str, replay: ReplayResult) -> list[Row]:
         check(f"replay {demo} largest slip (mm)", 1000 * replay.max_slip_m, "slip_mm", source)
     )
     rows.append(note(f"replay {demo} events", events_text(replay) or "none"))
+    rows.append(
+        note(f"replay {demo} segments short of their end pose", shortfalls_text(replay) or "none")
+    )
     return rows
 
 

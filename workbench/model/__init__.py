@@ -15,7 +15,13 @@ from workbench.model.codec import Record
 from workbench.model.paths import MarkerPath, PosePath
 from workbench.model.plan import Carry, Operation, Plan
 from workbench.model.program import Program
-from workbench.model.replay import GoalError, ReplayEvent, ReplayResult, SegmentDeviation
+from workbench.model.replay import (
+    GoalError,
+    ReplayEvent,
+    ReplayResult,
+    SegmentDeviation,
+    Shortfall,
+)
 from workbench.model.segments import SEGMENT_KINDS, Segment, Segmentation, Segmentations
 from workbench.model.tracks import PixelTracks
 from workbench.model.world import World
@@ -43,6 +49,7 @@ __all__ = [
     "SegmentDeviation",
     "Segmentation",
     "Segmentations",
+    "Shortfall",
     "TrajectoryBundle",
     "World",
 ]

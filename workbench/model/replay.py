@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,13 @@ SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots")
 NO_FRAMES = {"times_s": np.zeros(0), "frames": np.zeros((0, 0, 0, 3), np.uint8)}
 
 
+def pose_at_time(path: PosePath, time_s: float) -> np.ndarray:
+    """The pose (4x4) of a sampled path at its last sample at or before `time_s` (its first
+    sample for an earlier time)."""
+    index = max(int(np.searchsorted(path.times_s, time_s, side="right")) - 1, 0)
+    return matrix_from_pose(path.positions_m[index], path.quaternions_xyzw[index])
+
+
 @dataclass(eq=False)
 class GoalError(Record):
     """How far the replayed object ended from a goal pose (`goal`: truth or reconstructed)."""
@@ -29,25 +37,69 @@ class GoalError(Record):
     orientation_error_deg: float
 
     @classmethod
+    def between(cls, goal: str, T_reached: np.ndarray, T_goal: np.ndarray) -> GoalError:
+        """The error of the pose `T_reached` (4x4) from the pose `T_goal` (4x4)."""
+        return cls(
+            goal,
+            float(np.linalg.norm(T_reached[:3, 3] - T_goal[:3, 3])),
+            float(rotation_angle_deg(T_reached[:3, :3], T_goal[:3, :3])),
+        )
+
+    @classmethod
     def of_final(cls, goal: str, T_final: np.ndarray, target: PosePath) -> GoalError:
         """The error of the final pose `T_final` (4x4) from the target path's last valid pose."""
         last = int(np.flatnonzero(target.valid)[-1])
         T_goal = matrix_from_pose(target.positions_m[last], target.quaternions_xyzw[last])
-        return cls(
-            goal,
-            float(np.linalg.norm(T_final[:3, 3] - T_goal[:3, 3])),
-            float(rotation_angle_deg(T_final[:3, :3], T_goal[:3, :3])),
-        )
+        return cls.between(goal, T_final, T_goal)
 
 
 @dataclass(eq=False)
 class SegmentDeviation(Record):
-    """Distance of the replayed object path from the demonstrated one over one segment."""
+    """How the replayed object followed one segment of the demonstration.
+
+    `mean_m` / `max_m`: distance from each demonstrated position of the segment to the nearest
+    replayed one while the segment's operations ran; `mean_deg` / `max_deg`: the angle between
+    each demonstrated orientation and the replayed orientation at that same nearest sample.
+    `end_errors` are the replayed pose at `end_time_s` (when the next segment's first operation
+    starts, else the end of the replay) against the pose at the segment's last valid frame
+    `end_frame`: the demonstrated one ("reconstructed") and, where the scene has truth, the true
+    one ("truth"). NaN, -1 and no end errors: no operation of the plan follows the segment
+    (or a replay.json written before these figures existed).
+    """
 
     segment: int
     kind: str
     mean_m: float
     max_m: float
+    mean_deg: float = math.nan
+    max_deg: float = math.nan
+    end_frame: int = -1
+    end_time_s: float = math.nan
+    end_errors: list[GoalError] = field(default_factory=list)
+
+    def end_error(self, goal: str) -> GoalError | None:
+        """The end pose error against `goal` ("reconstructed", "truth"), if measured."""
+        return next((error for error in self.end_errors if error.goal == goal), None)
+
+
+@dataclass(eq=False)
+class Shortfall(Record):
+    """A segment whose replayed end pose missed the demonstrated one by more than the
+    executor's tolerance: how far, and why as far as the replay knows (`cause`, "no cause
+    recorded" when it knows nothing)."""
+
+    segment: int
+    kind: str
+    position_error_m: float
+    orientation_error_deg: float
+    cause: str
+
+    def text(self) -> str:
+        """One line: "segment 2 (constrained) ended 4.1 mm, 10.0 deg off: <cause>"."""
+        return (
+            f"segment {self.segment} ({self.kind}) ended {1000 * self.position_error_m:.1f} mm, "
+            f"{self.orientation_error_deg:.1f} deg off: {self.cause}"
+        )
 
 
 @dataclass(eq=False)
@@ -72,6 +124,8 @@ class ReplayResult(Record):
     of the robots' own reported frames: the error that calibrating in the robot's frame cancels.
     `snapshots` [K, H, W, 3] are rendered RGB frames of the replay at `snapshot_times_s` [K].
     `world` is the world the replay was simulated in (where the object started).
+    `shortfalls` are the segments whose end pose the physics did not reach (none in a
+    replay.json written before they were recorded).
     """
 
     demo: str
@@ -85,6 +139,7 @@ class ReplayResult(Record):
     snapshot_times_s: np.ndarray = array_field(float, (-1,))
     snapshots: np.ndarray = array_field(np.uint8, (-1, -1, -1, 3))
     world: World | None = None
+    shortfalls: list[Shortfall] = field(default_factory=list)
 
     def save(self, path: Path) -> None:
         """Write replay.json and, beside it, the object path as replay_poses.csv and the

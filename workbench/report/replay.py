@@ -16,9 +16,10 @@ from workbench.grading.metrics import (
     events_text,
     goal_error,
     replay_passes,
+    shortfalls_text,
     withheld,
 )
-from workbench.model import GoalError, PosePath, ReplayResult, Segmentation
+from workbench.model import GoalError, PosePath, ReplayResult, Segmentation, SegmentDeviation
 from workbench.report.drawing import (
     KIND_COLOURS,
     OTHER_KIND_COLOUR,
@@ -36,7 +37,8 @@ from workbench.report.runs import ReplayFrames, RunView
 def _deviation_labels(
     axes: Any, replay: ReplayResult, poses: PosePath, segmentation: Segmentation | None
 ) -> None:
-    """The moving segments coloured by kind, labelled with their mean / largest deviation."""
+    """The moving segments coloured by kind, labelled with their mean / largest deviation
+    (position, orientation)."""
     segments = segmentation.segments if segmentation is not None else []
     shown: set[str] = set()
     for deviation in replay.segment_deviations:
@@ -53,7 +55,8 @@ def _deviation_labels(
             label=kind_label(deviation.kind, shown),
         )
         axes.annotate(
-            f"{deviation.segment}: {1000 * deviation.mean_m:.1f} / {1000 * deviation.max_m:.1f} mm",
+            f"{deviation.segment}: {1000 * deviation.mean_m:.1f} / {1000 * deviation.max_m:.1f} mm"
+            f", {deviation.mean_deg:.1f} / {deviation.max_deg:.1f} deg",
             points[len(points) // 2, :2],
             xytext=(8, 8),
             textcoords="offset points",
@@ -131,23 +134,38 @@ def replay_pictures(view: RunView, demo: str) -> list[Picture]:
     return pictures
 
 
+def _segment_rows(deviation: SegmentDeviation) -> list[tuple[str, str]]:
+    """A segment's path deviation (position, orientation) and its end pose errors."""
+    name = f"segment {deviation.segment} ({deviation.kind})"
+    return [
+        (
+            f"{name} path deviation mean / largest (mm)",
+            f"{1000 * deviation.mean_m:.2f} / {1000 * deviation.max_m:.2f}",
+        ),
+        (
+            f"{name} orientation deviation mean / largest (deg)",
+            f"{deviation.mean_deg:.2f} / {deviation.max_deg:.2f}",
+        ),
+        *(
+            (f"{name} end pose error vs {error.goal} (mm / deg)", _goal_text(error))
+            for error in deviation.end_errors
+        ),
+    ]
+
+
 def replay_rows(replay: ReplayResult) -> list[dict[str, str]]:
-    """The replay's figures: goal errors, deviation per segment, slip, events, feedback,
-    uncalibrated error (values as text: one column of mixed kinds)."""
+    """The replay's figures: goal errors, deviations and end pose errors per segment, the
+    segments short of their demonstrated end pose, slip, events, feedback, uncalibrated error
+    (values as text: one column of mixed kinds)."""
     rows = []
     for error in replay.goal_errors:
         rows += [
             (f"final position error vs {error.goal} goal (mm)", 1000 * error.position_error_m),
             (f"final orientation error vs {error.goal} goal (deg)", error.orientation_error_deg),
         ]
+    rows += [row for d in replay.segment_deviations for row in _segment_rows(d)]
     rows += [
-        (
-            f"segment {d.segment} ({d.kind}) path deviation mean / largest (mm)",
-            f"{1000 * d.mean_m:.2f} / {1000 * d.max_m:.2f}",
-        )
-        for d in replay.segment_deviations
-    ]
-    rows += [
+        ("segments short of their demonstrated end pose", shortfalls_text(replay) or "none"),
         ("largest slip while held (mm)", 1000 * replay.max_slip_m),
         ("events", events_text(replay) or "none"),
         ("feedback used", str(replay.feedback_used)),
