@@ -114,8 +114,9 @@ def shortfalls_of(
         ):
             continue
         ops = [op for op in trace.plan.operations if op.segment == deviation.segment]
+        toppled = _toppled(deviation, trace)
         causes = [
-            *_toppled(deviation, trace),
+            *toppled,
             *_events_during(trace.events, ops[0].times_s[0], deviation.end_time_s),
             *_slipped(trace.slips_m.get(deviation.segment, 0.0)),
             *(
@@ -126,7 +127,7 @@ def shortfalls_of(
             ),
         ]
         cause = "; ".join(causes) or "no cause recorded"
-        if end.orientation_error_deg > tolerance_deg:
+        if end.orientation_error_deg > tolerance_deg and not toppled:  # a turn means little then
             cause += f" ({_turns(segments[deviation.segment], ops[0], deviation, trace)})"
         found.append(
             Shortfall(
