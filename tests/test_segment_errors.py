@@ -12,11 +12,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from workbench.errors import MalformedOutputError
+from workbench.framework import contracts
 from workbench.framework.cli import main
 from workbench.framework.plugins import PluginManager
 from workbench.framework.table import ENTRIES
 from workbench.grading.replay import graded_against_truth, world_of
 from workbench.model import (
+    GoalError,
     Operation,
     Plan,
     PosePath,
@@ -263,3 +266,23 @@ def test_a_plan_whose_last_push_is_cut_short_falls_short_naming_the_segment(
     assert shortfall.position_error_m == end.position_error_m > 0.03  # about half the push
     assert shortfall.cause
     assert shortfall.text().startswith(f"segment {pushed} (constrained) ended ")
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        ({"shortfalls": [Shortfall(7, "constrained", 0.01, 1.0, "x")]}, "segment 7"),
+        ({"shortfalls": [Shortfall(1, "constrained", np.nan, 1.0, "x")]}, "shortfalls NaN"),
+        ({"shortfalls": [Shortfall(1, "constrained", 0.01, 1.0, "")]}, "an empty cause"),
+    ],
+    ids=["segment out of range", "NaN miss", "no cause"],
+)
+def test_the_replay_contract_refuses_a_malformed_shortfall(change: dict, expected: str) -> None:
+    poses, plan, replayed = _demonstration(), _plan(), _replayed()
+    deviation = segment_deviation(1, SEGMENTS[1], poses, replayed, plan)
+    result = ReplayResult(
+        "demo", [GoalError("reconstructed", 0.0, 0.0)], [deviation], [], 0.0, True, 0.0,
+        replayed, np.zeros(0), np.zeros((0, 1, 1, 3), np.uint8), **change,
+    )  # fmt: skip
+    with pytest.raises(MalformedOutputError, match=expected):
+        contracts.check_replay(result, "demo", Segmentation(SEGMENTS, np.zeros((0, 4))))

@@ -376,18 +376,25 @@ class Replay:
                 worst = max(worst, float(np.max(np.linalg.norm(true - reported, axis=1))))
         return worst
 
+    def _seen_from_true(self) -> np.ndarray:
+        """The map from the reference robot's true base frame into the frame the demonstration
+        was reconstructed in (its reported frame, in which the cameras were calibrated), as
+        fitted over its commanded joints; identity when it does not move."""
+        return self.reported_from_true.get(self.plan.reference_robot, np.eye(4))
+
     def result(self, poses: PosePath, segmentation: Segmentation) -> ReplayResult:
         """Goal errors, deviations and end pose errors per segment, the segments whose end pose
         was not reached, events and the replayed path."""
         final = self.carton_ref[-1]
         errors = [GoalError.of_final("reconstructed", final, poses)]
         path = _pose_path(np.array(self.times_s), np.array(self.carton_ref))
+        seen = path.transformed(self._seen_from_true())
         deviations = [
-            segment_deviation(index, segment, poses, path, self.plan)
+            segment_deviation(index, segment, poses, path, self.plan, seen)
             for index, segment in enumerate(segmentation.segments)
             if segment.kind != "rest"
         ]
-        trace = Trace(self.plan, poses, path, self.events, self.segment_slips_m)
+        trace = Trace(self.plan, poses, seen, self.events, self.segment_slips_m)
         shortfalls = shortfalls_of(
             deviations,
             segmentation.segments,

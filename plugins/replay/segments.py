@@ -29,20 +29,31 @@ TOPPLE_TILT_DEG = 20.0
 # Slip in the grasp worth naming as a cause: the report's slip tolerance (the shipped scenes
 # slip under 1 mm).
 SLIP_CAUSE_M = 0.002
-# A push has lost contact once the carton moves less than this for the rest of the push while
-# the plan still moves it by more than the position tolerance.
+# A push has lost contact once the carton moves less than STILL_M for the rest of the push, at
+# least LOST_S of it, while the plan still moves it by more than the position tolerance. LOST_S
+# is well past the push feedback's lead (feedback_lead_s, 0.3 s) and its reaction (a look every
+# 1/30 s, correcting 0.4 of the error): a carton steered ahead of the plan finishes early by
+# about the lead, and is not lost.
 STILL_M = 0.001
+LOST_S = 1.0
 
 
 def segment_deviation(
-    index: int, segment: Segment, poses: PosePath, path: PosePath, plan: Plan
+    index: int,
+    segment: Segment,
+    poses: PosePath,
+    path: PosePath,
+    plan: Plan,
+    seen: PosePath | None = None,
 ) -> SegmentDeviation:
     """How the replayed path `path` followed segment `index` of the demonstrated `poses`.
 
     Each demonstrated pose of the segment is matched with the replayed sample nearest in
     position while the segment's operations ran: the distance and the angle between the two
     orientations give the deviations. The end pose is taken when the next segment's first
-    operation starts (the pose the segment left the carton in), else at the end of the replay.
+    operation starts (the pose the segment left the carton in), else at the end of the replay,
+    from `seen`: the replayed path in the frame the demonstration was reconstructed in (`path`
+    itself when not given).
     """
     ops = [op for op in plan.operations if op.segment == index]
     rows = np.arange(segment.start, segment.end + 1)
@@ -59,7 +70,8 @@ def segment_deviation(
     distances = gaps[np.arange(len(rows)), nearest]
     angles = rotation_angle_deg(demonstrated[:, :3, :3], replayed[nearest, :3, :3])
     end_s = _end_time_s(index, ops, plan, path)
-    end = GoalError.between("reconstructed", pose_at_time(path, end_s), demonstrated[-1])
+    reached = pose_at_time(path if seen is None else seen, end_s)
+    end = GoalError.between("reconstructed", reached, demonstrated[-1])
     return SegmentDeviation(
         index,
         segment.kind,
@@ -191,15 +203,16 @@ def _slipped(slip_m: float) -> list[str]:
 
 
 def _lost_push(op: Operation, path: PosePath, tolerance_m: float) -> list[str]:
-    """The push lost contact: from some time of its push phase on, the carton moved less than
-    STILL_M while the plan still moved it by more than `tolerance_m` (asked only of a segment
-    that ended short in position: a push aiming ahead of the plan may finish early)."""
+    """The push lost contact: from some time of its push phase on, at least LOST_S before its
+    end, the carton moved less than STILL_M while the plan still moved it by more than
+    `tolerance_m` (asked only of a segment that ended short in position)."""
     pushing = np.array(op.phases) == "push"
     if not pushing.any():
         return []
     times_s, planned = op.times_s[pushing], op.object_positions_m[pushing]
     window = (path.times_s >= times_s[0]) & (path.times_s <= times_s[-1])
-    for time_s, position in zip(path.times_s[window], path.positions_m[window], strict=True):
+    looks = window & (path.times_s <= times_s[-1] - LOST_S)
+    for time_s, position in zip(path.times_s[looks], path.positions_m[looks], strict=True):
         later = path.positions_m[window & (path.times_s >= time_s)]
         still = np.linalg.norm(later - position, axis=1).max() < STILL_M
         ahead = planned[times_s >= time_s]
