@@ -360,3 +360,37 @@ def test_a_box_too_wide_for_the_gripper_is_refused_naming_the_span() -> None:
         PlanningError, match=r"gripper span: the object's closest faces are 0\.080 m"
     ):
         planner.plan(wide, calibration, "synthetic", poses, segmentation, lambda *_: None)
+
+
+# The segments' end pose errors against the true pose at each segment's end (docs/results.md)
+# as bounds, twice the largest measured over the scene's segments and at least 1 mm and 1 deg:
+# position (mm), orientation (deg); then the segments the replay must report short of their
+# demonstrated end pose, and whether those are all (False where another segment ends within
+# 0.6 mm or 0.6 deg of the tolerance, as push_pick_push's last push, 1.4 deg off here and up to
+# 2.1 deg on another machine).
+SEGMENT_END_BOUNDS = {
+    "push_pick_push": (7.0, 18.6, {1}, False),  # 0.4-3.5 mm, 0.2-9.3 deg: the corner push
+    "regrasp": (2.6, 1.0, set(), True),  # 1.3 mm, 0.3 deg
+    "dual": (5.2, 1.0, set(), True),  # 1.3-2.6 mm, 0.1-0.2 deg
+    "push_pick_push_robot_error": (7.8, 5.0, set(), False),  # 0.5-3.9 mm, 0.7-2.5 deg
+    "bundle": (1.6, 2.2, set(), False),  # 0.2-0.8 mm, 0.6-1.1 deg (demo2 1.7 deg vs 2.0)
+}
+
+
+@pytest.mark.parametrize(("name", "demo"), REPLAYED)
+def test_replay_segments_end_within_their_published_errors(replayed, name: str, demo: str) -> None:
+    """Every followed segment has its end pose error against the true pose, within the bound;
+    the last one's is the final error against the true goal (the carton rests after it); the
+    published shortfalls are reported."""
+    _, run = replayed(name)
+    result = ReplayResult.load(run.replay_path(demo))
+    position_mm, orientation_deg, short, only = SEGMENT_END_BOUNDS[name]
+    ends = [d.end_error("truth") for d in result.segment_deviations]
+    assert all(end is not None for end in ends), result.segment_deviations
+    assert max(1000 * end.position_error_m for end in ends) <= position_mm, ends
+    assert max(end.orientation_error_deg for end in ends) <= orientation_deg, ends
+    goal = {error.goal: error for error in result.goal_errors}["truth"]
+    assert abs(ends[-1].position_error_m - goal.position_error_m) <= 1e-4, (ends[-1], goal)
+    assert abs(ends[-1].orientation_error_deg - goal.orientation_error_deg) <= 0.1
+    found = {shortfall.segment for shortfall in result.shortfalls}
+    assert found == short if only else short <= found, result.shortfalls
