@@ -100,7 +100,8 @@ def _end_time_s(index: int, ops: list[Operation], plan: Plan, path: PosePath) ->
 @dataclass(frozen=True)
 class Trace:
     """What a replay recorded, from which the shortfalls' causes are read: the plan, the
-    demonstrated poses, the replayed path, the events and the largest slip per segment."""
+    demonstrated poses, the replayed path (in the frame the demonstration was reconstructed
+    in), the events and the largest slip per carried segment."""
 
     plan: Plan
     poses: PosePath
