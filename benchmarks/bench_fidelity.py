@@ -179,7 +179,17 @@ def main() -> None:
     parser.add_argument("--shadows", action="store_true", help="render shadows (twice as slow)")
     parser.add_argument("--json", type=Path, help="write the rows and the summaries here")
     parser.add_argument("--jobs", type=int, default=1, help="scenes run at a time")
+    parser.add_argument(
+        "--summarize",
+        type=Path,
+        nargs="+",
+        metavar="JSON",
+        help="print the summaries of the rows of earlier --json files together, running nothing",
+    )
     arguments = parser.parse_args()
+    if arguments.summarize:
+        report(merged_rows(arguments.summarize), arguments.json)
+        return
     width, _, height = arguments.size.partition("x")
     overrides = {"video.width": int(width), "video.height": int(height)}
     if not arguments.shadows:
@@ -187,6 +197,21 @@ def main() -> None:
     print(f"rendering (or reusing) {arguments.count} random demonstrations in {arguments.cache}")
     scenes = render_family(arguments.cache, arguments.count, arguments.seed, overrides=overrides)
     results = {start: measure(scenes, arguments.cache, start, arguments.jobs) for start in STARTS}
+    report(results, arguments.json)
+
+
+def merged_rows(files: list[Path]) -> dict[str, dict[str, list[dict]]]:
+    """The rows of several --json files, per start and replay, in file order."""
+    merged: dict[str, dict[str, list[dict]]] = {}
+    for file in files:
+        for start, replays in json.loads(file.read_text(encoding="utf-8"))["rows"].items():
+            for replay, rows in replays.items():
+                merged.setdefault(start, {}).setdefault(replay, []).extend(rows)
+    return merged
+
+
+def report(results: dict[str, dict[str, list[dict]]], out: Path | None) -> None:
+    """Print the summary of each start and replay (and write everything to `out`)."""
     summaries = {
         start: {replay: summary(rows) for replay, rows in replays.items()}
         for start, replays in results.items()
@@ -195,8 +220,8 @@ def main() -> None:
         for replay, figures in replays.items():
             print(f"carton started at the {start}, {replay}: {json.dumps(figures)}")
     print(f"targets: {json.dumps(TARGETS)}; no toppled or dropped carton; at most 1 refusal in 30")
-    if arguments.json:
-        arguments.json.write_text(json.dumps({"rows": results, "summaries": summaries}, indent=2))
+    if out:
+        out.write_text(json.dumps({"rows": results, "summaries": summaries}, indent=2))
 
 
 if __name__ == "__main__":
