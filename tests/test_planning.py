@@ -31,6 +31,7 @@ from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
 from workbench.robotics.kinematics import load_robot, tool_pose
 from workbench.robotics.planbuilder import PlanBuilder
+from workbench.robotics.pushes import push
 from workbench.robotics.settings import Limits, Settings
 from workbench.scene import load_scene
 
@@ -110,6 +111,19 @@ def test_a_return_to_the_start_posture_out_of_reach_is_a_planning_error(arm: Arm
     with pytest.raises(PlanningError, match="robot 'left' cannot lift to the safe height") as e:
         builder._park(arm)
     assert "at waypoint" in str(e.value) and "safe_height_m" in str(e.value)
+
+
+def test_a_push_of_an_object_not_resting_on_a_face_is_a_planning_error(arm: Arm) -> None:
+    """A constrained segment over a tilted object (poses filled across a roll, say) cannot be
+    pushed; it was a NaN pushing direction and a LinAlgError."""
+    builder = PlanBuilder([arm], Settings.from_parameters({}), CARTON_M, TABLE, "demo")
+    tilted = np.eye(4)
+    tilted[:3, :3] = Rotation.from_euler("x", 43.0, degrees=True).as_matrix()
+    tilted[:3, 3] = [0.5, 0.0, 0.05]
+    path = np.stack([tilted, tilted])
+    path[1, 0, 3] += 0.05
+    with pytest.raises(PlanningError, match=r"segment 2 \(constrained\): the object starts 43 deg"):
+        push(builder, 2, path)
 
 
 def test_a_path_out_of_reach_fails_naming_segment_robot_check_and_waypoint(replayed) -> None:

@@ -19,6 +19,9 @@ from workbench.robotics.poses import thinned
 if TYPE_CHECKING:
     from workbench.robotics.planbuilder import PlanBuilder
 
+RESTING_TILT_DEG = 20.0
+"""A pushed object's face normal is at most this far from the support plane's: on a face."""
+
 Stroke = tuple[int, int, list[np.ndarray]]
 """The first and last waypoint of a stroke and the face normals (object frame) it pushes on."""
 
@@ -27,6 +30,13 @@ def push(builder: PlanBuilder, index: int, path: np.ndarray) -> None:
     """Push the object along `path` (object poses [K, 4, 4]) in one stroke per contact the
     motion calls for."""
     up = path[0, :3, :3].T @ builder.plane[:3]
+    tilt_deg = float(np.degrees(np.arccos(np.clip(np.max(np.abs(up)), -1.0, 1.0))))
+    if tilt_deg > RESTING_TILT_DEG:
+        raise PlanningError(
+            f"segment {index} (constrained): the object starts {tilt_deg:.0f} deg from resting "
+            "on a face, and a push slides it on one; check the segmentation and the "
+            "reconstruction of this stretch (poses filled across frames without a pose?)"
+        )
     strokes = push_strokes(builder, path, up)
     for number, (first, last, normals) in enumerate(strokes, start=1):
         label = f"push stroke {number} of {len(strokes)}" if len(strokes) > 1 else "push"
