@@ -95,7 +95,7 @@ def graded(scene: Path, run: Path) -> dict[str, object]:
         "position_mm": round(error.position_error_m * 1000, 2),
         "orientation_deg": round(error.orientation_error_deg, 2),
         "toppled": tilt > TOPPLED_DEG,
-        "dropped": "contact lost" in events,
+        "dropped": "contact lost" in events or "off the table" in events,
         "events": events,
     }
 

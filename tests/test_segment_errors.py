@@ -286,3 +286,24 @@ def test_the_replay_contract_refuses_a_malformed_shortfall(change: dict, expecte
     )  # fmt: skip
     with pytest.raises(MalformedOutputError, match=expected):
         contracts.check_replay(result, "demo", Segmentation(SEGMENTS, np.zeros((0, 4))))
+
+
+def test_a_carton_that_leaves_the_table_is_an_event_and_the_shortfalls_cause(
+    short_run: Path,
+) -> None:
+    """Started beside the table, the carton falls to the floor: the replay says so once,
+    when it happened and where the carton was, and the shortfall gives it as the cause."""
+    scene = load_scene(SHORT_SCENE)
+    plan = Plan.load(short_run / "demo" / "plan.json")
+    poses = PosePath.load(short_run / "demo" / "poses.csv")
+    segmentation: Segmentation = Segmentations.load(short_run / "segments.json")["demo"]
+    executor = PluginManager.discover().get("executor", "pybullet").create()
+    start = world_of(scene.root, "demo", poses)
+    beside = dataclasses.replace(
+        start, start_position_m=start.start_position_m + np.array([2.0, 0, 0])
+    )
+    result = executor.execute(scene, plan, poses, segmentation, lambda *_: None, world=beside)
+    (off,) = [event for event in result.events if event.kind == "off the table"]
+    assert off.time_s < 0.1 and off.robot == plan.operations[0].robot
+    assert "the carton's centre at (" in off.detail
+    assert any("off the table" in shortfall.cause for shortfall in result.shortfalls)

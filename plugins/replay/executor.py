@@ -45,6 +45,7 @@ from workbench_plugins.replay.sensing import CartonSensor
 from workbench_plugins.replay.settings import ReplaySettings
 
 PHYSICS_HZ = 240
+THROWN_M = 1.0  # a carton centre this far above the table top was thrown by the physics
 SNAPSHOT_CAMERA = Camera(
     "snapshot", (1.5, -0.95, 1.5), (0.42, 0.0, 0.82), (0.0, 0.0, 1.0), 45.0, 320, 240
 )
@@ -334,6 +335,7 @@ class Replay:
                     np.linalg.inv(self.T_world_from_ref) @ self.cell.T_world_from_carton()
                 )
                 self._watch_robots(time_s)
+                self._watch_carton(time_s)
             if step in snapshot_steps:
                 self._snapshot(time_s)
             if step % (PHYSICS_HZ * 2) == 0:
@@ -380,6 +382,23 @@ class Replay:
                 angle = p.getJointState(robot.body, joint, physicsClientId=self.cell.client)[0]
                 if min(angle - lower, upper - angle) < 0.005:
                     self._event_once(time_s, "joint limit", name, joint_name)
+
+    def _watch_carton(self, time_s: float) -> None:
+        """Record the carton leaving the table: fallen off it, or thrown by the physics (its
+        centre beside the table's top or more than `THROWN_M` above it)."""
+        low, high = p.getAABB(self.cell.table, physicsClientId=self.cell.client)
+        centre = self.cell.T_world_from_carton()[:3, 3]
+        beside = np.any(centre[:2] < np.array(low[:2])) or np.any(centre[:2] > np.array(high[:2]))
+        off = beside or not high[2] - 0.01 < centre[2] < high[2] + THROWN_M
+        if off and not any(event.kind == "off the table" for event in self.events):
+            where = ", ".join(f"{value:.2f}" for value in centre)
+            detail = f"the carton's centre at ({where}) m, world frame"
+            self.events.append(ReplayEvent(time_s, "off the table", self._robot_at(time_s), detail))
+
+    def _robot_at(self, time_s: float) -> str:
+        """The robot of the operation running at `time_s` (the last one after the plan)."""
+        running = [op for op in self.plan.operations if op.times_s[0] <= time_s]
+        return (running or self.plan.operations)[-1].robot
 
     def _event_once(self, time_s: float, kind: str, robot: str, detail: str) -> None:
         if not any(e.kind == kind and e.robot == robot and e.detail == detail for e in self.events):
