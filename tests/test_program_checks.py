@@ -33,8 +33,10 @@ def test_urdf_limits_are_pybullets_for_the_arm_joints() -> None:
 def test_a_continuous_joint_has_no_limits_and_a_broken_urdf_is_named(tmp_path: Path) -> None:
     urdf = tmp_path / "wheel.urdf"
     urdf.write_text(
-        '<robot name="w"><joint name="spin" type="continuous"/>'
-        '<joint name="arm" type="revolute"><limit lower="-1" upper="2"/></joint></robot>'
+        '<robot name="w"><link name="base"/><link name="wheel"/><link name="arm"/>'
+        '<joint name="spin" type="continuous"><parent link="base"/><child link="wheel"/>'
+        '</joint><joint name="arm" type="revolute"><parent link="base"/><child link="arm"/>'
+        '<limit lower="-1" upper="2"/></joint></robot>'
     )
     limits = urdf_joint_limits(urdf)
     assert limits.names == ("spin", "arm")

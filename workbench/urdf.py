@@ -27,15 +27,24 @@ class UrdfError(ValueError):
 
 @dataclass(frozen=True)
 class UrdfJoint:
-    """A joint: its type, the links it joins and its origin in the parent link (m); `travel_m`
-    is the farthest a prismatic joint moves (0 for the others)."""
+    """A joint: its type, the links it joins, its origin in the parent link (m) and its
+    `<limit>`'s lower and upper values (None without one; NaN where one is not a number)."""
 
     name: str
     type: str
     parent: str
     child: str
     origin_m: tuple[float, float, float]
-    travel_m: float = 0.0
+    limit: tuple[float, float] | None = None
+
+    @property
+    def travel_m(self) -> float:
+        """The farthest a prismatic joint moves (0 for the others and without a limit;
+        infinite with a limit that is not a number)."""
+        if self.type != "prismatic" or self.limit is None:
+            return 0.0
+        travel = max(abs(self.limit[0]), abs(self.limit[1]))
+        return math.inf if math.isnan(travel) else travel
 
 
 @dataclass(frozen=True)
@@ -137,14 +146,19 @@ def _joint(element: ElementTree.Element) -> UrdfJoint:
     if len(xyz) != 3 or not all(map(math.isfinite, xyz)):
         raise UrdfError(f"has a joint '{name}' whose origin xyz '{text}' is not 3 numbers")
     kind = element.get("type", "")
-    return UrdfJoint(name, kind, parent.get("link"), child.get("link"), xyz, _travel(element, kind))
+    limit = _limit(element)
+    return UrdfJoint(name, kind, parent.get("link"), child.get("link"), xyz, limit)
 
 
-def _travel(element: ElementTree.Element, kind: str) -> float:
+def _limit(element: ElementTree.Element) -> tuple[float, float] | None:
     limit = element.find("limit")
-    if kind != "prismatic" or limit is None:
-        return 0.0
+    if limit is None:
+        return None
+    return _number(limit.get("lower", "0")), _number(limit.get("upper", "0"))
+
+
+def _number(text: str) -> float:
     try:
-        return max(abs(float(limit.get("lower", 0))), abs(float(limit.get("upper", 0))))
+        return float(text)
     except ValueError:
-        return math.inf
+        return math.nan

@@ -1,11 +1,11 @@
 """The arm joints' limits as a robot's URDF declares them, and a program checked against the
 scene it names before it is replayed: its demonstration and robots exist there, and every
-joint angle is within the limits of its robot's URDF. The URDF is read as XML: no simulator
-is loaded."""
+joint angle is within the limits of its robot's URDF. The URDF is read by
+`workbench.urdf.read_urdf`, as the scene loader reads it: no simulator is loaded."""
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ElementTree
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +14,7 @@ import numpy as np
 from workbench.errors import DataFileError
 from workbench.model.program import Program, field_error
 from workbench.scene import Scene
-from workbench.urdf import ARM_JOINT_TYPES
+from workbench.urdf import ARM_JOINT_TYPES, UrdfError, UrdfJoint, read_urdf
 
 LIMIT_TOLERANCE_RAD = 1e-3
 """How far a program's joint angle may lie beyond its URDF limit (rounding in a file)."""
@@ -32,26 +32,23 @@ class JointLimits:
     upper_rad: np.ndarray
 
 
-def _limits(joint: ElementTree.Element) -> tuple[float, float]:
-    limit = joint.find("limit")
-    if joint.get("type") == "continuous" or limit is None:
+def _limits(joint: UrdfJoint) -> tuple[float, float]:
+    if joint.type == "continuous" or joint.limit is None:
         return -np.inf, np.inf
-    lower, upper = float(limit.get("lower", 0.0)), float(limit.get("upper", 0.0))
+    lower, upper = joint.limit
+    if math.isnan(lower) or math.isnan(upper):
+        raise ValueError(f"joint '{joint.name}' has a limit that is not a number")
     return (lower, upper) if lower <= upper else (-np.inf, np.inf)
 
 
 def urdf_joint_limits(urdf: Path) -> JointLimits:
     """The arm joints' names and limits of `urdf`; DataFileError when it is not a URDF."""
     try:
-        joints = [
-            joint
-            for joint in ElementTree.parse(urdf).getroot().iter("joint")
-            if joint.get("type") in ARM_JOINT_TYPES
-        ]
+        joints = [joint for joint in read_urdf(urdf).joints if joint.type in ARM_JOINT_TYPES]
         limits = np.array([_limits(joint) for joint in joints], float).reshape(-1, 2)
-    except (ElementTree.ParseError, OSError, ValueError) as error:
+    except (UrdfError, ValueError) as error:
         raise DataFileError(f"{urdf}: not a readable URDF ({error})") from None
-    names = tuple(str(joint.get("name")) for joint in joints)
+    names = tuple(joint.name for joint in joints)
     return JointLimits(Path(urdf), names, limits[:, 0], limits[:, 1])
 
 
