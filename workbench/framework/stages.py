@@ -77,20 +77,25 @@ class Parameter:
         another type, not finite or outside the declared range."""
         if isinstance(value, str) and not isinstance(self.default, str):
             return self.parse(value)
+        if not self._accepts(value):
+            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
+        return type(self.default)(value)
+
+    def _accepts(self, value: Any) -> bool:
+        """Whether `value` is of this parameter's type (an int for a float), one of its
+        choices, and a finite number within its range."""
         kind = type(self.default)
         numeric = kind in (int, float) and not isinstance(value, bool)
         if not (isinstance(value, kind) or (kind is float and numeric and isinstance(value, int))):
-            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
+            return False
         if self.choices and value not in self.choices:
-            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
-        if kind in (int, float) and not (
+            return False
+        return kind not in (int, float) or (
             math.isfinite(value)
             and (self.above is None or value > self.above)
             and (self.low is None or value >= self.low)
             and (self.high is None or value <= self.high)
-        ):
-            raise ValueError(f"parameter '{self.name}' expects {self.expected}, found {value!r}")
-        return kind(value)
+        )
 
 
 PARAMETER = "parameter"
