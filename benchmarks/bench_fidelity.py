@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.geometry import matrix_from_pose
+from workbench.geometry import matrix_from_pose, tilt_deg
 from workbench.grading.truth import load_true_poses
 from workbench.model import GoalError, PosePath
 from workbench.simulation.families import render_family
@@ -87,8 +87,7 @@ def graded(scene: Path, run: Path) -> dict[str, object]:
     error = GoalError.of_final("truth", T_final, true)
     last = int(np.flatnonzero(true.valid)[-1])
     T_goal = matrix_from_pose(true.positions_m[last], true.quaternions_xyzw[last])
-    up_final, up_goal = np.linalg.inv(T_final[:3, :3])[:, 2], np.linalg.inv(T_goal[:3, :3])[:, 2]
-    tilt = float(np.degrees(np.arccos(np.clip(up_final @ up_goal, -1.0, 1.0))))
+    tilt = tilt_deg(T_final[:3, :3], T_goal[:3, :3])
     replay = json.loads((run / DEMO / "replay.json").read_text(encoding="utf-8"))
     events = sorted({event["kind"] for event in replay["events"]})
     return {

@@ -92,6 +92,12 @@ def rotation_angle_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.nda
     )
 
 
+def tilt_deg(rotation_a: np.ndarray, rotation_b: np.ndarray) -> float:
+    """Angle (degrees) between the vertical as seen in two orientations' frames (3x3, object
+    to world): 0 when both rest on the same face, whatever their turn about the vertical."""
+    return float(np.degrees(np.arccos(np.clip(rotation_a[2] @ rotation_b[2], -1.0, 1.0))))
+
+
 def bridged_values(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     """Values [F, D] of every frame from the `known` frames (at least one): each gap between
     known frames bridged by the minimum-jerk path between the values and velocities at its

@@ -251,6 +251,7 @@ class Replay:
         self.plan = plan
         self.settings = settings
         self.T_world_from_ref = cell.robots[plan.reference_robot].T_world_from_robot
+        self.table_bounds = p.getAABB(cell.table, physicsClientId=cell.client)  # it never moves
         self.timelines = {
             name: Timeline.of([op for op in plan.operations if op.robot == name])
             for name in plan.robots
@@ -386,7 +387,7 @@ class Replay:
     def _watch_carton(self, time_s: float) -> None:
         """Record the carton leaving the table: fallen off it, or thrown by the physics (its
         centre beside the table's top or more than `THROWN_M` above it)."""
-        low, high = p.getAABB(self.cell.table, physicsClientId=self.cell.client)
+        low, high = self.table_bounds
         centre = self.cell.T_world_from_carton()[:3, 3]
         beside = np.any(centre[:2] < np.array(low[:2])) or np.any(centre[:2] > np.array(high[:2]))
         off = beside or not high[2] - 0.01 < centre[2] < high[2] + THROWN_M

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.geometry import matrix_from_pose, rotation_angle_deg
+from workbench.geometry import matrix_from_pose, rotation_angle_deg, tilt_deg
 from workbench.model import (
     GoalError,
     Operation,
@@ -180,11 +180,10 @@ def _toppled(deviation: SegmentDeviation, trace: Trace) -> list[str]:
     row = int(np.flatnonzero(poses.frames == deviation.end_frame)[0])
     demonstrated = matrix_from_pose(poses.positions_m[row], poses.quaternions_xyzw[row])
     replayed = pose_at_time(trace.path, deviation.end_time_s)
-    up_demonstrated, up_replayed = demonstrated[2, :3], replayed[2, :3]
-    tilt_deg = math.degrees(math.acos(np.clip(up_demonstrated @ up_replayed, -1.0, 1.0)))
-    if tilt_deg <= TOPPLE_TILT_DEG:
+    tilt = tilt_deg(demonstrated[:3, :3], replayed[:3, :3])
+    if tilt <= TOPPLE_TILT_DEG:
         return []
-    return [f"the carton toppled (its up axis ends {tilt_deg:.0f} deg from the demonstrated one)"]
+    return [f"the carton toppled (its up axis ends {tilt:.0f} deg from the demonstrated one)"]
 
 
 def _events_during(events: list[ReplayEvent], first_s: float, last_s: float) -> list[str]:
