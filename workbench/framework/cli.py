@@ -24,7 +24,13 @@ from workbench.framework.progress import TerminalProgress
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.summary import summary_table
 from workbench.framework.table import ENTRIES, STAGE_TABLE, STAGES, downstream
-from workbench.framework.transaction import check_parents, recover, run_lock, writable_parent
+from workbench.framework.transaction import (
+    check_parents,
+    describe,
+    recover,
+    run_lock,
+    writable_parent,
+)
 
 if TYPE_CHECKING:
     from workbench.framework.pipeline import StageChoice
@@ -364,7 +370,7 @@ def _report_bug(error: Exception) -> None:
         log = Path(attempt) / "error.log"
     else:
         log = Path(tempfile.gettempdir()) / f"workbench-error-{os.getpid()}.log"
-        log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
+        log.write_text(describe(error), encoding="utf-8")
     print(
         f"workbench: internal error: {type(error).__name__} is a bug in the workbench or a "
         f"plugin, not a problem with the input; please report it with its traceback, "
