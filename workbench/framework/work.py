@@ -8,6 +8,7 @@ pipeline and a single stage re-run on a saved run do exactly the same work.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -65,9 +66,14 @@ class StageJob:
         with demonstration(demo):
             return contracts.check_posed(PosePath.load(path), str(path))
 
+    @functools.cached_property
+    def segmentations(self) -> Segmentations:
+        """segments.json, read once for the whole stage."""
+        return Segmentations.load(self.run.segments_path)
+
     def segmentation(self, demo: str) -> Segmentation:
         """The demonstration's segmentation, from segments.json."""
-        segmentations = Segmentations.load(self.run.segments_path)
+        segmentations = self.segmentations
         if demo not in segmentations:
             raise DataFileError(
                 f"{self.run.segments_path}: no segmentation of demonstration '{demo}' (it "
