@@ -55,7 +55,8 @@ MAX_REFUSED = 2
 
 UP_TIE_BREAK = 0.5
 """Votes worth the reference frame's +z as a normal: between equally held planes (a box that
-never moves rests on any of its faces) the one facing up wins; robots stand upright."""
+never moves rests on any of its faces) the one facing up wins; robots stand upright, so +z is
+the reference frame's up, and a support plane's slope is measured from it."""
 
 VOTING_FRAMES = 200
 """The accumulator takes at most this many frames, evenly spaced; the refinement takes all."""
@@ -77,6 +78,14 @@ class HoughSettings:
     )
     min_plane_frames: int = setting(20, "frames", "votes a support plane needs", low=1)
     max_planes: int = setting(3, "", "most support planes looked for", low=1)
+    max_slope_deg: float = setting(
+        45.0,
+        "deg",
+        "steepest support: a box slides off a plane sloping beyond its friction "
+        "angle (45 deg is a friction coefficient of 1)",
+        low=0,
+        high=90,
+    )
 
 
 def sphere_normals(resolution_deg: float) -> np.ndarray:
@@ -137,7 +146,8 @@ def find_support_planes(
         if peak is None:
             break
         plane, inliers = refine_plane(track, raw, motion, peak, remaining)
-        if _rests_on(raw, plane, inliers & rest, motion):
+        level = plane[2] >= np.cos(np.radians(hough.max_slope_deg)) - 1e-9
+        if level and _rests_on(raw, plane, inliers & rest, motion):
             planes.append(plane)
             remaining &= ~inliers
         else:
@@ -164,7 +174,9 @@ def hough_peak(
     `min_plane_frames` votes.
 
     A frame votes for a normal only when the box lies with a face on such a plane (an axis
-    within the tilt tolerance, plus half the spacing, of the normal), with its weight.
+    within the tilt tolerance, plus half the spacing, of the normal), with its weight. Only
+    normals within `max_slope_deg` of +z are candidates: a steeper plane holds no box (a wall
+    that a turned box's faces happen to touch at two rests, say).
 
     The normals start `COARSE_DEG` apart over the sphere (none that near a `refused` normal);
     each level keeps its `BEAM` best normals and halves the spacing around them, down to
@@ -178,6 +190,7 @@ def hough_peak(
     finest_deg = max(min(hough.normal_resolution_deg, sharp_deg), FINEST_DEG)
     spacing_deg = COARSE_DEG
     normals = sphere_normals(spacing_deg)
+    normals = normals[normals[:, 2] >= np.cos(np.radians(hough.max_slope_deg + spacing_deg))]
     if refused:
         nearest = (normals @ np.array(refused).T).max(axis=1)
         normals = normals[nearest < np.cos(np.radians(spacing_deg))]
@@ -194,6 +207,9 @@ def hough_peak(
             return np.r_[normals[k], offsets[k]] if scores[k] >= hough.min_plane_frames else None
         spacing_deg /= 2
         normals = cap_normals(normals[best], 2 * spacing_deg, spacing_deg)
+        normals = normals[normals[:, 2] >= np.cos(np.radians(hough.max_slope_deg)) - 1e-9]
+        if len(normals) == 0:
+            return None
 
 
 def cap_normals(centres: np.ndarray, radius_deg: float, step_deg: float) -> np.ndarray:
