@@ -323,13 +323,13 @@ PARAMETERS = (
     ),
     Parameter(
         "max_pose_sigma_deg",
-        2.0,
+        5.0,
         "deg",
         "a pose less determined by its pixels is left out",
         above=0,
     ),
     Parameter(
-        "max_pose_sigma_mm", 2.0, "mm", "a pose less determined by its pixels is left out", above=0
+        "max_pose_sigma_mm", 5.0, "mm", "a pose less determined by its pixels is left out", above=0
     ),
     Parameter(
         "outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)", low=0

@@ -25,12 +25,15 @@ from workbench.model import (
     Program,
     ReplayResult,
     RobotCalibration,
+    Segment,
+    Segmentation,
     Segmentations,
 )
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
 from workbench.robotics.kinematics import load_robot, tool_pose
-from workbench.robotics.planbuilder import PlanBuilder
+from workbench.robotics.pickplace import hanging_arm_m
+from workbench.robotics.planbuilder import PlanBuilder, check_rests_seen
 from workbench.robotics.pushes import push
 from workbench.robotics.settings import Limits, Settings
 from workbench.scene import load_scene
@@ -408,3 +411,35 @@ def test_replay_segments_end_within_their_published_errors(replayed, name: str, 
     assert abs(ends[-1].orientation_error_deg - goal.orientation_error_deg) <= 0.1
     found = {shortfall.segment for shortfall in result.shortfalls}
     assert found == short if only else short <= found, result.shortfalls
+
+
+def test_a_rest_the_cameras_never_posed_is_refused() -> None:
+    """The object set down where no frame has its pose: the filled path would hold the last
+    pose seen, mid-carry, so the planner refuses, naming the rest and the last frame seen."""
+    frames = np.arange(60)
+    positions = np.tile([0.5, 0.0, 0.03], (60, 1))
+    positions[20:40, 2] += np.linspace(0.0, 0.1, 20)
+    valid = frames < 30
+    poses = PosePath(frames, frames / 30, positions, np.tile([0, 0, 0, 1.0], (60, 1)), valid)
+    segments = [Segment("rest", 0, 19), Segment("unconstrained", 20, 39), Segment("rest", 40, 59)]
+    segmentation = Segmentation(segments, np.array([[0.0, 0.0, 1.0, 0.0]]))
+    with pytest.raises(PlanningError, match=r"segment 2 \(rest, frames 40-59\).*frame 29"):
+        check_rests_seen(poses, segmentation)
+    check_rests_seen(dataclasses.replace(poses, valid=frames != 45), segmentation)  # one is enough
+
+
+def test_a_carry_rolling_the_box_about_a_grasps_closing_axis_swings_it_from_that_grasp() -> None:
+    """Rolled 90 degrees about its x axis, a box held from above by its x faces swings out
+    from between the fingers by the tool point's depth (its centre off the contact line),
+    while held by its y faces it keeps its centre under the contacts."""
+    size = np.array([0.05, 0.06, 0.08])
+    gripper = gripper_from_urdf(load_scene(SAMPLES / "push_pick_push").robots["left"].urdf)
+    grasps = {g.name: g for g in box_grasps(size, gripper, 0.01, 0.025)}
+    roll = Rotation.from_euler("x", np.linspace(0.0, 90.0, 10)[:, None], degrees=True).as_matrix()
+    path = np.tile(np.eye(4), (10, 1, 1))
+    path[:, :3, :3] = roll
+    up = np.array([0.0, 0.0, 1.0])
+    depth_m = size[2] / 2 - 0.025  # the tool point's height above the centre
+    assert hanging_arm_m(path, grasps["close x, from +z"], up) == pytest.approx(depth_m)
+    assert hanging_arm_m(path, grasps["close y, from +z"], up) == pytest.approx(0.0, abs=1e-12)
+    assert hanging_arm_m(path[:1], grasps["close x, from +z"], up) == pytest.approx(0.0, abs=1e-12)

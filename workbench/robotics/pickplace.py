@@ -19,6 +19,10 @@ from workbench.robotics.poses import interpolate, resting_on, thinned
 if TYPE_CHECKING:
     from workbench.robotics.planbuilder import PlanBuilder
 
+MAX_HANGING_ARM_M = 0.005
+"""A grasp whose carry puts the object's weight further than this beside its closing axis is
+tried after the others (see `hanging_arm_m`)."""
+
 Reach = tuple[Arm, Grasp, int, int]
 """An arm and grasp, the last waypoint it reaches from the start and the first from which it
 reaches the end."""
@@ -48,8 +52,9 @@ class GraspCarrier:
                 f"pick and place, grasp {grasp.name}",
                 partial(_checked_carry_leg, builder, arm, grasp, path),
             )
+            for tier in _grasp_tiers(builder, grasps, path)
             for arm in builder.arm_order()
-            for grasp in _grasp_order(builder, grasps, path[0])
+            for grasp in tier
         )
         if not builder.emit_first(attempts, "pick_place", index, failures):
             _split_carry(builder, grasps, index, path, failures)
@@ -81,12 +86,37 @@ def _checked_carry_leg(builder: PlanBuilder, arm: Arm, grasp: Grasp, path: np.nd
     return carry_leg(builder, arm, grasp, path)
 
 
-def _grasp_order(builder: PlanBuilder, grasps: list[Grasp], T_ref_from_object: np.ndarray):
-    """Grasps from above first: by how closely the approach points down the table normal."""
+def _grasp_tiers(builder: PlanBuilder, grasps: list[Grasp], path: np.ndarray) -> list[list[Grasp]]:
+    """The grasps in tiers, each tried by every arm before the next: grasps that gravity does
+    not turn about their closing axis during the carry (see `hanging_arm_m`) first, square to
+    a face before through an edge; within a tier from above first, by how closely the
+    approach points down the table normal."""
     up = builder.plane[:3]
-    return sorted(
-        grasps, key=lambda g: (T_ref_from_object[:3, :3] @ g.T_object_from_tool[:3, 2]) @ up
-    )
+
+    def tier(grasp: Grasp) -> tuple[bool, bool]:
+        return hanging_arm_m(path, grasp, up) > MAX_HANGING_ARM_M, grasp.through_edge
+
+    def downward(grasp: Grasp) -> float:
+        return float((path[0, :3, :3] @ grasp.T_object_from_tool[:3, 2]) @ up)
+
+    tiers: dict[tuple[bool, bool], list[Grasp]] = {}
+    for grasp in sorted(grasps, key=downward):
+        tiers.setdefault(tier(grasp), []).append(grasp)
+    return [tiers[key] for key in sorted(tiers)]
+
+
+def hanging_arm_m(path: np.ndarray, grasp: Grasp, up: np.ndarray) -> float:
+    """The largest lever arm (m) of the object's weight about the grasp's closing axis along
+    `path` (object poses [K, 4, 4]): how far the centre lies beside the line through both
+    contacts, across the pull of gravity.
+
+    Flat pads hold a box against turning about any axis but the one through both contacts,
+    where only their friction torque does: held from above, the box hangs from that axis with
+    its centre below it, and a carry rolling it about that axis swings the centre out."""
+    tool = grasp.T_object_from_tool
+    closing, centre = tool[:3, 1], -tool[:3, 3]  # the object's centre, from the tool point
+    down = np.einsum("kji,j->ki", path[:, :3, :3], -up)  # gravity in the object frame
+    return float(np.max(np.abs(np.cross(centre, down) @ closing)))
 
 
 def _split_carry(

@@ -342,6 +342,7 @@ class SettingsPlanner:
     ) -> Plan:
         """Plan every moving segment of one demonstration in order, along its object poses
         with gaps filled."""
+        check_rests_seen(poses, segmentation)
         objects = poses.filled().matrices()
         carrier = None
         if self.carrier_of is not None:
@@ -393,6 +394,22 @@ def plan_segments(
         builder.segment(index, segmentation.segments[index], path)
     progress(f"planning {builder.demo}", len(moving), len(moving))
     return builder.finish(calibration.reference_robot)
+
+
+def check_rests_seen(poses: PosePath, segmentation: Segmentation) -> None:
+    """Raise PlanningError when a rest has no pose at all: where the object then stands is
+    unknown, and the path filled across it would hold the last pose seen, mid-motion."""
+    for index, segment in enumerate(segmentation.segments):
+        if segment.kind != "rest" or poses.valid[segment.start : segment.end + 1].any():
+            continue
+        seen = np.flatnonzero(poses.valid[: segment.start])
+        last = f"frame {seen[-1]}" if len(seen) else "no frame before it"
+        raise PlanningError(
+            f"segment {index} (rest, frames {segment.start}-{segment.end}): the object has no "
+            f"pose in any of its frames (last seen: {last}), so where it stands is unknown; "
+            "check that three of its markers are seen by two cameras there (the tracker's "
+            "tracks.npz, the reconstructor's poses.csv)"
+        )
 
 
 def table_plane(segmentation: Segmentation, objects: np.ndarray) -> np.ndarray:

@@ -79,10 +79,10 @@ class HoughSettings:
     min_plane_frames: int = setting(20, "frames", "votes a support plane needs", low=1)
     max_planes: int = setting(3, "", "most support planes looked for", low=1)
     max_slope_deg: float = setting(
-        45.0,
+        30.0,
         "deg",
-        "steepest support: a box slides off a plane sloping beyond its friction "
-        "angle (45 deg is a friction coefficient of 1)",
+        "steepest support: a box slides off a plane sloping beyond its friction angle "
+        "(30 deg is a friction coefficient of 0.58)",
         low=0,
         high=90,
     )

@@ -81,7 +81,7 @@ def random_recipe(seed: int, ranges: FamilyRanges = FamilyRanges()) -> dict[str,
         "name": f"random-{seed}",
         "seed": int(seed),
         "video": {"width": 640, "height": 416, "fps": 15.0, "codec": "mp4v", "noise_sigma": 2.0},
-        "cameras": _cameras(generator, ranges),
+        "cameras": _cameras(generator, ranges, two),
         "table": {"center": list(TABLE_CENTER_XY_M)},
         "robots": [_robot(robot) for robot in robots],
         "calibration": {
@@ -242,11 +242,16 @@ def _on_table(xy: np.ndarray, margin_m: float = 0.15) -> bool:
     return bool(offset[0] <= 0.75 - margin_m and offset[1] <= 0.5 - margin_m)
 
 
-def _cameras(generator: np.random.Generator, ranges: FamilyRanges) -> list[dict[str, Any]]:
-    """Two cameras facing the robot across the table, apart in azimuth, aimed at the work
-    area (azimuths from the table's +x axis, seen from the work area)."""
+def _cameras(
+    generator: np.random.Generator, ranges: FamilyRanges, two_robots: bool
+) -> list[dict[str, Any]]:
+    """Two cameras apart in azimuth, aimed at the work area (azimuths from the table's +x
+    axis, seen from the work area): facing the robot across the table, or, with a robot at
+    each end, from one of the table's free sides (behind a robot, it hides the work area)."""
     target = [TABLE_CENTER_XY_M[0], TABLE_CENTER_XY_M[1], TABLE_TOP_Z_M + 0.15]
     middle = generator.uniform(-1, 1) * ranges.camera_heading_deg
+    if two_robots:
+        middle += generator.choice([-90.0, 90.0])
     half = generator.uniform(*ranges.camera_separation_deg) / 2
     cameras = []
     for index, side in enumerate((-1, 1)):
