@@ -19,6 +19,12 @@ recipes are unchanged; runs are redone each time.
 
     python benchmarks/bench_fidelity.py [--count 30] [--seed 1000] [--cache DIR]
         [--size 480x312] [--shadows] [--jobs 2] [--json FILE]
+        [--sweep executor.NAME=V1,V2,...]
+
+With `--sweep`, each plan is replayed once per value of the swept executor settings instead
+(vision feedback, the carton started at the truth): the calibration sweep of the executor's
+parameters, made on a family of its own (another `--seed`, another `--cache`), never on the
+benchmark's.
 """
 
 from __future__ import annotations
@@ -105,24 +111,47 @@ def refusal(message: str) -> str | None:
     return message if any(stage in message for stage in planning) else None
 
 
-def measure(scenes: list[Path], cache: Path, start: str, jobs: int) -> dict[str, list[dict]]:
-    """Each scene through the pipeline, then its plan replayed each way of `REPLAYS`; `jobs`
+def measure(
+    scenes: list[Path],
+    cache: Path,
+    start: str,
+    jobs: int,
+    replays: dict[str, tuple[str, ...]] = REPLAYS,
+) -> dict[str, list[dict]]:
+    """Each scene through the pipeline, then its plan replayed each way of `replays`; `jobs`
     scenes at a time (each in its own processes)."""
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        per_scene = list(pool.map(lambda scene: measure_scene(scene, cache, start), scenes))
-    return {replay: [rows[replay] for rows in per_scene] for replay in REPLAYS}
+        per_scene = list(
+            pool.map(lambda scene: measure_scene(scene, cache, start, replays), scenes)
+        )
+    return {replay: [rows[replay] for rows in per_scene] for replay in replays}
 
 
-def measure_scene(scene: Path, cache: Path, start: str) -> dict[str, dict[str, object]]:
+def sweep_replays(sweeps: list[str]) -> dict[str, tuple[str, ...]]:
+    """Replays with vision feedback, one per value of each swept setting ('NAME=V1,V2,...',
+    an executor setting), the others at their defaults."""
+    replays = {}
+    for sweep in sweeps:
+        name, _, values = sweep.partition("=")
+        if not name.startswith("executor.") or not values:
+            raise SystemExit(f"--sweep {sweep!r}: expected executor.NAME=V1,V2,...")
+        for value in values.split(","):
+            replays[f"{name}={value}"] = (*REPLAYS["vision"], "--set", f"{name}={value}")
+    return replays
+
+
+def measure_scene(
+    scene: Path, cache: Path, start: str, replays: dict[str, tuple[str, ...]]
+) -> dict[str, dict[str, object]]:
     runs = cache / f"runs-{start}"
     source = scene if start == "truth" else without_true_start(scene, runs / "scenes" / scene.name)
     planned = fresh(runs / scene.name)
     status, message = workbench("run", str(source), "--out", str(planned), "--no-report")
     rows = {}
-    for replay, options in REPLAYS.items():
+    for replay, options in replays.items():
         row: dict[str, object] = {"scene": scene.name}
         if status == 0:
-            out = fresh(runs / f"{scene.name}-{replay.replace(' ', '-')}")
+            out = fresh(runs / f"{scene.name}-{replay.replace(' ', '-').replace('=', '-')}")
             shutil.copytree(planned, out)
             replayed, problem = workbench("replay", str(out), *options)
             row |= graded(scene, out) if replayed == 0 else {"failed": problem}
@@ -179,6 +208,14 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write the rows and the summaries here")
     parser.add_argument("--jobs", type=int, default=1, help="scenes run at a time")
     parser.add_argument(
+        "--sweep",
+        nargs="+",
+        metavar="NAME=V1,V2",
+        help="instead of the three replays, replay each plan (carton started at the truth, "
+        "vision feedback) once per value of an executor setting, e.g. "
+        "executor.feedback_gain=0.2,0.4,0.7",
+    )
+    parser.add_argument(
         "--summarize",
         type=Path,
         nargs="+",
@@ -195,7 +232,13 @@ def main() -> None:
         overrides["lighting.shadow"] = False
     print(f"rendering (or reusing) {arguments.count} random demonstrations in {arguments.cache}")
     scenes = render_family(arguments.cache, arguments.count, arguments.seed, overrides=overrides)
-    results = {start: measure(scenes, arguments.cache, start, arguments.jobs) for start in STARTS}
+    if arguments.sweep:
+        replays = sweep_replays(arguments.sweep)
+        results = {"truth": measure(scenes, arguments.cache, "truth", arguments.jobs, replays)}
+    else:
+        results = {
+            start: measure(scenes, arguments.cache, start, arguments.jobs) for start in STARTS
+        }
     report(results, arguments.json)
 
 
