@@ -32,7 +32,7 @@ from workbench.model import (
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
 from workbench.robotics.kinematics import load_robot, tool_pose
-from workbench.robotics.pickplace import hanging_arm_m
+from workbench.robotics.pickplace import first_and_last, hanging_arm_m
 from workbench.robotics.planbuilder import PlanBuilder, check_rests_seen
 from workbench.robotics.pushes import push
 from workbench.robotics.settings import Limits, Settings
@@ -443,3 +443,11 @@ def test_a_carry_rolling_the_box_about_a_grasps_closing_axis_swings_it_from_that
     assert hanging_arm_m(path, grasps["close x, from +z"], up) == pytest.approx(depth_m)
     assert hanging_arm_m(path, grasps["close y, from +z"], up) == pytest.approx(0.0, abs=1e-12)
     assert hanging_arm_m(path[:1], grasps["close x, from +z"], up) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_refused_carry_lists_its_first_and_last_attempts() -> None:
+    attempts = [f"attempt {n}" for n in range(30)]
+    shown = first_and_last(attempts, 12)
+    assert shown[:6] == attempts[:6] and shown[-6:] == attempts[-6:]
+    assert shown[6] == "... 18 more ..." and len(shown) == 13
+    assert first_and_last(attempts[:12], 12) == attempts[:12]

@@ -23,6 +23,9 @@ MAX_HANGING_ARM_M = 0.005
 """A grasp whose carry puts the object's weight further than this beside its closing axis is
 tried after the others (see `hanging_arm_m`)."""
 
+SHOWN_FAILURES = 12
+"""Attempts a refused carry lists: the first and the last half of them."""
+
 Reach = tuple[Arm, Grasp, int, int]
 """An arm and grasp, the last waypoint it reaches from the start and the first from which it
 reaches the end."""
@@ -144,9 +147,18 @@ def _split_carry(
             return
     raise PlanningError(
         f"segment {index} (unconstrained): no robot and grasp can carry the object, and no "
-        "put-down on the table splits it into two feasible legs; tried:\n  "
-        + "\n  ".join(failures[-12:])
+        f"put-down on the table splits it into two feasible legs; tried {len(failures)} ways:"
+        + "".join(f"\n  {line}" for line in first_and_last(failures, SHOWN_FAILURES))
     )
+
+
+def first_and_last(lines: list[str], count: int) -> list[str]:
+    """`lines`, or their first and last `count` // 2 around a line saying how many are left
+    out: the most promising attempts (grasps from above) and the last (the put-downs)."""
+    if len(lines) <= count:
+        return lines
+    half = count // 2
+    return [*lines[:half], f"... {len(lines) - 2 * half} more ...", *lines[-half:]]
 
 
 def _put_downs(
