@@ -24,6 +24,7 @@ import tomli_w
 
 from workbench.errors import DataFileError
 
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 CAMERA_FIELDS = ("size", "matrix", "distortions")
 FIELD_SHAPES = {
     "size": (2,),
@@ -60,9 +61,13 @@ class LensCamera:
 
     def undistorted_rays(self, pixels_px: np.ndarray) -> np.ndarray:
         """Normalised image coordinates [N, 2] (z = 1 in the camera frame) of pixels [N, 2],
-        the lens distortion removed."""
+        the lens distortion removed, iterated to convergence (OpenCV's default of 5 fixed
+        iterations leaves errors of pixels towards the corners of a strongly distorted image)."""
         rays = cv2.undistortPoints(
-            np.asarray(pixels_px, float).reshape(-1, 1, 2), self.matrix, self.distortions
+            np.asarray(pixels_px, float).reshape(-1, 1, 2),
+            self.matrix,
+            self.distortions,
+            criteria=UNDISTORT_CRITERIA,
         )
         return rays.reshape(-1, 2)
 
