@@ -17,6 +17,7 @@ from workbench.vision.board_calibration import calibrate_board, distorted_pixels
 from workbench.vision.board_recording import (
     RecordingCalibration,
     calibrate_recording,
+    estimate_time_offset,
     shared_view_errors,
     views_from_recording,
 )
@@ -178,6 +179,37 @@ def test_simulated_calibration_recovers_the_cameras():
     errors, views = shared_view_errors(BOARD, calibration.cameras, fresh)
     floor, _ = shared_view_errors(BOARD, TRUE_CAMERAS, fresh)
     assert views > 20 and _rms(errors) < 1.2 * _rms(floor) < 0.0003
+
+
+def _moving_board_pixels(
+    times_s: np.ndarray, camera: LensCamera, noise_px: float, seed: int
+) -> np.ndarray:
+    """Corner pixels [frames, corners, 2] of BOARD moving smoothly (about 0.15 m/s, 20 deg/s)
+    in front of the cameras, seen by `camera` at `times_s`."""
+    rng = np.random.default_rng(seed)
+    corners = BOARD.corners_m - BOARD.corners_m.mean(axis=0)
+    pixels = []
+    for t in times_s:
+        angles = 30 * np.sin([0.7 * t, 0.5 * t + 1, 0.3 * t])
+        rotation = Rotation.from_euler("xyz", angles, degrees=True) * Rotation.from_euler(
+            "x", 180, degrees=True
+        )
+        centre = [0.22 * np.sin(0.6 * t), 0.12 * np.sin(0.9 * t), 0.8 + 0.15 * np.sin(0.4 * t)]
+        points = rotation.apply(corners) + centre
+        pixels.append(camera.pixels_from_points(points) + rng.normal(0, noise_px, (12, 2)))
+    return np.stack(pixels)
+
+
+def test_simulated_time_offset_is_recovered():
+    frames = np.arange(24) / 6.0
+    exposures = {"0": frames, "1": frames + 0.05}  # the second camera exposes 0.05 s later
+    pixels = {
+        name: _moving_board_pixels(exposures[name], TRUE_CAMERAS[name], 0.1, seed)
+        for seed, name in enumerate(SIZES)
+    }
+    stamps = {"0": frames, "1": exposures["1"] + 0.08}  # and stamps its frames 0.08 s late
+    found = estimate_time_offset(BOARD, pixels, stamps, SIZES, MAX_OFFSET_S)
+    assert found == pytest.approx(-0.08, abs=0.01)
 
 
 def test_distorted_pixels_match_opencv():

@@ -250,14 +250,16 @@ def _initial_board_poses(
 
 
 def calibrate_board(
-    board: Board, views: Sequence[View], sizes_px: Mapping[str, tuple[int, int]]
+    board: Board,
+    views: Sequence[View],
+    sizes_px: Mapping[str, tuple[int, int]],
+    max_evaluations: int | None = None,
 ) -> BoardCalibration:
     """Cameras (intrinsics, distortion, poses; the first of `sizes_px` at the origin) from
-    views of the board, refined jointly (see the module's docstring)."""
+    views of the board, refined jointly (see the module's docstring); `max_evaluations`
+    bounds the refinement's residual evaluations (None: scipy's default)."""
     cameras = list(sizes_px)
-    views = [
-        {name: pixels for name, pixels in view.items() if sees_board(view, name)} for view in views
-    ]
+    views = [{name: view[name] for name in cameras if sees_board(view, name)} for view in views]
     views = [view for view in views if view]
     initial = {name: intrinsics_from_views(board, views, name, sizes_px[name]) for name in cameras}
     poses = {name: initial[name][1] for name in cameras}
@@ -270,12 +272,22 @@ def calibrate_board(
         + [_pose_vector(relatives[name]) for name in cameras[1:]]
         + [_initial_board_poses(views, poses, relatives)]
     )
-    fit = least_squares(problem.residuals, start, jac=problem.jacobian, method="lm", x_scale="jac")
+    fit = least_squares(
+        problem.residuals,
+        start,
+        jac=problem.jacobian,
+        method="lm",
+        x_scale="jac",
+        max_nfev=max_evaluations,
+    )
     return _calibration_from_fit(problem, fit.x, sizes_px, views)
 
 
 def _calibration_from_fit(
-    problem: _Problem, x: np.ndarray, sizes_px: Mapping[str, tuple[int, int]], views: list
+    problem: _Problem,
+    x: np.ndarray,
+    sizes_px: Mapping[str, tuple[int, int]],
+    views: Sequence[View],
 ) -> BoardCalibration:
     intrinsics, extrinsics, _ = problem.slices(x)
     cameras, rms = {}, {}

@@ -33,6 +33,7 @@ from workbench.vision.dlt import CalibrationInputError
 from workbench.vision.lens import LensCamera, points_from_pixels
 
 OFFSET_TOLERANCE_S = 0.005  # the offset search stops within this of the best offset
+OFFSET_SEARCH_EVALUATIONS = 12  # refinement steps per tried offset: a far one stays costly
 
 Views = list[dict[str, np.ndarray]]
 
@@ -77,10 +78,13 @@ def offset_cost_px2(
     offset_s: float,
 ) -> float:
     """The mean of the cameras' squared reprojection RMS (px^2) after the joint refinement
-    over the views both cameras see, paired under `offset_s` (inf when too few)."""
+    (at most OFFSET_SEARCH_EVALUATIONS steps) over the views both cameras see, paired under
+    `offset_s` (inf when too few)."""
     views, _ = views_from_recording(pixels_px, times_s, np.inf, offset_s)
     try:
-        fit = calibrate_board(board, shared_views(views, list(sizes_px)), sizes_px)
+        fit = calibrate_board(
+            board, shared_views(views, list(sizes_px)), sizes_px, OFFSET_SEARCH_EVALUATIONS
+        )
     except CalibrationInputError:
         return float("inf")
     return float(np.mean([rms**2 for rms in fit.rms_px.values()]))
