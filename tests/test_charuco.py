@@ -312,6 +312,9 @@ def test_bad_timestamps_and_camera_files_are_refused(tmp_path):
     stamps.write_text("sync_index,cam_id,frame_time\n0,0,soon\n")
     with pytest.raises(DataFileError, match="line 2: expected an integer sync_index"):
         read_timestamps(stamps)
+    stamps.write_text("sync_index,cam_id,frame_time\n0,0,2.0\n1,0,1.0\n")
+    with pytest.raises(DataFileError, match="frame_time does not increase with sync_index"):
+        read_timestamps(stamps)
     with pytest.raises(DataFileError, match="expected one per video frame"):
         check_frame_times(np.zeros(3), np.zeros((4, 12, 2)), "0")
     with pytest.raises(DataFileError, match="missing field 'distortions'"):

@@ -190,6 +190,10 @@ def read_timestamps(path: Path) -> dict[str, np.ndarray]:
         if np.any(np.diff(order) == 0):
             raise DataFileError(f"{path}: camera {camera} has a sync_index twice")
         times[camera] = np.array([time for _, time in entries])
+        if np.any(np.diff(times[camera]) <= 0):
+            raise DataFileError(
+                f"{path}: camera {camera}'s frame_time does not increase with sync_index"
+            )
     return times
 
 
@@ -202,11 +206,21 @@ def check_frame_times(times_s: np.ndarray, pixels_px: np.ndarray, camera: str) -
         )
 
 
+def nearest_frames(times_s: np.ndarray, at_s: np.ndarray) -> np.ndarray:
+    """The index of the frame nearest in time [N] to each of the times `at_s` [N], for
+    increasing frame times `times_s`."""
+    if len(times_s) == 1:
+        return np.zeros(len(at_s), int)
+    after = np.clip(np.searchsorted(times_s, at_s), 1, len(times_s) - 1)
+    earlier = np.abs(at_s - times_s[after - 1]) <= np.abs(times_s[after] - at_s)
+    return np.where(earlier, after - 1, after)
+
+
 def paired_frames(times_a_s: np.ndarray, times_b_s: np.ndarray, max_skew_s: float) -> np.ndarray:
     """Pairs [P, 2] of frame indices (a, b): each frame of camera a with camera b's frame
     nearest in time, kept when they are mutual nearest and at most `max_skew_s` apart."""
-    nearest_b = np.abs(times_a_s[:, None] - times_b_s[None, :]).argmin(axis=1)
-    nearest_a = np.abs(times_b_s[:, None] - times_a_s[None, :]).argmin(axis=1)
+    nearest_b = nearest_frames(times_b_s, times_a_s)
+    nearest_a = nearest_frames(times_a_s, times_b_s)
     frames_a = np.arange(len(times_a_s))
     mutual = nearest_a[nearest_b] == frames_a
     close = np.abs(times_a_s - times_b_s[nearest_b]) <= max_skew_s
