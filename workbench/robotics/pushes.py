@@ -69,7 +69,7 @@ def _stroke_attempts(
 def _checked_push_leg(
     builder: PlanBuilder, arm: Arm, pusher: np.ndarray, away: np.ndarray, path: np.ndarray
 ) -> Leg:
-    check_ends(arm, path @ pusher, builder.settings.push_opening_m)
+    check_ends(arm, _at_push_height(builder, arm, path @ pusher), builder.settings.push_opening_m)
     return push_leg(builder, arm, pusher, away, path)
 
 
