@@ -28,10 +28,7 @@ from workbench.robotics.kinematics import (
 from workbench.robotics.settings import Limits
 
 IK_PASSES = 4
-MORE_IK_PASSES = 8
 HOPELESS_MISS_M = 0.02
-"""IK is repeated from its own answer `IK_PASSES` times, and up to `MORE_IK_PASSES` more while
-each pass still shortens the miss by a tenth; a miss of centimetres ends the repeats."""
 
 
 class WaypointFailure(Exception):
@@ -173,22 +170,19 @@ class Arm:
         )
 
     def _solve_from(self, target: np.ndarray, seed_rad: np.ndarray) -> np.ndarray:
-        """IK repeated from its own answer until FK agrees within tolerance: `IK_PASSES`, and
-        more while each pass still shortens the miss; a pass that still misses by centimetres
-        ends the repeats (more will not help)."""
+        """IK repeated from its own answer (a few passes) until FK agrees within tolerance;
+        a pass that still misses by centimetres ends the repeats (more will not help)."""
         limits = self.limits
-        solution, missed = None, np.inf
-        for number in range(IK_PASSES + MORE_IK_PASSES):
+        solution = None
+        for _ in range(IK_PASSES):
             start = seed_rad if solution is None else solution.joints_rad
             solution = solve_ik(self.robot, target, start, limits.max_iterations, limits.residual_m)
             converged = (
                 solution.position_error_m <= limits.position_tolerance_m
                 and solution.angle_error_deg <= limits.angle_tolerance_deg
             )
-            stalled = number >= IK_PASSES - 1 and solution.position_error_m > 0.9 * missed
-            if converged or stalled or solution.position_error_m > HOPELESS_MISS_M:
+            if converged or solution.position_error_m > HOPELESS_MISS_M:
                 break
-            missed = solution.position_error_m
         if not converged:
             raise WaypointFailure(
                 "IK residual",
