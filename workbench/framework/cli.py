@@ -76,6 +76,15 @@ def _add_stage_options(parser: argparse.ArgumentParser, stages: Sequence[str]) -
     )
 
 
+def _add_workers_option(parser: argparse.ArgumentParser, meaning: str) -> None:
+    parser.add_argument("--workers", type=int, metavar="N", help=meaning)
+
+
+def _check_count(value: int | None, option: str, least: int) -> None:
+    if value is not None and value < least:
+        raise WorkbenchError(f"{option} expects a count of at least {least}, found {value}")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench",
@@ -96,6 +105,38 @@ def _build_parser() -> argparse.ArgumentParser:
         "--no-report", action="store_true", help="write no report (`workbench report RUN` later)"
     )
     _add_stage_options(run, STAGES)
+
+    batch = commands.add_parser(
+        "batch",
+        help="run the whole pipeline on many scenes at once, on Dask",
+        description="Run every stage on each SCENE (a scene folder, or a folder holding "
+        "scene folders) into RUNS/<scene name>, side by side on a local Dask cluster or on "
+        "the cluster at --scheduler; then write RUNS/batch.json, batch.csv and index.html. "
+        "A scene whose run folder is complete and current (same scene files, stage choices, "
+        "parameters and versions) is skipped unless --force (docs/batch.md).",
+    )
+    batch.add_argument("scenes", nargs="*", type=Path, metavar="SCENE", help="scene folders")
+    batch.add_argument(
+        "--out", type=Path, default=Path("runs"), metavar="RUNS", help="batch folder (default runs)"
+    )
+    _add_workers_option(batch, "a local cluster of N worker processes (default: one per core)")
+    batch.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="the scheduler of an existing Dask cluster, e.g. tcp://host:8786",
+    )
+    batch.add_argument(
+        "--retries",
+        type=int,
+        default=2,
+        metavar="K",
+        help="runs again a scene whose worker died, up to K times (default 2)",
+    )
+    batch.add_argument(
+        "--force", action="store_true", help="run every scene, also those already current"
+    )
+    batch.add_argument("--no-report", action="store_true", help="write no report per scene")
+    _add_stage_options(batch, STAGES)
 
     commands.add_parser(
         "plugins",
@@ -126,6 +167,11 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument(
         "--size", metavar="WxH", help="image size in pixels instead of the recipe's, e.g. 320x208"
+    )
+    _add_workers_option(
+        simulate,
+        "with --random, render on a local Dask cluster of N worker processes "
+        "(default: one after another in this process)",
     )
     simulate.add_argument(
         "--no-shadows", action="store_true", help="render without shadows (about twice as fast)"
@@ -305,6 +351,41 @@ def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
     return 0
 
 
+def _command_batch(arguments: argparse.Namespace) -> int:
+    from workbench.framework.batch import FAILED, BatchOptions, batch, outcome_line, scene_folders
+    from workbench.framework.pipeline import Pipeline
+
+    _check_count(arguments.workers, "--workers", 1)
+    _check_count(arguments.retries, "--retries", 0)
+    if arguments.workers is not None and arguments.scheduler is not None:
+        raise WorkbenchError(
+            "--workers sizes a local cluster, and the cluster at --scheduler has its own "
+            "workers: give one of the two"
+        )
+    scenes = scene_folders(arguments.scenes)
+    pipeline = Pipeline(_discover(), _stage_choices(arguments, STAGES))
+    options = BatchOptions(
+        arguments.workers,
+        arguments.scheduler,
+        arguments.retries,
+        arguments.force,
+        not arguments.no_report,
+    )
+    outcomes = batch(scenes, arguments.out, pipeline, options, say=_warn)
+    print("\n".join(outcome_line(outcome) for outcome in outcomes))
+    print(f"batch summary written to {arguments.out}/batch.json, batch.csv and index.html")
+    failed = [outcome for outcome in outcomes if outcome.status == FAILED]
+    for outcome in failed:
+        _warn(f"scene '{outcome.name}' failed: {outcome.error}")
+    if failed:
+        names = ", ".join(outcome.name for outcome in failed)
+        raise WorkbenchError(
+            f"{len(failed)} of {len(outcomes)} scenes failed ({names}); the others are done, "
+            f"each failure is listed in {arguments.out}/batch.csv and index.html"
+        )
+    return 0
+
+
 def _render_overrides(arguments: argparse.Namespace) -> dict[str, object]:
     """Recipe overrides from --size and --no-shadows."""
     overrides: dict[str, object] = {"lighting.shadow": False} if arguments.no_shadows else {}
@@ -332,11 +413,19 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
     check_parents(out, "scene folder")
     writable_parent(out)
     if arguments.random is not None:
-        if arguments.random < 1:
-            raise WorkbenchError(
-                f"--random expects a count of at least 1, found {arguments.random}"
-            )
-        scenes = render_family(out, arguments.random, arguments.seed, TerminalProgress(), overrides)
+        _check_count(arguments.random, "--random", 1)
+        _check_count(arguments.workers, "--workers", 1)
+        family = (out, arguments.random, arguments.seed, TerminalProgress(), overrides)
+        if arguments.workers is None:
+            scenes = render_family(*family)
+        else:
+            from workbench.framework.engine import dask_client, map_all
+
+            with dask_client(arguments.workers, announce=_warn) as client:
+                progress = TerminalProgress()
+                scenes = render_family(
+                    *family, render=lambda *jobs: map_all(client, *jobs, progress=progress)
+                )
         print(f"{len(scenes)} random demonstrations written to {out}")
         return 0
     if out.exists():
@@ -349,6 +438,8 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
 def _command(arguments: argparse.Namespace) -> int:
     if arguments.command == "plugins":
         return _command_plugins()
+    if arguments.command == "batch":
+        return _command_batch(arguments)
     if arguments.command == "run":
         return _command_run(arguments)
     if arguments.command == "simulate":

@@ -28,6 +28,7 @@ from workbench.errors import (
     WorkbenchError,
 )
 from workbench.framework import work
+from workbench.framework.content import content_hash
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import ParameterValue, Progress, StageImplementation, no_progress
@@ -128,6 +129,22 @@ class Pipeline:
         implementation, parameters = self._resolved(stage)
         return implementation.factory(**parameters)
 
+    def content_hash(self, scene_root: Path) -> str:
+        """The content hash (content.py) of a run of the scene folder with these choices."""
+        providers = {
+            (stage, name): f"{plugin.distribution} {plugin.version}"
+            for plugin in self.manager.describe()
+            for stage, names in plugin.provides.items()
+            for name in names
+        }
+        stages = {}
+        for stage in STAGES:
+            implementation, parameters = self._resolved(stage)
+            name = implementation.name
+            plugin = providers.get((stage, name))
+            stages[stage] = {"name": name, "parameters": parameters, "plugin": plugin}
+        return content_hash(scene_root, stages)
+
     def run_stage(self, stage: str, scene: Scene, run: RunFolder) -> Figures:
         """Run one stage on the run folder's saved inputs and record it in run.json, after
         removing the outputs its new ones make stale."""
@@ -178,7 +195,8 @@ class Pipeline:
         self, scene: Scene, target: Path, finish: Callable[[Path], None] | None = None
     ) -> Figures:
         """Run every stage in order on `scene` into the run folder `target`, as a transaction;
-        returns and saves the headline figures. `finish` is called with the committed folder
+        returns and saves the headline figures, and records the run's content hash in run.json.
+        `finish` is called with the committed folder
         while its lock is still held (the command line writes the report)."""
         with run_transaction(Path(target)) as transaction:
             run = RunFolder(transaction.staging)
@@ -186,6 +204,7 @@ class Pipeline:
             summary = {"scene": scene.name}
             for entry in STAGE_TABLE:
                 summary[entry.name] = self.run_stage(entry.name, scene, run)
+            run.record_content_hash(self.content_hash(scene.root))
             write_json(run.summary_path, summary)
             transaction.commit()
             if finish is not None:

@@ -24,6 +24,8 @@ RECORDED_PACKAGES = (
     "marimo",
 )
 
+CONTENT_HASH = "content_hash"
+
 
 def package_versions() -> dict[str, str]:
     """Versions of Python, the workbench and its main dependencies."""
@@ -63,7 +65,8 @@ class RunFolder:
 
     def remove_outputs(self, stages: dict[str, tuple[str, ...]]) -> list[Path]:
         """Delete the files these stages wrote (`stages`: stage -> file names), the summary and
-        the report, and drop the stages from run.json; returns what was removed."""
+        the report, and drop the stages and the content hash (the run is no longer one whole
+        run) from run.json; returns what was removed."""
         removed = [path for names in stages.values() for name in names for path in self.files(name)]
         removed += [path for path in (self.summary_path, self.report_dir) if path.exists()]
         for path in removed:
@@ -72,9 +75,10 @@ class RunFolder:
             else:
                 path.unlink()
         record = self.read_record()
-        if record["stages"].keys() & stages.keys():
+        if record["stages"].keys() & stages.keys() or CONTENT_HASH in record:
             for stage in stages:
                 record["stages"].pop(stage, None)
+            record.pop(CONTENT_HASH, None)
             write_json(self.record_path, record)
         return removed
 
@@ -124,6 +128,14 @@ class RunFolder:
             "figures": figures,
         }
         write_json(self.record_path, record)
+
+    def record_content_hash(self, digest: str) -> None:
+        """Record the content hash of a whole run (framework/content.py) in run.json."""
+        write_json(self.record_path, self.read_record() | {CONTENT_HASH: digest})
+
+    def content_hash(self) -> str | None:
+        """The content hash run.json records: None unless the folder holds one whole run."""
+        return self.read_record().get(CONTENT_HASH)
 
     def scene_root(self) -> Path:
         """The scene this run was made from, as run.json records it."""

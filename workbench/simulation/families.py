@@ -14,7 +14,7 @@ the hand (and a robot's gripper) can span.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -297,19 +297,25 @@ def _rounded(values: Any, digits: int = 4) -> list[float]:
     return [round(float(value), digits) for value in values]
 
 
+RenderAll = Callable[[Callable[..., Any], list[tuple[Any, ...]]], None]
+"""Calls a function once per tuple of arguments, e.g. side by side on Dask."""
+
+
 def render_family(
     out: Path,
     count: int,
     seed: int,
     progress: Progress | None = None,
     overrides: Mapping[str, Any] | None = None,
+    render: RenderAll | None = None,
 ) -> list[Path]:
     """Render `count` random demonstrations, seeds `seed`, `seed + 1`, ..., into
     `out/random-<seed>/`, their recipes in `out/recipes/`; returns the scene folders. A scene
     already rendered from the same recipe (and overrides) is kept, so a family grows or
-    resumes without rendering anything twice."""
-    scenes = []
-    for index, scene_seed in enumerate(range(seed, seed + count)):
+    resumes without rendering anything twice. The scenes to render are rendered one after
+    another here, or by `render` (given `simulate_scene` and each scene's arguments)."""
+    scenes, pending = [], []
+    for scene_seed in range(seed, seed + count):
         recipe = random_recipe(scene_seed)
         text = tomli_w.dumps(recipe) + _overrides_note(overrides)
         path = out / "recipes" / f"{recipe['name']}.toml"
@@ -321,10 +327,15 @@ def render_family(
         ):
             path.parent.mkdir(parents=True, exist_ok=True)
             write_text(path, text)
-            simulate_scene(path, scene, progress, overrides)
-        if progress is not None:
-            progress("random demonstrations", index + 1, count)
+            pending.append((path, scene))
         scenes.append(scene)
+    if render is not None:
+        render(simulate_scene, [(path, scene, None, overrides) for path, scene in pending])
+        return scenes
+    for index, (path, scene) in enumerate(pending):
+        simulate_scene(path, scene, progress, overrides)
+        if progress is not None:
+            progress("random demonstrations", index + 1, len(pending))
     return scenes
 
 
