@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import logging
 import os
+import socket
 import uuid
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -91,9 +92,21 @@ def dask_client(
         yield client
 
 
+def _check_listening(address: str) -> None:
+    """Fail at once when nothing listens at a tcp:// address (distributed would keep trying
+    until its timeout)."""
+    from distributed.comm import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme == "tcp":
+        with socket.create_connection(parse_host_port(location), timeout=CONNECT_TIMEOUT_S):
+            pass
+
+
 @contextmanager
 def _connected(client_type: type, address: str) -> Iterator[Any]:
     try:
+        _check_listening(address)
         client = client_type(address, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, ValueError, TypeError) as error:
         raise EngineError(
