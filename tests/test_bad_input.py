@@ -18,6 +18,7 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
+from bad_input.batch_cases import BATCH_CASES
 from bad_input.case import Case, snapshot, write_earlier_run
 from bad_input.plugin_cases import PLUGIN_OUTPUT_CASES
 from bad_input.program_cases import PROGRAM_CASES, REPORT_CASES
@@ -59,6 +60,7 @@ CASES = [
     *ROBOT_CSV_CASES,
     *PROGRAM_CASES,
     *REPORT_CASES,
+    *BATCH_CASES,
 ]
 
 

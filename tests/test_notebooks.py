@@ -13,11 +13,13 @@ from pathlib import Path
 import pytest
 
 from workbench.errors import StageNotInstalledError
+from workbench.framework.batch import SceneOutcome
 from workbench.framework.cli import main
 from workbench.framework.pipeline import Pipeline
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.table import STAGES
 from workbench.io import read_json, write_json
+from workbench.report.batch import write_batch_summary
 from workbench.scene import Scene
 
 REPO = Path(__file__).resolve().parent.parent
@@ -79,6 +81,40 @@ def test_notebooks_run_as_scripts_on_a_replayed_run(
 ):
     _, run = replayed(scene, **implementations)
     _run([sys.executable, str(NOTEBOOKS / f"{notebook}.py"), "--run", str(run.root)], tmp_path)
+
+
+@pytest.fixture
+def batch_dir(replayed: Callable[..., tuple[Scene, RunFolder]], tmp_path: Path) -> Path:
+    """A batch folder: a replayed run of push_pick_push, and a scene that failed."""
+    _, run = replayed("push_pick_push")
+    out = tmp_path / "runs"
+    shutil.copytree(run.root, out / "push_pick_push", ignore=shutil.ignore_patterns("report"))
+    broken = "calibrator 'dlt': robot 'left': expected at least 6 points, found 5"
+    write_batch_summary(
+        out,
+        [
+            SceneOutcome("push_pick_push", SCENE, out / "push_pick_push", "done", 1),
+            SceneOutcome("broken", tmp_path / "broken", out / "broken", "failed", 1, broken),
+        ],
+    )
+    return out
+
+
+def test_batch_notebook_runs_as_script_on_a_batch_folder(batch_dir: Path, tmp_path: Path):
+    _run([sys.executable, str(NOTEBOOKS / "batch.py"), "--runs", str(batch_dir)], tmp_path)
+
+
+@pytest.mark.usefixtures("no_session_snapshot")
+def test_batch_notebook_exports_the_table_and_the_replay_errors(batch_dir: Path, tmp_path: Path):
+    marimo = Path(sys.executable).parent / "marimo"
+    html = tmp_path / "batch.html"
+    notebook = str(NOTEBOOKS / "batch.py")
+    _run([str(marimo), "export", "html", notebook, "-o", str(html), "--", "--runs",
+          str(batch_dir)], tmp_path)  # fmt: skip
+    (NOTEBOOKS / "__marimo__" / "session" / "batch.py.json").unlink(missing_ok=True)
+    text = html.read_text(encoding="utf-8")
+    assert "figure: replay errors" in text and "data:image/png" in text
+    assert "push_pick_push" in text and "expected at least 6 points, found 5" in text
 
 
 def test_cli_arguments_after_a_double_dash_work_too(run_dir: Path, tmp_path: Path):

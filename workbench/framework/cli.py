@@ -428,6 +428,8 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
                 )
         print(f"{len(scenes)} random demonstrations written to {out}")
         return 0
+    if arguments.workers is not None:
+        raise WorkbenchError("--workers renders a random family (--random N) side by side")
     if out.exists():
         raise WorkbenchError(f"{out} already exists; choose a new scene folder")
     simulate_scene(arguments.paths[0], out, progress=TerminalProgress(), overrides=overrides)

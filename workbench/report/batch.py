@@ -1,9 +1,9 @@
 """A batch's summary: RUNS/batch.json, RUNS/batch.csv and RUNS/index.html, one row per scene.
 
 A row holds the scene's status, the attempts its run took, each stage's seconds and the
-headline figures of its run folder's summary.json: the worst reprojection RMS, the smallest
-fraction of frames posed, the count of planned operations and the replay's final error (the
-worst demonstration's, from the true goal where the scene has truth/, else from the
+headline figures its run.json records (those of summary.json): the worst reprojection RMS,
+the smallest fraction of frames posed, the count of planned operations and the replay's final
+error (the worst demonstration's, from the true goal where the scene has truth/, else from the
 reconstructed one). The page is plain HTML, viewable offline; its links open each scene's
 report, which (marimo's frontend) needs the folder served: `python -m http.server --directory
 RUNS`. The batch notebook (notebooks/batch.py) reads batch.json.
@@ -96,8 +96,8 @@ def _iso(seconds: float | None) -> str | None:
 def batch_row(outcome: SceneOutcome, out: Path) -> dict[str, Any]:
     """One scene's row of batch.json: the CSV's columns, then its headlines and details."""
     run = RunFolder(outcome.run)
-    summary = _readable(run.summary_path) if outcome.status != FAILED else {}
-    stages = _readable(run.record_path).get("stages", {}) if summary else {}
+    stages = _readable(run.record_path).get("stages", {}) if outcome.status != FAILED else {}
+    summary = {stage: used["figures"] for stage, used in stages.items()}
     report = run.report_dir / "index.html"
     return {
         "scene": outcome.name,
@@ -183,3 +183,30 @@ report, which loads marimo's frontend and needs this folder served:
 def read_batch(out: Path) -> dict[str, Any]:
     """A batch's batch.json."""
     return read_json(out / "batch.json")
+
+
+def table_rows(batch: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """batch.json's rows with the CSV's columns, for a table."""
+    return [{column: row[column] for column in COLUMNS} for row in batch["scenes"]]
+
+
+def replay_error_picture(batch: Mapping[str, Any]) -> tuple[bytes, str] | None:
+    """Histograms of the scenes' replay final errors, position and orientation; None when no
+    scene of the batch was replayed."""
+    import matplotlib.pyplot as plt
+
+    from workbench.report.drawing import png
+
+    rows = [row for row in batch["scenes"] if row["replay_position_mm"] is not None]
+    if not rows:
+        return None
+    figure, axes = plt.subplots(1, 2, figsize=(8.0, 2.6))
+    for ax, column, label in (
+        (axes[0], "replay_position_mm", "final position error (mm)"),
+        (axes[1], "replay_orientation_deg", "final orientation error (deg)"),
+    ):
+        ax.hist([row[column] for row in rows], bins=max(5, len(rows) // 2), color="#1f77b4")
+        ax.set_xlabel(label)
+        ax.set_ylabel("scenes")
+    figure.suptitle(f"Replay errors of {len(rows)} scenes (worst demonstration of each)")
+    return png(figure), "figure: replay errors"
