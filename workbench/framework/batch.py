@@ -31,6 +31,8 @@ from workbench.framework.transaction import check_parents, describe, writable_pa
 from workbench.scene import load_scene, run_folder_name
 
 DONE, SKIPPED, FAILED = "done", "skipped", "failed"
+WORKER_MODULES = ("workbench.framework.batch", "workbench.report.export")
+"""What a local cluster's workers import as they start (the pipeline, the plugins' API)."""
 
 
 class BatchError(WorkbenchError):
@@ -160,6 +162,11 @@ def worker_manager() -> PluginManager:
     return manager
 
 
+def dask_setup(worker: Any) -> None:
+    """Discover the plugins as a worker starts (Dask calls this in a preloaded module)."""
+    worker_manager()
+
+
 def _failure(error: BaseException) -> tuple[str, str]:
     """A failure's message (with its notes) and its error.log text."""
     notes = getattr(error, "__notes__", [])
@@ -188,8 +195,8 @@ def run_scene(job: SceneJob) -> SceneOutcome:
     """Run one scene as `workbench run` does, report included (on a worker)."""
     from workbench.report.export import write_report
 
-    manager = worker_manager()
     outcome = SceneOutcome(job.scene.name, job.scene, job.target, DONE, started=time.time())
+    manager = worker_manager()
     outcome.warnings += manager.problems
     outcome.worker = _worker_address()
 
@@ -313,7 +320,8 @@ def batch(
         progress.finished(outcome.run.name, outcome.status)
     if jobs:
         given = nullcontext(client) if client is not None else None
-        with given or dask_client(options.workers, options.scheduler, say) as engine:
+        cluster = dask_client(options.workers, options.scheduler, say, WORKER_MODULES)
+        with given or cluster as engine:
             out.mkdir(parents=True, exist_ok=True)
             outcomes += run_batch(engine, jobs, options.retries, progress)
     out.mkdir(parents=True, exist_ok=True)

@@ -66,10 +66,12 @@ def dask_client(
     workers: int | None = None,
     scheduler: str | None = None,
     announce: Callable[[str], None] = lambda line: None,
+    preload: Sequence[str] = (),
 ) -> Iterator[Any]:
     """A Dask client: on the cluster whose scheduler is at `scheduler`, else on a new local
-    cluster of `workers` processes (default: one per core), whose dashboard address is
-    announced. EngineError when the scheduler cannot be reached."""
+    cluster of `workers` processes (default: one per core) that import the `preload` modules
+    as they start, side by side, before any task; its dashboard address is announced.
+    EngineError when the scheduler cannot be reached."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -84,7 +86,10 @@ def dask_client(
     ):
         warnings.simplefilter("ignore", UserWarning)  # "port 8787 in use: another port taken"
         cluster = LocalCluster(
-            n_workers=workers or machine_cores(), threads_per_worker=1, silence_logs=logging.ERROR
+            n_workers=workers or machine_cores(),
+            threads_per_worker=1,
+            silence_logs=logging.ERROR,
+            preload=list(preload),
         )
     with cluster, Client(cluster) as client:
         size = len(cluster.workers)

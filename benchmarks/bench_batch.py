@@ -1,0 +1,188 @@
+"""Batch benchmark: 8 scenes through `workbench batch` on a local Dask cluster of 2 worker
+processes, against the same 8 run one after another in this process (as `workbench run` runs
+each, the report included, imports already warm), in the same benchmark run.
+
+The scenes are copies of the short fixture scene made distinct (each its own name, the k-th
+calibrated from k fewer grid points). Figures:
+
+- throughput ratio: the serial wall time over the batch's (the batch's includes starting and
+  stopping the cluster); target >= 1.7 on 2 cores;
+- engine overhead per scene: the time a scene's worker waited for it after finishing the one
+  before (or, for its first, after the batch was submitted), plus the time from the end of its
+  run on the worker to its outcome reaching the client: scheduling and transfer. Target: the
+  mean under 5 % of a scene's mean run time.
+
+Every run folder of the batch is checked to be the serial one's, but for run.json's start
+time and stage seconds and the reports (which show both). Prints a table and one JSON line;
+exits with status 1 when a target is missed.
+
+    python benchmarks/bench_batch.py [--scenes 8] [--workers 2] [--no-report]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from workbench.framework.batch import (
+    WORKER_MODULES,
+    BatchOptions,
+    BatchProgress,
+    SceneJob,
+    SceneOutcome,
+    batch,
+    plan_batch,
+    run_scene,
+    scene_folders,
+)
+from workbench.framework.engine import dask_client
+from workbench.framework.pipeline import Pipeline
+from workbench.framework.plugins import PluginManager
+from workbench.io import read_json
+
+ROOT = Path(__file__).resolve().parent.parent
+SHORT_SCENE = ROOT / "tests" / "fixtures" / "scenes" / "short_push"
+RATIO_TARGET = 1.7
+OVERHEAD_TARGET = 0.05
+
+
+def make_scenes(root: Path, count: int) -> list[Path]:
+    """`count` distinct copies of the short scene: scene-<k> keeps all but k grid points."""
+    for index in range(count):
+        scene = root / f"scene-{index}"
+        shutil.copytree(SHORT_SCENE, scene)
+        toml = scene / "scene.toml"
+        toml.write_text(toml.read_text().replace('name = "short_push"', f'name = "scene-{index}"'))
+        robot = scene / "calibration" / "left" / "robot.csv"
+        lines = robot.read_text().splitlines()
+        robot.write_text("\n".join(lines[: len(lines) - 3 * index]) + "\n")
+    return scene_folders([root])
+
+
+class ReceiptProgress(BatchProgress):
+    """Progress that notes when each scene's outcome reached the client."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__(total, draw=lambda label, done, total: None)
+        self.received: dict[str, float] = {}
+
+    def finished(self, label: str, status: str) -> None:
+        self.received[label] = time.time()
+        super().finished(label, status)
+
+
+def engine_overheads(
+    outcomes: list[SceneOutcome], received: dict[str, float], submitted: float
+) -> list[float]:
+    """Per scene: its wait on its worker after the worker's previous scene (or the submission)
+    plus the time from its end on the worker to its outcome at the client, in seconds."""
+    overheads, free = [], {}
+    for outcome in sorted(outcomes, key=lambda outcome: outcome.started):
+        wait = outcome.started - max(free.get(outcome.worker, submitted), submitted)
+        overheads.append(wait + received[outcome.run.name] - outcome.finished)
+        free[outcome.worker] = outcome.finished
+    return overheads
+
+
+def comparable(run: Path) -> dict[str, object]:
+    """A run folder's files but the report; run.json without start time and seconds."""
+    files = {
+        str(path.relative_to(run)): path.read_bytes()
+        for path in sorted(run.rglob("*"))
+        if path.is_file() and path.relative_to(run).parts[0] not in ("report", "run.json")
+    }
+    record = read_json(run / "run.json")
+    record.pop("started")
+    for stage in record["stages"].values():
+        stage.pop("seconds")
+    return {**files, "run.json": record}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenes", type=int, default=8)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--no-report", action="store_true")
+    arguments = parser.parse_args()
+    report = not arguments.no_report
+    pipeline = Pipeline(PluginManager.discover())
+    with tempfile.TemporaryDirectory() as folder:
+        root = Path(folder)
+        scenes = make_scenes(root / "scenes", arguments.scenes)
+        serial_out, batch_out = root / "serial", root / "batch"
+        started = time.perf_counter()
+        for scene in scenes:  # as `workbench run` runs each scene, one after another
+            outcome = run_scene(run_scene_job(scene, serial_out, pipeline, report))
+            assert outcome.status == "done", outcome.error
+        serial_s = time.perf_counter() - started
+
+        progress = ReceiptProgress(len(scenes))
+        started = time.perf_counter()
+        with dask_client(arguments.workers, preload=WORKER_MODULES) as client:
+            cluster_s, submitted = time.perf_counter() - started, time.time()
+            options = BatchOptions(report=report)
+            outcomes = batch(scenes, batch_out, pipeline, options, client, progress)
+        batch_s = time.perf_counter() - started
+        assert all(outcome.status == "done" for outcome in outcomes), outcomes
+        for outcome in outcomes:
+            name = outcome.run.name
+            assert comparable(batch_out / name) == comparable(serial_out / name), name
+    print(f"cluster start              {cluster_s:7.1f} s")
+    figures = summarise(serial_s, batch_s, outcomes, progress, submitted, arguments)
+    if (
+        figures["throughput_ratio"] < RATIO_TARGET
+        or figures["overhead_fraction"] >= OVERHEAD_TARGET
+    ):
+        sys.exit(1)
+
+
+def run_scene_job(scene: Path, out: Path, pipeline: Pipeline, report: bool) -> SceneJob:
+    """The job `workbench batch` would give a worker, run here instead."""
+    (job,), _ = plan_batch([scene], out, pipeline, force=True, report=report)
+    return job
+
+
+def summarise(
+    serial_s: float,
+    batch_s: float,
+    outcomes: list[SceneOutcome],
+    progress: ReceiptProgress,
+    submitted: float,
+    arguments: argparse.Namespace,
+) -> dict[str, float]:
+    """Print the figures and their JSON line; return them."""
+    scene_s = [outcome.seconds for outcome in outcomes]
+    overheads = engine_overheads(outcomes, progress.received, submitted)
+    mean_scene = sum(scene_s) / len(scene_s)
+    mean_overhead = sum(overheads) / len(overheads)
+    figures = {
+        "scenes": len(outcomes),
+        "workers": arguments.workers,
+        "report": not arguments.no_report,
+        "serial_s": round(serial_s, 2),
+        "batch_s": round(batch_s, 2),
+        "throughput_ratio": round(serial_s / batch_s, 3),
+        "mean_scene_s": round(mean_scene, 2),
+        "mean_overhead_s": round(mean_overhead, 4),
+        "max_overhead_s": round(max(overheads), 4),
+        "overhead_fraction": round(mean_overhead / mean_scene, 4),
+    }
+    print(f"serial, one after another  {serial_s:7.1f} s")
+    print(f"batch, {arguments.workers} workers           {batch_s:7.1f} s (cluster start included)")
+    print(f"throughput ratio           {serial_s / batch_s:7.2f} x (target >= {RATIO_TARGET})")
+    print(
+        f"engine overhead per scene  {mean_overhead * 1000:7.1f} ms mean, "
+        f"{max(overheads) * 1000:.1f} ms max: {100 * mean_overhead / mean_scene:.2f} % of a "
+        f"scene's {mean_scene:.1f} s (target < {100 * OVERHEAD_TARGET:.0f} %)"
+    )
+    print(json.dumps(figures))
+    return figures
+
+
+if __name__ == "__main__":
+    main()
