@@ -165,13 +165,15 @@ def test_a_rerun_skips_the_scenes_whose_run_is_current(
 def test_the_content_hash_follows_the_scene_files_and_is_dropped_by_a_stage_rerun(
     scenes: Path, alone: Path, tmp_path: Path
 ) -> None:
+    recorded = RunFolder(alone / "push_a").content_hash()
+    assert recorded == pipeline().content_hash(scenes / "push_a")  # `workbench run` recorded it
     scene = tmp_path / "push_a"
     shutil.copytree(scenes / "push_a", scene)
-    recorded = RunFolder(alone / "push_a").content_hash()
-    assert recorded == pipeline().content_hash(scene)  # `workbench run` recorded it
+    copied = pipeline().content_hash(scene)
+    assert copied != recorded  # another scene folder, which run.json would name
     with (scene / "demonstrations" / "demo" / "cam1.mp4").open("ab") as video:
         video.write(b"\0")
-    assert pipeline().content_hash(scene) != recorded
+    assert pipeline().content_hash(scene) != copied
     run = tmp_path / "run"
     shutil.copytree(alone / "push_a", run)
     assert main(["replay", str(run)]) == 0
@@ -238,3 +240,32 @@ def test_a_random_family_renders_through_the_engine(client: object, tmp_path: Pa
     assert all((scene / "scene.toml").read_text().startswith("# random-") for scene in scenes)
     render_family(tmp_path, 3, 5, overrides={"lighting.shadow": False}, render=on_engine)
     assert handed == [3, 0]
+
+
+def test_the_command_lists_each_failed_scene_and_exits_with_status_2(
+    scenes: Path,
+    client: object,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """A scene whose calibration fails and one whose scene.toml does not load: each listed
+    with its error, one `workbench: error:` line, batch.csv written."""
+    from contextlib import nullcontext
+
+    from workbench.framework import engine
+
+    unreadable = tmp_path / "unreadable"
+    shutil.copytree(SHORT_SCENE, unreadable)
+    (unreadable / "scene.toml").write_text("name = ")
+    monkeypatch.setattr(engine, "dask_client", lambda *arguments: nullcontext(client))
+    out = tmp_path / "runs"
+    words = ["batch", str(scenes / "broken"), str(unreadable), "--out", str(out), "--no-report"]
+    assert main(words) == 2
+    message = capsys.readouterr().err
+    assert "workbench: scene 'broken' failed: calibrator 'dlt'" in message
+    assert "workbench: scene 'unreadable' failed: " in message and "scene.toml" in message
+    assert message.count("workbench: error:") == 1
+    assert "2 of 2 scenes failed (broken, unreadable)" in message
+    rows = read_csv(out / "batch.csv", COLUMNS)
+    assert [(row[0], row[1]) for row in rows] == [("broken", FAILED), ("unreadable", FAILED)]

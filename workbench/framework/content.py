@@ -1,8 +1,9 @@
 """The content hash of a run: what its results depend on, in one SHA-256 digest.
 
-It covers every file of the scene folder (relative path and bytes, through symbolic links),
-each stage's implementation with its resolved parameters and the plugin distribution and
-version providing it, and the workbench's version. Two runs with the same hash were made from
+It covers the scene folder's path (which run.json records) and every file in it (relative
+path and bytes, through symbolic links), each stage's implementation with its resolved
+parameters and the plugin distribution and version providing it, and the workbench's
+version. Two runs with the same hash were made from
 the same input by the same code and settings; `workbench batch` skips a scene whose complete
 run folder records the hash it would make again (docs/batch.md).
 """
@@ -41,8 +42,9 @@ def _add_file(digest: Any, root: Path, path: Path) -> None:
 def content_hash(scene_root: Path, stages: Mapping[str, Mapping[str, Any]]) -> str:
     """The hash of a run of the scene folder with `stages` (stage: its name, resolved
     parameters and providing plugin), as "sha256:<hex>"."""
-    settings = {"workbench": workbench.__version__, "stages": stages}
+    root = scene_root.resolve()
+    settings = {"workbench": workbench.__version__, "scene": str(root), "stages": stages}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
-    for path in scene_files(scene_root):
-        _add_file(digest, scene_root, path)
+    for path in scene_files(root):
+        _add_file(digest, root, path)
     return f"sha256:{digest.hexdigest()}"
