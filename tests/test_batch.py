@@ -85,7 +85,7 @@ def client() -> Iterator[object]:
     from distributed import Client, LocalCluster
 
     with (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0")
         as cluster,
         Client(cluster) as engine,
     ):  # fmt: skip

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import WorkbenchError
+from workbench.framework import engine
 from workbench.framework.engine import Completed, Started, run_all
 from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager, PluginWarning
@@ -262,17 +263,11 @@ def run_batch(
     jobs: Sequence[SceneJob],
     retries: int,
     progress: BatchProgress,
-    on_start: Callable[[Started], None] = lambda started: None,
 ) -> list[SceneOutcome]:
     """Run the jobs on the client's cluster; their outcomes, in the jobs' order."""
     labels = [job.target.name for job in jobs]
-
-    def started(event: Started) -> None:
-        progress.started(event)
-        on_start(event)
-
     outcomes = {}
-    for completed in run_all(client, run_scene, jobs, labels, retries, started):
+    for completed in run_all(client, run_scene, jobs, labels, retries, progress.started):
         outcome = _from_engine(completed)
         progress.finished(completed.item.target.name, outcome.status)
         outcomes[completed.item.target] = outcome
@@ -306,10 +301,10 @@ def batch(
     progress: BatchProgress | None = None,
     say: Callable[[str], None] = lambda line: None,
 ) -> list[SceneOutcome]:
-    """Run the scene folders into `out` (on `client`, else on the cluster `options` name) and
-    write the batch's summary; the outcomes in the scenes' order. Everything is checked
-    before anything is written: the scenes, the batch folder, the choices, the cluster."""
-    from workbench.framework.engine import dask_client
+    """Run the scene folders into `out` (on `client`, else on the cluster `options` name: a
+    local one has a worker per scene at most) and write the batch's summary; the outcomes in
+    the scenes' order. Everything is checked before anything is written: the scenes, the
+    batch folder, the choices, the cluster."""
     from workbench.report.batch import write_batch_summary
 
     check_out(out, scenes)
@@ -319,11 +314,11 @@ def batch(
     for outcome in outcomes:
         progress.finished(outcome.run.name, outcome.status)
     if jobs:
-        given = nullcontext(client) if client is not None else None
-        cluster = dask_client(options.workers, options.scheduler, say, WORKER_MODULES)
-        with given or cluster as engine:
+        workers = min(options.workers or engine.machine_cores(), len(jobs))
+        cluster = engine.dask_client(workers, options.scheduler, say, WORKER_MODULES)
+        with cluster if client is None else nullcontext(client) as running:
             out.mkdir(parents=True, exist_ok=True)
-            outcomes += run_batch(engine, jobs, options.retries, progress)
+            outcomes += run_batch(running, jobs, options.retries, progress)
     out.mkdir(parents=True, exist_ok=True)
     outcomes = ordered(outcomes, scenes)
     write_batch_summary(out, outcomes)

@@ -422,9 +422,13 @@ def _command_simulate(arguments: argparse.Namespace) -> int:
             from workbench.framework.engine import dask_client, map_all
 
             with dask_client(arguments.workers, announce=_warn) as client:
-                progress = TerminalProgress()
+                bar = TerminalProgress()
+
+                def rendered(label: str, done: int, total: int) -> None:
+                    bar("random demonstrations", done, total)
+
                 scenes = render_family(
-                    *family, render=lambda *jobs: map_all(client, *jobs, progress=progress)
+                    *family, render=lambda *jobs: map_all(client, *jobs, progress=rendered)
                 )
         print(f"{len(scenes)} random demonstrations written to {out}")
         return 0

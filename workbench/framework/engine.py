@@ -76,7 +76,7 @@ def dask_client(
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        with _connected(Client, scheduler) as client:
+        with _connected(scheduler) as client:
             announce(f"Dask scheduler {scheduler}, dashboard {client.dashboard_link}")
             yield client
         return
@@ -109,10 +109,12 @@ def _check_listening(address: str) -> None:
 
 
 @contextmanager
-def _connected(client_type: type, address: str) -> Iterator[Any]:
+def _connected(address: str) -> Iterator[Any]:
+    from distributed import Client
+
     try:
         _check_listening(address)
-        client = client_type(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+        client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, ValueError, TypeError) as error:
         raise EngineError(
             f"cannot reach the Dask scheduler at {address}: {error}; start one with `dask "
