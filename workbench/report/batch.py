@@ -194,6 +194,7 @@ def replay_error_picture(batch: Mapping[str, Any]) -> tuple[bytes, str] | None:
     """Histograms of the scenes' replay final errors, position and orientation; None when no
     scene of the batch was replayed."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from workbench.report.drawing import png
 
@@ -208,5 +209,6 @@ def replay_error_picture(batch: Mapping[str, Any]) -> tuple[bytes, str] | None:
         ax.hist([row[column] for row in rows], bins=max(5, len(rows) // 2), color="#1f77b4")
         ax.set_xlabel(label)
         ax.set_ylabel("scenes")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     figure.suptitle(f"Replay errors of {len(rows)} scenes (worst demonstration of each)")
     return png(figure), "figure: replay errors"
