@@ -115,7 +115,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "A scene whose run folder is complete and current (same scene files, stage choices, "
         "parameters and versions) is skipped unless --force (docs/batch.md).",
     )
-    batch.add_argument("scenes", nargs="*", type=Path, metavar="SCENE", help="scene folders")
+    batch.add_argument(
+        "scenes", nargs="*", type=Path, metavar="SCENE", help="scene folders, or folders of them"
+    )
     batch.add_argument(
         "--out", type=Path, default=Path("runs"), metavar="RUNS", help="batch folder (default runs)"
     )
@@ -130,7 +132,7 @@ def _build_parser() -> argparse.ArgumentParser:
         type=int,
         default=2,
         metavar="K",
-        help="runs again a scene whose worker died, up to K times (default 2)",
+        help="run a scene again when its worker died, up to K times (default 2)",
     )
     batch.add_argument(
         "--force", action="store_true", help="run every scene, also those already current"
