@@ -13,8 +13,10 @@ calibrated from k fewer grid points). Figures:
   mean under 5 % of a scene's mean run time.
 
 Every run folder of the batch is checked to be the serial one's, but for run.json's start
-time and stage seconds and the reports (which show both). Prints a table and one JSON line;
-exits with status 1 when a target is missed.
+time and stage seconds and the reports (which show both). The CPU time per scene, serial and
+in the batch, and the load average before (others' work on the machine, which the wall times
+share the cores with) are printed too. Prints a table and one JSON line; exits with status 1
+when a target is missed.
 
     python benchmarks/bench_batch.py [--scenes 8] [--workers 2] [--no-report]
 """
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -115,30 +118,48 @@ def main() -> None:
         root = Path(folder)
         scenes = make_scenes(root / "scenes", arguments.scenes)
         serial_out, batch_out = root / "serial", root / "batch"
-        started = time.perf_counter()
+        load = os.getloadavg()[0]
+        started, cpu = time.perf_counter(), cpu_seconds()
         for scene in scenes:  # as `workbench run` runs each scene, one after another
             outcome = run_scene(run_scene_job(scene, serial_out, pipeline, report))
             assert outcome.status == "done", outcome.error
-        serial_s = time.perf_counter() - started
+        serial_s, serial_cpu = time.perf_counter() - started, cpu_seconds() - cpu
 
         progress = ReceiptProgress(len(scenes))
         started = time.perf_counter()
         with dask_client(arguments.workers, preload=WORKER_MODULES) as client:
             cluster_s, submitted = time.perf_counter() - started, time.time()
+            cpu = sum(client.run(cpu_seconds).values()) + cpu_seconds(children=False)
             options = BatchOptions(report=report)
             outcomes = batch(scenes, batch_out, pipeline, options, client, progress)
+            batch_cpu = sum(client.run(cpu_seconds).values()) + cpu_seconds(children=False) - cpu
         batch_s = time.perf_counter() - started
         assert all(outcome.status == "done" for outcome in outcomes), outcomes
         for outcome in outcomes:
             name = outcome.run.name
             assert comparable(batch_out / name) == comparable(serial_out / name), name
+    print(f"load average before        {load:7.2f} (other work on the machine)")
     print(f"cluster start              {cluster_s:7.1f} s")
     figures = summarise(serial_s, batch_s, outcomes, progress, submitted, arguments)
+    per_scene = {"serial": serial_cpu / len(scenes), "batch": batch_cpu / len(scenes)}
+    print(
+        f"CPU per scene              {per_scene['serial']:7.1f} s serial, "
+        f"{per_scene['batch']:.1f} s in the batch (workers, their exports, the scheduler)"
+    )
+    extra = {f"{name}_cpu_per_scene_s": round(value, 2) for name, value in per_scene.items()}
+    print(json.dumps({**figures, "load_average": round(load, 2), **extra}))
     if (
         figures["throughput_ratio"] < RATIO_TARGET
         or figures["overhead_fraction"] >= OVERHEAD_TARGET
     ):
         sys.exit(1)
+
+
+def cpu_seconds(children: bool = True) -> float:
+    """This process's CPU time (user and system), with its reaped children's when asked."""
+    times = os.times()
+    own = times.user + times.system
+    return own + (times.children_user + times.children_system if children else 0.0)
 
 
 def run_scene_job(scene: Path, out: Path, pipeline: Pipeline, report: bool) -> SceneJob:
@@ -155,7 +176,7 @@ def summarise(
     submitted: float,
     arguments: argparse.Namespace,
 ) -> dict[str, float]:
-    """Print the figures and their JSON line; return them."""
+    """Print the figures; return them."""
     scene_s = [outcome.seconds for outcome in outcomes]
     overheads = engine_overheads(outcomes, progress.received, submitted)
     mean_scene = sum(scene_s) / len(scene_s)
@@ -180,7 +201,6 @@ def summarise(
         f"{max(overheads) * 1000:.1f} ms max: {100 * mean_overhead / mean_scene:.2f} % of a "
         f"scene's {mean_scene:.1f} s (target < {100 * OVERHEAD_TARGET:.0f} %)"
     )
-    print(json.dumps(figures))
     return figures
 
 
