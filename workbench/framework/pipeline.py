@@ -196,8 +196,8 @@ class Pipeline:
     ) -> Figures:
         """Run every stage in order on `scene` into the run folder `target`, as a transaction;
         returns and saves the headline figures, and records the run's content hash in run.json.
-        `finish` is called with the committed folder
-        while its lock is still held (the command line writes the report)."""
+        `finish` is called with the committed folder while its lock is still held (the command
+        line writes the report)."""
         with run_transaction(Path(target)) as transaction:
             run = RunFolder(transaction.staging)
             run.start(scene.root)
