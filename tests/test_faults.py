@@ -133,7 +133,11 @@ def test_a_stage_run_killed_writing_its_file_leaves_the_run_as_it_was(
     for stage in ("plan", "replay"):
         command[3] = stage
         assert subprocess.run(command, capture_output=True, timeout=300).returncode == 0
-    assert untimed(snapshot(out)) == {k: v for k, v in uninterrupted.items() if k != "summary.json"}
+    # a stage run alone leaves the summary out, and the whole run's content hash with it
+    whole_run = {k: v for k, v in uninterrupted["run.json"].items() if k != "content_hash"}
+    expected = {k: v for k, v in uninterrupted.items() if k != "summary.json"}
+    assert untimed(snapshot(out)) == {**expected, "run.json": whole_run}
+    assert "content_hash" in uninterrupted["run.json"]
     assert sorted(path.name for path in tmp_path.iterdir()) == ["run"]
 
 
