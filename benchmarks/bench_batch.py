@@ -18,7 +18,7 @@ in the batch, and the load average before (others' work on the machine, which th
 share the cores with) are printed too. Prints a table and one JSON line; exits with status 1
 when a target is missed.
 
-    python benchmarks/bench_batch.py [--scenes 8] [--workers 2] [--no-report]
+    python benchmarks/bench_batch.py [--scenes 8] [--workers 2] [--no-report] [--scene SCENE]
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -54,13 +55,16 @@ RATIO_TARGET = 1.7
 OVERHEAD_TARGET = 0.05
 
 
-def make_scenes(root: Path, count: int) -> list[Path]:
-    """`count` distinct copies of the short scene: scene-<k> keeps all but k grid points."""
+def make_scenes(root: Path, count: int, source: Path = SHORT_SCENE) -> list[Path]:
+    """`count` distinct copies of the scene `source`: scene-<k> keeps all but k grid points."""
     for index in range(count):
         scene = root / f"scene-{index}"
-        shutil.copytree(SHORT_SCENE, scene)
+        shutil.copytree(source, scene)
         toml = scene / "scene.toml"
-        toml.write_text(toml.read_text().replace('name = "short_push"', f'name = "scene-{index}"'))
+        text = toml.read_text()
+        toml.write_text(
+            re.sub(r'^name = ".*"$', f'name = "scene-{index}"', text, count=1, flags=re.M)
+        )
         robot = scene / "calibration" / "left" / "robot.csv"
         lines = robot.read_text().splitlines()
         robot.write_text("\n".join(lines[: len(lines) - 3 * index]) + "\n")
@@ -111,12 +115,18 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=8)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-report", action="store_true")
+    parser.add_argument(
+        "--scene",
+        type=Path,
+        default=SHORT_SCENE,
+        help="the scene copied (default: the short fixture scene, a few seconds a run)",
+    )
     arguments = parser.parse_args()
     report = not arguments.no_report
     pipeline = Pipeline(PluginManager.discover())
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
-        scenes = make_scenes(root / "scenes", arguments.scenes)
+        scenes = make_scenes(root / "scenes", arguments.scenes, arguments.scene)
         serial_out, batch_out = root / "serial", root / "batch"
         load = os.getloadavg()[0]
         started, cpu = time.perf_counter(), cpu_seconds()
