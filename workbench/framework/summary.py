@@ -9,15 +9,19 @@ from typing import Any
 from workbench.framework.table import STAGE_TABLE
 
 
+def stage_headlines(summary: Mapping[str, Any]) -> dict[str, str]:
+    """Each stage's one-line headline of its figures in `summary`, in the stages' order."""
+    return {
+        entry.name: entry.headline(summary[entry.name])
+        for entry in STAGE_TABLE
+        if entry.name in summary
+    }
+
+
 def summary_table(summary: Mapping[str, Any], record: Mapping[str, Any]) -> str:
     """The table: stage, implementation, seconds, headline; `record` is run.json."""
     lines = [f"  {'stage':<16}{'implementation':<22}{'time':>8}  result"]
-    for entry in STAGE_TABLE:
-        if entry.name not in summary:
-            continue
-        used = record["stages"][entry.name]
-        lines.append(
-            f"  {entry.name:<16}{used['name']:<22}{used['seconds']:>7.1f}s  "
-            f"{entry.headline(summary[entry.name])}"
-        )
+    for stage, headline in stage_headlines(summary).items():
+        used = record["stages"][stage]
+        lines.append(f"  {stage:<16}{used['name']:<22}{used['seconds']:>7.1f}s  {headline}")
     return "\n".join(lines)

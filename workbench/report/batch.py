@@ -21,7 +21,8 @@ import workbench
 from workbench.errors import WorkbenchError
 from workbench.framework.batch import DONE, FAILED, SKIPPED, SceneOutcome
 from workbench.framework.runfolder import RunFolder
-from workbench.framework.table import STAGE_TABLE, STAGES
+from workbench.framework.summary import stage_headlines
+from workbench.framework.table import STAGES
 from workbench.io import read_json, write_csv, write_json, write_text
 
 FIGURES = (
@@ -78,15 +79,6 @@ def headline_figures(summary: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
-def headlines(summary: Mapping[str, Any]) -> dict[str, str]:
-    """Each stage's one-line headline, as `workbench run` prints it."""
-    return {
-        entry.name: entry.headline(summary[entry.name])
-        for entry in STAGE_TABLE
-        if entry.name in summary
-    }
-
-
 def _iso(seconds: float | None) -> str | None:
     if seconds is None:
         return None
@@ -110,7 +102,7 @@ def batch_row(outcome: SceneOutcome, out: Path) -> dict[str, Any]:
         "report": str(report.relative_to(out)) if summary and report.is_file() else None,
         "error": outcome.error,
         "scene_folder": str(outcome.scene),
-        "headlines": headlines(summary),
+        "headlines": stage_headlines(summary),
         "warnings": outcome.warnings,
         "worker": outcome.worker,
         "started": _iso(outcome.started),

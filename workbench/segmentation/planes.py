@@ -146,13 +146,19 @@ def find_support_planes(
         if peak is None:
             break
         plane, inliers = refine_plane(track, raw, motion, peak, remaining)
-        level = plane[2] >= np.cos(np.radians(hough.max_slope_deg)) - 1e-9
-        if level and _rests_on(raw, plane, inliers & rest, motion):
+        if within_slope(plane[:3], hough.max_slope_deg) and _rests_on(
+            raw, plane, inliers & rest, motion
+        ):
             planes.append(plane)
             remaining &= ~inliers
         else:
             refused.append(peak[:3])
     return planes
+
+
+def within_slope(normals: np.ndarray, slope_deg: float) -> np.ndarray:
+    """Which unit normals [..., 3] lie within `slope_deg` of the reference frame's +z (up)."""
+    return normals[..., 2] >= np.cos(np.radians(slope_deg)) - 1e-9
 
 
 def _rests_on(track: Track, plane: np.ndarray, resting: np.ndarray, motion: MotionSettings) -> bool:
@@ -190,7 +196,7 @@ def hough_peak(
     finest_deg = max(min(hough.normal_resolution_deg, sharp_deg), FINEST_DEG)
     spacing_deg = COARSE_DEG
     normals = sphere_normals(spacing_deg)
-    normals = normals[normals[:, 2] >= np.cos(np.radians(hough.max_slope_deg + spacing_deg))]
+    normals = normals[within_slope(normals, hough.max_slope_deg + spacing_deg)]
     if refused:
         nearest = (normals @ np.array(refused).T).max(axis=1)
         normals = normals[nearest < np.cos(np.radians(spacing_deg))]
@@ -207,7 +213,7 @@ def hough_peak(
             return np.r_[normals[k], offsets[k]] if scores[k] >= hough.min_plane_frames else None
         spacing_deg /= 2
         normals = cap_normals(normals[best], 2 * spacing_deg, spacing_deg)
-        normals = normals[normals[:, 2] >= np.cos(np.radians(hough.max_slope_deg)) - 1e-9]
+        normals = normals[within_slope(normals, hough.max_slope_deg)]
         if len(normals) == 0:
             return None
 

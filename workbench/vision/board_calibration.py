@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from workbench.geometry import transform_from_rotation_translation
 from workbench.vision.charuco import Board
 from workbench.vision.dlt import CalibrationInputError
 from workbench.vision.lens import LensCamera
@@ -71,10 +72,8 @@ def usable_views(views: Sequence[View], camera: str) -> list[int]:
 
 
 def _pose_matrix(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
-    pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_rotvec(np.ravel(rvec)).as_matrix()
-    pose[:3, 3] = np.ravel(tvec)
-    return pose
+    rotation = Rotation.from_rotvec(np.ravel(rvec)).as_matrix()
+    return transform_from_rotation_translation(rotation, np.ravel(tvec))
 
 
 def _pose_vector(pose: np.ndarray) -> np.ndarray:
