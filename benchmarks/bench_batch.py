@@ -15,10 +15,14 @@ calibrated from k fewer grid points). Figures:
 Every run folder of the batch is checked to be the serial one's, but for run.json's start
 time and stage seconds and the reports (which show both). The CPU time per scene, serial and
 in the batch, and the load average before (others' work on the machine, which the wall times
-share the cores with) are printed too. Prints a table and one JSON line; exits with status 1
-when a target is missed.
+share the cores with) are printed too. With `--ceiling`, the same scenes are also run without
+the engine: in plain `workbench run` processes one after another, then in as many chains of
+them side by side as there are workers; the ratio of the two is what the machine itself
+allows scenes side by side, a ceiling for the engine's ratio. Prints a table and one JSON
+line; exits with status 1 when a target is missed.
 
     python benchmarks/bench_batch.py [--scenes 8] [--workers 2] [--no-report] [--scene SCENE]
+                                     [--ceiling]
 """
 
 from __future__ import annotations
@@ -28,9 +32,11 @@ import json
 import os
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from workbench.framework.batch import (
@@ -121,6 +127,11 @@ def main() -> None:
         default=SHORT_SCENE,
         help="the scene copied (default: the short fixture scene, a few seconds a run)",
     )
+    parser.add_argument(
+        "--ceiling",
+        action="store_true",
+        help="also run the scenes in plain `workbench run` processes side by side",
+    )
     arguments = parser.parse_args()
     report = not arguments.no_report
     pipeline = Pipeline(PluginManager.discover())
@@ -148,6 +159,9 @@ def main() -> None:
         for outcome in outcomes:
             name = outcome.run.name
             assert comparable(batch_out / name) == comparable(serial_out / name), name
+        plain = (
+            ceiling(scenes, root / "plain", arguments.workers, report) if arguments.ceiling else {}
+        )
     print(f"load average before        {load:7.2f} (other work on the machine)")
     print(f"cluster start              {cluster_s:7.1f} s")
     figures = summarise(serial_s, batch_s, outcomes, progress, submitted, arguments)
@@ -157,12 +171,51 @@ def main() -> None:
         f"{per_scene['batch']:.1f} s in the batch (workers, their exports, the scheduler)"
     )
     extra = {f"{name}_cpu_per_scene_s": round(value, 2) for name, value in per_scene.items()}
-    print(json.dumps({**figures, "load_average": round(load, 2), **extra}))
+    if plain:
+        print(
+            f"plain processes              {plain['plain_one_s']:.1f} s one after another, "
+            f"{plain['plain_side_by_side_s']:.1f} s {arguments.workers} side by side: "
+            f"{plain['ceiling_ratio']:.2f} x (the machine's ceiling, no engine)"
+        )
+    print(json.dumps({**figures, "load_average": round(load, 2), **extra, **plain}))
     if (
         figures["throughput_ratio"] < RATIO_TARGET
         or figures["overhead_fraction"] >= OVERHEAD_TARGET
     ):
         sys.exit(1)
+
+
+def ceiling(scenes: list[Path], out: Path, processes: int, report: bool) -> dict[str, float]:
+    """The scenes in plain `workbench run` processes one after another, then in `processes`
+    chains of them side by side: the throughput ratio the machine allows without the engine.
+    Returns the figures."""
+    one_s = plain_processes(scenes, out / "one", 1, report)
+    side_by_side_s = plain_processes(scenes, out / "side_by_side", processes, report)
+    ratio = one_s / side_by_side_s
+    return {
+        "plain_one_s": round(one_s, 2),
+        "plain_side_by_side_s": round(side_by_side_s, 2),
+        "ceiling_ratio": round(ratio, 3),
+    }
+
+
+def plain_processes(scenes: list[Path], out: Path, processes: int, report: bool) -> float:
+    """Wall time (s) of `processes` chains side by side, the k-th running every
+    `processes`-th scene in `workbench run` processes one after another."""
+    workbench = Path(sys.executable).with_name("workbench")
+    flags = [] if report else ["--no-report"]
+
+    def chain(start: int) -> None:
+        for scene in scenes[start::processes]:
+            command = [str(workbench), "run", str(scene), "--out", str(out / scene.name), *flags]
+            finished = subprocess.run(command, capture_output=True, text=True)
+            if finished.returncode != 0:
+                raise RuntimeError(f"{' '.join(command)} failed:\n{finished.stderr[-2000:]}")
+
+    started = time.perf_counter()
+    with ThreadPoolExecutor(processes) as chains:
+        list(chains.map(chain, range(processes)))
+    return time.perf_counter() - started
 
 
 def cpu_seconds(children: bool = True) -> float:
