@@ -17,7 +17,8 @@ from workbench.errors import SceneError
 from workbench.framework.cli import main
 from workbench.scene import load_scene
 from workbench.simulation import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
-from workbench.simulation.video import read_frames
+from workbench.simulation.video import FrameWriter, read_frames
+from workbench.vision.charuco import read_timestamps
 
 TINY_RECIPE = """
 name = "tiny"
@@ -199,6 +200,27 @@ def test_interrupted_render_leaves_nothing(tmp_path: Path) -> None:
         ("size = [0.05, 0.06, 0.08]", "size = [0.05, 0.09, 0.08]", "object.size"),
         ("grid_center = [0.5, 0.0, 0.2]", "grid_center = [1.5, 0.0, 0.2]", "robots[0].grid_center"),
         ('kind = "slide"', 'kind = "fly"', "demonstrations[0].steps[1].kind"),
+        (
+            "target = [0.5, 0.0, 0.8]",
+            "target = [0.5, 0.0, 0.8]\ndistortion = [-0.3]",
+            "cameras[0].distortion",
+        ),
+        (
+            "target = [0.5, 0.0, 0.8]",
+            "target = [0.5, 0.0, 0.8]\nwhite_balance = [1, 0, 1]",
+            "cameras[0].white_balance",
+        ),
+        (
+            "target = [0.5, 0.0, 0.8]",
+            "target = [0.5, 0.0, 0.8]\nexposure_frames = 2.0",
+            "cameras[0].exposure_frames",
+        ),
+        (
+            "target = [0.5, 0.0, 0.8]",
+            "target = [0.5, 0.0, 0.8]\nlight_flicker = [1.5, 2.0]",
+            "cameras[0].light_flicker",
+        ),
+        ('codec = "mp4v"', 'codec = "mp4v"\ntimestamps = 1', "video.timestamps"),
     ],
 )
 def test_malformed_recipe_names_file_and_field(
@@ -261,3 +283,62 @@ def test_cell_refuses_a_scene_without_the_stock_table(tiny_scene: Path) -> None:
     assert raised.value.field == "cell.table" and "height 0.625" in str(raised.value)
     with pytest.raises(SceneError, match=r"\[cell\]"):
         CellConfig.from_scene(dataclasses.replace(scene, cell=None))
+
+
+@pytest.fixture(scope="module")
+def offset_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny recipe in PNG frames without noise, cam1 a copy of cam0 started one frame late,
+    with timestamps."""
+    tmp_path = tmp_path_factory.mktemp("offset")
+    text = TINY_RECIPE.replace("eye = [0.85, 0.75, 1.5]", "eye = [1.15, -0.6, 1.45]")
+    text = text.replace(
+        "target = [0.5, 0.0, 0.8]\n\n[[robots]]",
+        "target = [0.5, 0.0, 0.8]\nstart_offset_frames = 1.0\n\n[[robots]]",
+    )
+    overrides = {"video.codec": "png", "video.noise_sigma": 0.0, "video.timestamps": True}
+    return simulate_scene(_tiny_recipe(tmp_path, text), tmp_path / "scene", overrides=overrides)
+
+
+def test_a_start_offset_samples_the_world_later(offset_scene: Path) -> None:
+    folder = offset_scene / "demonstrations/demo"
+    first = list(read_frames(folder / "cam0"))
+    late = list(read_frames(folder / "cam1"))
+    assert len(first) == len(late)
+    moving = [k for k in range(len(first) - 1) if np.any(first[k] != first[k + 1])]
+    assert moving
+    for k in range(len(first) - 1):
+        assert np.array_equal(late[k], first[k + 1])
+    cameras = json.loads((offset_scene / "truth/cameras.json").read_text())["cameras"]
+    assert [cameras[c]["start_offset_frames"] for c in ("cam0", "cam1")] == [0.0, 1.0]
+
+
+def test_timestamps_beside_every_recording(offset_scene: Path) -> None:
+    for recording in ("demonstrations/demo", "calibration/left"):
+        times = read_timestamps(offset_scene / recording / "timestamps.csv")
+        count = len(list((offset_scene / recording / "cam0").iterdir()))
+        frames = np.arange(count)
+        assert times["cam0"] == pytest.approx(frames / 10.0)
+        assert times["cam1"] == pytest.approx((frames + 1.0) / 10.0)
+    assert not (offset_scene.parent / "scene" / "timestamps.csv").exists()
+
+
+def test_a_lower_bitrate_gives_a_smaller_lossier_video(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    base = rng.integers(0, 255, (64, 96, 3)).astype(np.uint8)
+    frames = [np.roll(base, k, axis=1) for k in range(10)]
+    sizes, errors = [], []
+    for bitrate in (20.0, 2000.0):
+        path = tmp_path / f"b{bitrate:.0f}.mp4"
+        writer = FrameWriter(path, "mp4v", 10.0, (96, 64), 90, bitrate)
+        for frame in frames:
+            writer.write(frame)
+        writer.close()
+        sizes.append(path.stat().st_size)
+        decoded = list(read_frames(path))
+        errors.append(
+            np.mean(
+                [np.abs(a.astype(float) - b).mean() for a, b in zip(decoded, frames, strict=True)]
+            )
+        )
+    assert sizes[0] < 0.7 * sizes[1]
+    assert errors[0] > errors[1]

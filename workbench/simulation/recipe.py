@@ -13,7 +13,7 @@ import numpy as np
 
 from workbench.errors import WorkbenchError
 from workbench.scene import specs
-from workbench.scene.fields import TomlFields, join
+from workbench.scene.fields import TomlFields, is_number, join
 from workbench.urdf import find_urdf, urdf_folders
 
 STOCK_TABLE_HEIGHT_M = 0.625
@@ -47,17 +47,43 @@ class VideoSpec:
     codec: str
     quality: int
     noise_sigma: float
+    bitrate_kbps: float = 0.0
+    timestamps: bool = False
+
+
+NO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A camera's timing and image effects (docs/simulation.md): start offset and exposure
+    (frames), Gaussian noise (grey levels; None: the video's), white-balance gains (r, g, b),
+    brightness gradient across the image (u, v: relative gain at the right and bottom edges),
+    brightness flicker (relative amplitude, period s)."""
+
+    start_offset_frames: float = 0.0
+    exposure_frames: float = 0.0
+    noise_sigma: float | None = None
+    white_balance: specs.Vector3 = (1.0, 1.0, 1.0)
+    light_gradient: tuple[float, float] = (0.0, 0.0)
+    light_flicker: tuple[float, float] = (0.0, 1.0)
+
+
+IDEAL_SENSOR = SensorSpec()
 
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """A camera: eye, target, up (world frame, m) and vertical field of view (deg)."""
+    """A camera: eye, target, up (world frame, m), vertical field of view (deg) of its
+    pinhole part, Brown-Conrady distortion (k1, k2, p1, p2, k3) and sensor effects."""
 
     name: str
     eye_m: specs.Vector3
     target_m: specs.Vector3
     up: specs.Vector3
     fov_deg: float
+    distortion: tuple[float, ...] = NO_DISTORTION
+    sensor: SensorSpec = IDEAL_SENSOR
 
 
 @dataclass(frozen=True)
@@ -249,6 +275,10 @@ def _video(read: TomlFields, t: Mapping[str, Any]) -> VideoSpec:
         codec=read.string(t, "codec", "video", "mp4v", CODECS),
         quality=read.integer(t, "quality", "video", 90, low=1),
         noise_sigma=read.number(t, "noise_sigma", "video", 2.0, low=0.0, high=50.0),
+        bitrate_kbps=read.number(t, "bitrate_kbps", "video", 0.0, low=0.0, high=1e5),
+        timestamps=read.value(
+            t, "timestamps", "video", "true or false", lambda v: isinstance(v, bool), False
+        ),
     )
 
 
@@ -272,6 +302,34 @@ def _camera(read: TomlFields, t: Mapping[str, Any], where: str) -> CameraSpec:
         target_m=read.vector(t, "target", where, 3),
         up=read.vector(t, "up", where, 3, [0.0, 0.0, 1.0]),
         fov_deg=read.number(t, "fov_deg", where, 45.0, low=5.0, high=120.0),
+        distortion=read.vector(t, "distortion", where, 5, list(NO_DISTORTION)),
+        sensor=_sensor(read, t, where),
+    )
+
+
+def _sensor(read: TomlFields, t: Mapping[str, Any], where: str) -> SensorSpec:
+    """A camera's sensor effects; every field defaults to none (an ideal, synchronised camera)."""
+    default = IDEAL_SENSOR
+    in_range = "a number in [0, 50]"
+    noise = read.value(
+        t, "noise_sigma", where, in_range, lambda v: is_number(v) and 0 <= v <= 50, None
+    )
+    flicker = read.vector(t, "light_flicker", where, 2, list(default.light_flicker))
+    if not 0 <= flicker[0] < 1 or flicker[1] <= 0:
+        raise read.fail(join(where, "light_flicker"), "[amplitude in 0..1, period > 0 s]", flicker)
+    gradient = read.vector(t, "light_gradient", where, 2, list(default.light_gradient))
+    if max(abs(g) for g in gradient) >= 1:
+        raise read.fail(join(where, "light_gradient"), "two gains within -1..1", gradient)
+    balance = read.vector(t, "white_balance", where, 3, list(default.white_balance))
+    if min(balance) <= 0 or max(balance) > 4:
+        raise read.fail(join(where, "white_balance"), "three gains in (0, 4]", balance)
+    return SensorSpec(
+        start_offset_frames=read.number(t, "start_offset_frames", where, 0.0, -1000.0, 1000.0),
+        exposure_frames=read.number(t, "exposure_frames", where, 0.0, low=0.0, high=1.0),
+        noise_sigma=None if noise is None else float(noise),
+        white_balance=balance,
+        light_gradient=gradient,
+        light_flicker=flicker,
     )
 
 

@@ -11,15 +11,15 @@ import pybullet as p
 
 from workbench.simulation.camera import (
     Camera,
-    add_noise,
     depths_from_points,
-    pixels_from_points,
+    expose,
     render,
 )
 from workbench.simulation.recipe import LightingSpec, VideoSpec
 from workbench.simulation.video import FrameWriter, video_path
 
 VISIBLE_FRACTION = 0.3
+BLUR_SAMPLES = 5  # renders averaged over a camera's exposure
 
 
 @dataclass(frozen=True)
@@ -51,15 +51,18 @@ def record(
     lighting: LightingSpec,
     video: VideoSpec,
     n_frames: int,
-    pose_frame: Callable[[int], None],
+    pose_at: Callable[[float], None],
     folder: Path,
     rng: np.random.Generator,
     markers: list[TrackedMarker],
     progress: Callable[[int], None],
 ) -> tuple[list[Visibility], np.ndarray]:
-    """Film `n_frames` frames (after `pose_frame(k)` sets up frame k) into `folder`.
+    """Film `n_frames` frames into `folder`; `pose_at(t)` sets up the scene at time t
+    (frames, fractional between frames). Frame k of a camera is exposed around
+    k + its start offset.
 
-    Returns the visibility rows and the markers' world centres per frame (N, M, 3), m.
+    Returns the visibility rows and the markers' world centres per frame (N, M, 3), m, at the
+    frames' nominal times k.
     """
     writers = [
         FrameWriter(
@@ -68,6 +71,7 @@ def record(
             video.fps,
             (c.width_px, c.height_px),
             video.quality,
+            video.bitrate_kbps,
         )
         for c in cameras
     ]
@@ -75,23 +79,64 @@ def record(
     centres_per_frame = []
     try:
         for frame in range(n_frames):
-            pose_frame(frame)
-            centres_m = np.array(
-                [
-                    p.getBasePositionAndOrientation(m.body, physicsClientId=client)[0]
-                    for m in markers
-                ]
-            ).reshape(-1, 3)
-            centres_per_frame.append(centres_m)
+            pose_at(frame)
+            centres_per_frame.append(_centres(client, markers))
+            posed = float(frame)
             for camera, writer in zip(cameras, writers, strict=True):
-                rgb, segmentation = render(camera, lighting, client)
-                writer.write(add_noise(rgb, video.noise_sigma, rng))
-                rows += _visibility(frame, camera, segmentation, markers, centres_m)
+                sigma = (
+                    video.noise_sigma
+                    if camera.sensor.noise_sigma is None
+                    else (camera.sensor.noise_sigma)
+                )
+                frames, segmentation, posed = _exposure(
+                    client, camera, lighting, frame, pose_at, posed
+                )
+                writer.write(expose(frames, camera, frame / video.fps, sigma, rng))
+                rows += _visibility(frame, camera, segmentation, markers, _centres(client, markers))
             progress(frame + 1)
     finally:
         for writer in writers:
             writer.close()
     return rows, np.array(centres_per_frame).reshape(n_frames, len(markers), 3)
+
+
+def _centres(client: int, markers: list[TrackedMarker]) -> np.ndarray:
+    """The markers' world centres (M, 3), m, as the scene is posed now."""
+    return np.array(
+        [p.getBasePositionAndOrientation(m.body, physicsClientId=client)[0] for m in markers]
+    ).reshape(-1, 3)
+
+
+def exposure_times(camera: Camera, frame: int) -> list[float]:
+    """The instants (frames) a camera's frame is rendered at: its capture time k + offset,
+    or BLUR_SAMPLES instants spread evenly over its exposure, the capture time last."""
+    capture = frame + camera.sensor.start_offset_frames
+    exposure = camera.sensor.exposure_frames
+    if exposure <= 0:
+        return [capture]
+    spread = np.linspace(-exposure / 2, exposure / 2, BLUR_SAMPLES)
+    return [float(capture + s) for s in spread if s != 0] + [capture]
+
+
+def _exposure(
+    client: int,
+    camera: Camera,
+    lighting: LightingSpec,
+    frame: int,
+    pose_at: Callable[[float], None],
+    posed: float,
+) -> tuple[list[np.ndarray], np.ndarray, float]:
+    """Renders of the camera's wide view over its frame's exposure, and the segmentation at
+    its capture time (distorted), the scene left posed at it (which is returned)."""
+    wide = camera.wide()
+    frames = []
+    for time in exposure_times(camera, frame):
+        if time != posed:
+            pose_at(time)
+            posed = time
+        rgb, segmentation = render(wide, lighting, client)
+        frames.append(rgb)
+    return frames, segmentation, posed
 
 
 def _visibility(
@@ -101,17 +146,18 @@ def _visibility(
     markers: list[TrackedMarker],
     centres_m: np.ndarray,
 ) -> list[Visibility]:
-    """True pixels of the marker centres; visible when >= 30% of the disc's pixels show."""
+    """True pixels of the marker centres (through the lens); visible when >= 30% of the disc's
+    pixels show in the undistorted wide view's `segmentation`."""
     if not markers:
         return []
-    P = camera.P_world()
-    pixels = pixels_from_points(P, centres_m)
-    depths = depths_from_points(P, centres_m)
+    wide = camera.wide()
+    pixels = camera.pixels_from_points(centres_m)
+    depths = depths_from_points(wide.P_world(), centres_m)
     counts = np.bincount(segmentation[segmentation >= 0].ravel())
     rows = []
     for marker, (u, v), depth in zip(markers, pixels, depths, strict=True):
         shown = counts[marker.body] if marker.body < len(counts) else 0
-        disc_px = np.pi * (camera.focal_px() * marker.radius_m / max(depth, 1e-6)) ** 2
+        disc_px = np.pi * (wide.focal_px() * marker.radius_m / max(depth, 1e-6)) ** 2
         inside = 0 <= u <= camera.width_px - 1 and 0 <= v <= camera.height_px - 1
         fraction = float(shown / disc_px) if depth > 0 and inside else 0.0
         visible = fraction >= VISIBLE_FRACTION

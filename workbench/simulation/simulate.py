@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pybullet as p
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from workbench.simulation import truth
 from workbench.simulation.camera import Camera
@@ -152,6 +153,36 @@ def _demo_plan(recipe: Recipe, index: int) -> ObjectPath:
         raise RecipeError(recipe.path, f"demonstrations[{index}].steps", str(error)) from None
 
 
+def _neighbours(time: float, count: int) -> tuple[int, int, float]:
+    """The frames around `time` (frames, clamped to the recording) and the weight of the later."""
+    time = min(max(time, 0.0), count - 1.0)
+    before = math.floor(time)
+    return before, min(before + 1, count - 1), time - before
+
+
+def interpolated(values: np.ndarray, time: float) -> np.ndarray:
+    """Per-frame values [F, ...] at a fractional frame time, linear between frames (the
+    frame's own values, unchanged, at a whole frame)."""
+    before, after, weight = _neighbours(time, len(values))
+    if weight == 0:
+        return values[before]
+    return (1 - weight) * values[before] + weight * values[after]
+
+
+def interpolated_pose(poses: Sequence[np.ndarray | None], time: float) -> np.ndarray | None:
+    """Per-frame 4x4 poses (None: absent) at a fractional frame time: translation linear,
+    rotation spherical; the nearer frame's pose when the other is absent."""
+    before, after, weight = _neighbours(time, len(poses))
+    first, second = poses[before], poses[after]
+    if weight == 0 or second is None or first is None:
+        return first if weight < 0.5 or second is None else second
+    rotations = Rotation.from_matrix(np.stack([first[:3, :3], second[:3, :3]]))
+    pose = np.eye(4)
+    pose[:3, :3] = Slerp([0.0, 1.0], rotations)(weight).as_matrix()
+    pose[:3, 3] = (1 - weight) * first[:3, 3] + weight * second[:3, 3]
+    return pose
+
+
 def _at_home(recipe: Recipe, cell: Cell) -> None:
     for name, placement in recipe.cell.robots.items():
         cell.reset_robot(name, np.radians(placement.home_deg))
@@ -175,8 +206,9 @@ def _film_calibration(
     cell.set_carton_pose(None)
     cell.set_hand(None)
 
-    def pose_frame(frame: int) -> None:
-        cell.reset_robot(name, angles[frame], gripper_opening_m=CALIBRATION_GRIPPER_OPENING_M)
+    def pose_at(time: float) -> None:
+        q = interpolated(angles, time)
+        cell.reset_robot(name, q, gripper_opening_m=CALIBRATION_GRIPPER_OPENING_M)
         cell.sync_markers()
 
     marker = TrackedMarker("marker", robot.marker_body, recipe.calibration.marker.radius_m)
@@ -186,12 +218,13 @@ def _film_calibration(
         recipe.lighting,
         recipe.video,
         len(angles),
-        pose_frame,
+        pose_at,
         folder / "calibration" / name,
         np.random.default_rng([recipe.seed, seed_index]),
         [marker],
         lambda done: progress(label, done, len(angles)),
     )
+    _write_timestamps(recipe, cameras, folder / "calibration" / name, len(angles))
     reported = np.array([robot.reported_marker_m(q) for q in angles])
     true = np.array([robot.true_marker_m(q) for q in angles])
     truth.write_robot_csv(folder / "calibration" / name / "robot.csv", reported, rest_index)
@@ -219,9 +252,9 @@ def _film_demo(
         else ([None] * n, np.zeros(n))
     )
 
-    def pose_frame(frame: int) -> None:
-        cell.set_carton_pose(path.T_world_from_object[frame])
-        cell.set_hand(hand_poses[frame], gaps_m[frame])
+    def pose_at(time: float) -> None:
+        cell.set_carton_pose(interpolated_pose(path.T_world_from_object, time))
+        cell.set_hand(interpolated_pose(hand_poses, time), interpolated(gaps_m, time))
         cell.sync_markers()
 
     tracked = [
@@ -239,12 +272,13 @@ def _film_demo(
         recipe.lighting,
         recipe.video,
         n,
-        pose_frame,
+        pose_at,
         folder / "demonstrations" / name,
         np.random.default_rng([recipe.seed, seed_index]),
         tracked,
         lambda done: progress(label, done, n),
     )
+    _write_timestamps(recipe, cameras, folder / "demonstrations" / name, n)
     out = folder / "truth" / name
     truth.write_poses_csv(
         out / "poses.csv", T_ref_from_world @ path.T_world_from_object, recipe.video.fps
@@ -257,6 +291,12 @@ def _film_demo(
     truth.write_visibility_csv(out / "visibility.csv", present)
     if recipe.hand and path.motions:
         _write_gripper_truth(recipe, path, out / "gripper.csv", T_ref_from_world)
+
+
+def _write_timestamps(recipe: Recipe, cameras: list[Camera], recording: Path, n: int) -> None:
+    """timestamps.csv beside a recording when the recipe asks for it (video.timestamps)."""
+    if recipe.video.timestamps:
+        truth.write_timestamps_csv(recording / "timestamps.csv", cameras, n, recipe.video.fps)
 
 
 def _write_gripper_truth(

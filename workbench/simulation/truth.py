@@ -15,6 +15,8 @@ from workbench.simulation.camera import PIXEL_CONVENTION, Camera
 from workbench.simulation.cell import HAND_LINK
 from workbench.simulation.recipe import STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M, Recipe
 from workbench.simulation.record import Visibility
+from workbench.vision.charuco import TIMESTAMP_COLUMNS
+from workbench.vision.lens import camera_to_dict
 
 DECIMALS = 7
 
@@ -130,7 +132,9 @@ def write_cameras_json(
     T_world_from_robots: dict[str, np.ndarray],
     reference: str,
 ) -> None:
-    """truth/cameras.json: per camera image size, true P (world, each robot, reference)."""
+    """truth/cameras.json: per camera image size, true P (world, each robot, reference: the
+    pinhole part), the true lens model (K, distortion, world-to-camera pose, OpenCV style)
+    and the start offset and exposure (frames)."""
     entries = {}
     for camera in cameras:
         P = camera.P_world()
@@ -146,6 +150,9 @@ def write_cameras_json(
             "up_world": list(camera.up),
             "fov_vertical_deg": camera.fov_deg,
             "focal_px": camera.focal_px(),
+            "lens": camera_to_dict(camera.lens_camera()),
+            "start_offset_frames": camera.sensor.start_offset_frames,
+            "exposure_frames": camera.sensor.exposure_frames,
         }
     write_json(path, {"pixel_convention": PIXEL_CONVENTION, "cameras": entries})
 
@@ -293,3 +300,14 @@ def write_robot_csv(path: Path, reported_m: np.ndarray, rest_index: np.ndarray) 
 def write_scene_toml(path: Path, recipe: Recipe) -> None:
     """scene.toml for a recipe."""
     write_text(path, scene_toml(recipe))
+
+
+def write_timestamps_csv(path: Path, cameras: list[Camera], frame_count: int, fps: float) -> None:
+    """timestamps.csv beside a recording (docs/scene-format.md): sync_index,cam_id,frame_time,
+    each camera's frame k captured at (k + its start offset) / fps, s."""
+    rows = [
+        [frame, camera.name, round((frame + camera.sensor.start_offset_frames) / fps, 9)]
+        for frame in range(frame_count)
+        for camera in cameras
+    ]
+    write_csv(path, list(TIMESTAMP_COLUMNS), rows)

@@ -17,10 +17,17 @@ def video_path(folder: Path, camera: str, codec: str) -> Path:
 
 
 class FrameWriter:
-    """Writes RGB frames to a video file (mp4v, MJPG) or as 000000.png, 000001.png, ..."""
+    """Writes RGB frames to a video file (mp4v, MJPG) or as 000000.png, 000001.png, ...;
+    a bitrate (kbit/s, 0: the encoder's default) is passed to OpenCV's FFmpeg writer."""
 
     def __init__(
-        self, path: Path, codec: str, fps: float, size_px: tuple[int, int], quality: int
+        self,
+        path: Path,
+        codec: str,
+        fps: float,
+        size_px: tuple[int, int],
+        quality: int,
+        bitrate_kbps: float = 0.0,
     ) -> None:
         self.path = path
         self.codec = codec
@@ -30,7 +37,12 @@ class FrameWriter:
             path.mkdir(parents=True, exist_ok=True)
             return
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size_px)
+        fourcc = cv2.VideoWriter_fourcc(*codec)
+        if bitrate_kbps > 0:
+            bitrate = [cv2.VIDEOWRITER_PROP_BITRATE, round(1000 * bitrate_kbps)]
+            self.writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, fourcc, fps, size_px, bitrate)
+        else:
+            self.writer = cv2.VideoWriter(str(path), fourcc, fps, size_px)
         if not self.writer.isOpened():
             raise RuntimeError(f"OpenCV cannot write {codec} video to {path}")
         if codec == "MJPG":
