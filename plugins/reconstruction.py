@@ -10,6 +10,11 @@ too, with a robust (soft L1) loss; a frame without a Kabsch pose gets one from t
 started from the nearest posed frame, when its pixels determine all six degrees of freedom
 well (enough markers and cameras, and a small covariance). Frames without a pose are left
 out (pose NaN, valid 0), not interpolated.
+
+Unsynchronised cameras: when the calibration holds start offsets per camera (its quality's
+extras `time_offset_frames.<camera>`, workbench.vision.sync), every camera's pixel tracks are
+first interpolated to the first camera's frame instants, so that each frame pairs
+observations of one instant (`sync_cameras`).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from workbench.api import (
 )
 from workbench.geometry import kabsch
 from workbench.vision import dlt
+from workbench.vision.sync import offsets_from_extras, tracks_at_instants
 
 WORKBENCH_HOOK_API = 1
 MIN_POSE_MARKERS = 3  # a pose from pixels needs three markers seen
@@ -71,6 +77,7 @@ class TriangulateKabsch:
         max_pose_sigma_deg: float,
         max_pose_sigma_mm: float,
         outlier_px: float,
+        sync_cameras: bool,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
@@ -81,6 +88,7 @@ class TriangulateKabsch:
         self.max_pose_sigma_deg = max_pose_sigma_deg
         self.max_pose_sigma_mm = max_pose_sigma_mm
         self.outlier_px = outlier_px
+        self.sync_cameras = sync_cameras
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -88,6 +96,8 @@ class TriangulateKabsch:
         """Marker positions and object poses of one recording, reference robot frame."""
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
+        if self.sync_cameras:
+            tracks = at_common_instants(tracks, calibration.quality.extras)
         seen = tracks.visible
         tracks = self._smoothed(tracks, [marker.name for marker in scene.object.markers])
         points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
@@ -234,6 +244,22 @@ class TriangulateKabsch:
         return bool(sigma_deg <= self.max_pose_sigma_deg and sigma_mm <= self.max_pose_sigma_mm)
 
 
+def at_common_instants(tracks: PixelTracks, extras: dict[str, float]) -> PixelTracks:
+    """The tracks with every camera's pixels interpolated to the first camera's frame
+    instants by the calibration's start offsets (`extras`; unchanged without them)."""
+    offsets = offsets_from_extras(extras, tracks.camera_names)
+    offsets -= offsets[0]
+    if not offsets.any():
+        return tracks
+    pixels, visible = tracks.pixels_px.copy(), tracks.visible.copy()
+    for camera, offset in enumerate(offsets):
+        moved, seen = tracks_at_instants(
+            pixels[camera].transpose(1, 0, 2), visible[camera].T, float(offset)
+        )
+        pixels[camera], visible[camera] = moved.transpose(1, 0, 2), seen.T
+    return dataclasses.replace(tracks, pixels_px=pixels, visible=visible)
+
+
 def next_posed_frames(found: np.ndarray) -> list[int | None]:
     """For each frame, the first frame at or after it where `found` holds (None if none)."""
     following: list[int | None] = []
@@ -333,6 +359,12 @@ PARAMETERS = (
     ),
     Parameter(
         "outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)", low=0
+    ),
+    Parameter(
+        "sync_cameras",
+        True,
+        "",
+        "pair the cameras' pixels at common instants by the calibration's start offsets",
     ),
 )
 

@@ -319,7 +319,17 @@ def test_timestamps_beside_every_recording(offset_scene: Path) -> None:
         frames = np.arange(count)
         assert times["cam0"] == pytest.approx(frames / 10.0)
         assert times["cam1"] == pytest.approx((frames + 1.0) / 10.0)
-    assert not (offset_scene.parent / "scene" / "timestamps.csv").exists()
+    assert not (offset_scene / "timestamps.csv").exists()
+    scene = load_scene(offset_scene)
+    demo = scene.demonstrations["demo"]
+    assert demo.frame_times_s["cam1"] - demo.frame_times_s["cam0"] == pytest.approx(0.1)
+    assert scene.calibrations["left"].frame_times_s["cam0"][1] == pytest.approx(0.1)
+
+
+def test_without_timestamps_the_cameras_have_no_frame_times(tiny_scene: Path) -> None:
+    scene = load_scene(tiny_scene)
+    assert scene.demonstrations["demo"].frame_times_s is None
+    assert scene.calibrations["left"].frame_times_s is None
 
 
 def test_a_lower_bitrate_gives_a_smaller_lossier_video(tmp_path: Path) -> None:

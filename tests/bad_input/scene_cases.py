@@ -17,6 +17,13 @@ from bad_input.case import Case, Setup
 
 RUN = ("run", "{scene}", "--out", "{out}")
 ROBOT_CSV = "calibration/left/robot.csv"
+TIMESTAMPS = "calibration/left/timestamps.csv"
+TIMES_HEADER = "sync_index,cam_id,frame_time\n"
+
+
+def frame_times(cameras: tuple[str, ...], count: int) -> str:
+    """timestamps.csv rows of `count` frames of each camera, 0.1 s apart."""
+    return "".join(f"{k},{camera},{k / 10}\n" for k in range(count) for camera in cameras)
 
 
 def edit_settings(change: Callable[[dict], object]) -> Setup:
@@ -202,6 +209,18 @@ RECORDING_CASES = [
          rename("calibration/left", "calibration/Left")),
     Case("no demonstrations", RUN, ("demonstrations", "at least one demonstration"),
          write_file("demonstrations", None)),
+    Case("timestamps of one camera only", RUN, ("timestamps.csv", "found none for ['cam1']"),
+         write_file(TIMESTAMPS, TIMES_HEADER + frame_times(("cam0",), 4))),
+    Case("timestamps of too few frames", RUN,
+         ("timestamps.csv", "camera 'cam0' (4 frames), found 3"),
+         write_file(TIMESTAMPS, TIMES_HEADER + frame_times(("cam0", "cam1"), 3))),
+    Case("timestamps not numbers", RUN, ("timestamps.csv", "line 3", "frame_time in seconds"),
+         write_file(TIMESTAMPS, TIMES_HEADER + "0,cam0,0.0\n0,cam1,soon\n")),
+    Case("timestamps header", RUN, ("timestamps.csv", "missing frame_time"),
+         write_file(TIMESTAMPS, "sync_index,cam_id,time\n0,cam0,0.0\n")),
+    Case("timestamps not increasing", RUN, ("timestamps.csv", "frame_time does not increase"),
+         write_file(TIMESTAMPS, TIMES_HEADER + "0,cam0,0.0\n1,cam0,0.1\n2,cam0,0.2\n3,cam0,0.3\n"
+                    "0,cam1,0.0\n1,cam1,0.2\n2,cam1,0.1\n3,cam1,0.3\n")),
 ]  # fmt: skip
 
 ROBOT_CSV_CASES = [

@@ -3,7 +3,8 @@ demonstrations (videos), every one checked when the scene loads.
 
 Every camera of a recording has the same frame count, at least one frame; every recording of a
 camera has that camera's resolution; robot.csv's positions are in metres, within the robot's
-reach.
+reach. A `timestamps.csv` beside a recording gives each camera's capture time of every frame
+(docs/scene-format.md#timestamps): one per frame of every camera, increasing.
 """
 
 from __future__ import annotations
@@ -16,20 +17,25 @@ import numpy as np
 
 from workbench.errors import DataFileError, SceneError
 from workbench.io import read_csv
+from workbench.vision.charuco import read_timestamps
 from workbench.vision.video import VIDEO_SUFFIXES, VideoSource, camera_videos
 
 ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
+TIMESTAMPS_FILE = "timestamps.csv"
 VideoOpener = Callable[[Path], "VideoSource | None"]
 
 
 @dataclass(frozen=True)
 class Recording:
-    """One recording by every camera: the video of each camera and the common frame count."""
+    """One recording by every camera: the video of each camera and the common frame count;
+    `frame_times_s`, by camera, the capture time of each frame (s) when `timestamps.csv`
+    gives them (None: the cameras are taken as synchronised)."""
 
     name: str
     folder: Path
     videos: dict[str, VideoSource]
     frame_count: int
+    frame_times_s: dict[str, np.ndarray] | None = field(default=None, kw_only=True)
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,34 @@ def _open_recording(
     if len(set(counts.values())) > 1:
         raise SceneError(folder, f"every camera must have the same frame count, found {counts}")
     return videos, next(iter(counts.values()))
+
+
+def read_frame_times(
+    folder: Path, cameras: tuple[str, ...], frame_count: int
+) -> dict[str, np.ndarray] | None:
+    """The capture times (s) of every camera's frames from `timestamps.csv` in a recording
+    folder, by camera (None when there is no such file)."""
+    path = folder / TIMESTAMPS_FILE
+    if not path.is_file():
+        return None
+    try:
+        times = read_timestamps(path)
+    except DataFileError as error:
+        raise SceneError(path, str(error).removeprefix(f"{path}").lstrip(":, ")) from None
+    if missing := [camera for camera in cameras if camera not in times]:
+        raise SceneError(
+            path,
+            f"expected the times of every camera of scene.toml {list(cameras)} in column "
+            f"cam_id, found none for {missing} (found {sorted(times)})",
+        )
+    for camera in cameras:
+        if len(times[camera]) != frame_count:
+            raise SceneError(
+                path,
+                f"expected one time per frame of camera '{camera}' ({frame_count} frames), "
+                f"found {len(times[camera])}",
+            )
+    return {camera: times[camera] for camera in cameras}
 
 
 def _point(path: Path, line: int, row: list[str], frame_count: int) -> tuple[int, list[float]]:
@@ -159,7 +193,10 @@ def read_calibrations(
             )
         videos, count = _open_recording(folder, cameras, open_video)
         points = read_robot_points(folder / "robot.csv", count, reach)
-        recordings[robot] = CalibrationRecording(robot, folder, videos, count, points)
+        times = read_frame_times(folder, cameras, count)
+        recordings[robot] = CalibrationRecording(
+            robot, folder, videos, count, points, frame_times_s=times
+        )
     return recordings
 
 
@@ -178,10 +215,12 @@ def read_demonstrations(
     names = _folders(folder)
     if not names:
         raise SceneError(folder, "expected at least one demonstration folder, found none")
-    return {
-        name: Recording(name, folder / name, *_open_recording(folder / name, cameras, open_video))
-        for name in names
-    }
+    recordings = {}
+    for name in names:
+        videos, count = _open_recording(folder / name, cameras, open_video)
+        times = read_frame_times(folder / name, cameras, count)
+        recordings[name] = Recording(name, folder / name, videos, count, frame_times_s=times)
+    return recordings
 
 
 def check_resolutions(recordings: list[Recording]) -> None:

@@ -1,0 +1,168 @@
+"""Unsynchronised cameras: start offsets from timestamps and from the calibration motion, and
+the reconstruction pairing pixels at common instants."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from synthetic import OBJECT, true_dlts
+
+from workbench.model import Calibration, CameraCalibration, PixelTracks, RobotCalibration
+from workbench.model.calibration import CalibrationQuality
+from workbench.vision import dlt
+from workbench.vision.sync import (
+    offsets_from_extras,
+    offsets_from_times,
+    offsets_from_tracks,
+    offsets_to_extras,
+    tracks_at_instants,
+)
+from workbench_plugins.reconstruction import PARAMETERS, TriangulateKabsch
+
+REST_FRAMES, MOVE_FRAMES, POINTS = 5, 8, 27
+CAMERAS = ("cam0", "cam1")
+GRID = np.random.default_rng(0).uniform([0.3, -0.15, 0.05], [0.6, 0.15, 0.3], (POINTS, 3))
+
+
+def minimum_jerk(s: np.ndarray) -> np.ndarray:
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def grid_motion(times: np.ndarray) -> np.ndarray:
+    """The hand marker's path (m) at times (frames): a rest, then a minimum-jerk move to each
+    grid point and a rest there."""
+    period = REST_FRAMES + MOVE_FRAMES
+    starts = np.vstack([GRID[:1], GRID[:-1]])
+    index = np.clip((times // period).astype(int), 0, POINTS - 1)
+    progress = np.clip((times - index * period - REST_FRAMES) / MOVE_FRAMES, 0, 1)
+    progress = np.where(times >= POINTS * period, 1.0, progress)
+    return starts[index] + minimum_jerk(progress)[:, None] * (GRID[index] - starts[index])
+
+
+def filmed(offset_frames: float, sigma_px: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two cameras' pixel tracks [2, F, 2] of the grid motion, the second started late."""
+    count = POINTS * (REST_FRAMES + MOVE_FRAMES) + REST_FRAMES
+    rng = np.random.default_rng(seed)
+    tracks = [
+        dlt.pixels_from_points(coefficients, grid_motion(np.arange(count) + offset))
+        + rng.normal(0, sigma_px, (count, 2))
+        for coefficients, offset in zip(true_dlts(), (0.0, offset_frames), strict=True)
+    ]
+    return np.stack(tracks), np.ones((2, count), bool)
+
+
+@pytest.mark.parametrize("offset", [0.4, -0.25, 2.7, -1.6])
+def test_the_offset_is_recovered_from_the_grid_motion(offset: float) -> None:
+    pixels, visible = filmed(offset, 0.2, seed=1)
+    found = offsets_from_tracks(["cam0", "cam1"], pixels, visible)
+    assert found["cam0"].offset_frames == pytest.approx(0.0, abs=1e-9)
+    assert found["cam1"].offset_frames == pytest.approx(offset, abs=0.06)
+    assert found["cam1"].moves >= POINTS - 2
+
+
+def test_hidden_frames_cost_moves_not_accuracy() -> None:
+    pixels, visible = filmed(0.4, 0.2, seed=2)
+    visible[1, 100:160] = False
+    pixels[1, 100:160] = np.nan
+    found = offsets_from_tracks(["cam0", "cam1"], pixels, visible)["cam1"]
+    assert found.offset_frames == pytest.approx(0.4, abs=0.06)
+    assert found.moves < POINTS - 3
+
+
+def test_a_still_marker_gives_no_offset() -> None:
+    still = np.full((2, 50, 2), 100.0) + np.random.default_rng(3).normal(0, 0.2, (2, 50, 2))
+    assert offsets_from_tracks(["a", "b"], still, np.ones((2, 50), bool))["b"] is None
+
+
+def test_offsets_from_timestamps_and_through_the_extras() -> None:
+    frames = np.arange(20)
+    times = {"cam0": frames / 15, "cam1": (frames + 0.4) / 15 + 1e-4 * np.sin(frames)}
+    offsets = offsets_from_times(times, 15.0)
+    assert offsets == pytest.approx({"cam0": 0.0, "cam1": 0.4}, abs=0.01)
+    extras = offsets_to_extras(offsets)
+    assert set(extras) == {"time_offset_frames.cam0", "time_offset_frames.cam1"}
+    assert offsets_from_extras(extras, ["cam1", "cam2"]) == pytest.approx([0.4, 0.0], abs=0.01)
+
+
+def test_tracks_at_instants_interpolate_and_drop_what_lies_outside() -> None:
+    pixels = np.c_[np.arange(10.0), 2 * np.arange(10.0)]
+    visible = np.ones(10, bool)
+    visible[5] = False
+    moved, seen = tracks_at_instants(pixels, visible, 0.4)
+    assert moved[1:] == pytest.approx(pixels[1:] - [0.4, 0.8])
+    assert not seen[0]  # before the recording's start
+    assert seen.tolist() == [False, True, True, True, True, False, False, True, True, True]
+    same, same_seen = tracks_at_instants(pixels, visible, 0.0)
+    assert same is pixels and same_seen is visible
+
+
+def object_tracks(offset_frames: float) -> tuple[PixelTracks, np.ndarray]:
+    """The synthetic object turning and sliding, filmed by two cameras, the second started
+    `offset_frames` late, and its true positions (m) at the first camera's frames."""
+    count = 40
+    layout = np.array([marker["position"] for marker in OBJECT["markers"]])
+
+    def centres_at(times: np.ndarray) -> np.ndarray:
+        return np.c_[0.35 + 0.012 * times, 0.05 * np.sin(times / 6), np.full(count, 0.1)]
+
+    def markers_at(times: np.ndarray) -> np.ndarray:
+        rotations = Rotation.from_euler("z", 5.0 * times[:, None], degrees=True)
+        return np.stack([rotations.apply(point) + centres_at(times) for point in layout], axis=1)
+
+    frames = np.arange(count, dtype=float)
+    pixels = np.stack(
+        [
+            np.stack(
+                [dlt.pixels_from_points(coefficients, points) for points in markers_at(times)]
+            ).transpose(1, 0, 2)
+            for coefficients, times in zip(
+                true_dlts(), (frames, frames + offset_frames), strict=True
+            )
+        ]
+    )
+    names = [marker["name"] for marker in OBJECT["markers"]]
+    visible = np.ones(pixels.shape[:3], bool)
+    tracks = PixelTracks(["cam0", "cam1"], names, 15.0, pixels, visible, ~visible)
+    return tracks, centres_at(frames)
+
+
+def reconstruct(tracks: PixelTracks, extras: dict[str, float], sync: bool):
+    calibration = Calibration(
+        "left",
+        {name: CameraCalibration(dlts) for name, dlts in zip(CAMERAS, true_dlts(), strict=True)},
+        {"left": RobotCalibration(np.eye(4))},
+        CalibrationQuality(extras=extras),
+    )
+    scene = SimpleNamespace(
+        object=SimpleNamespace(
+            markers=[
+                SimpleNamespace(name=marker["name"], position_m=np.array(marker["position"]))
+                for marker in OBJECT["markers"]
+            ]
+        )
+    )
+    settings = {parameter.name: parameter.default for parameter in PARAMETERS}
+    settings.update(sync_cameras=sync, smoothing_frames=0)
+    reconstructor = TriangulateKabsch(**settings)
+    return reconstructor.reconstruct(tracks, calibration, scene, lambda *args: None)
+
+
+def test_the_reconstruction_pairs_pixels_at_common_instants() -> None:
+    """Half a frame late, the second camera's pixels triangulate with residuals of pixels;
+    interpolated to the first camera's instants they meet again."""
+    tracks, true_centres = object_tracks(0.5)
+    extras = offsets_to_extras({"cam0": 0.0, "cam1": 0.5})
+    paired, paired_poses = reconstruct(tracks, extras, sync=True)
+    unpaired, unpaired_poses = reconstruct(tracks, extras, sync=False)
+    inner = slice(1, -1)
+    assert np.nanmedian(unpaired.residual_px[inner]) > 0.5
+    assert np.nanmedian(paired.residual_px[inner]) < 0.5 * np.nanmedian(unpaired.residual_px[inner])
+    assert not paired.valid[0].any()  # no pixel of the second camera before its start
+    errors = np.linalg.norm(paired_poses.positions_m[inner] - true_centres[inner], axis=-1)
+    unpaired_errors = np.linalg.norm(
+        unpaired_poses.positions_m[inner] - true_centres[inner], axis=-1
+    )
+    assert np.sqrt(np.nanmean(errors**2)) < 0.5 * np.sqrt(np.nanmean(unpaired_errors**2))
