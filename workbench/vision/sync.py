@@ -20,8 +20,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from workbench.vision.blobs import ColourMatch, find_blobs, hsv_from_rgb
+from workbench.vision.video import VideoSource
+
+if TYPE_CHECKING:
+    from workbench.scene.recordings import Recording
 
 LEVELS = (0.25, 0.5, 0.75)  # fractions of a move's peak speed whose crossings are its events
 MOVE_THRESHOLD = 0.2  # a move: speed above this fraction of the 90th percentile of speeds
@@ -142,6 +149,36 @@ def offsets_from_tracks(
         camera: offset_from_motion(events[0], moves)
         for camera, moves in zip(cameras, events, strict=True)
     }
+
+
+def marker_track(video: VideoSource, colour: ColourMatch, min_area_px: int) -> np.ndarray:
+    """One camera's track [F, 2] of the calibration marker in every frame (NaN where none):
+    the blob of its colour nearest the last one found (the largest at first), so that a still
+    marker of the same colour (another robot's) is not jumped to."""
+    pixels = np.full((video.frame_count, 2), np.nan)
+    last = None
+    for frame, image in enumerate(video.frames()):
+        blobs = find_blobs(hsv_from_rgb(image), colour, min_area_px)
+        if not blobs:
+            continue
+        found = np.array([[blob.u, blob.v] for blob in blobs])
+        chosen = 0 if last is None else int(np.argmin(np.linalg.norm(found - last, axis=1)))
+        pixels[frame] = last = found[chosen]
+    return pixels
+
+
+def offsets_of_recording(
+    recording: Recording, colour: ColourMatch, fps: float, min_area_px: int = 3
+) -> dict[str, float]:
+    """Each camera's start offset (frames) after the first in a calibration recording: from
+    its timestamps when it has them, else from the marker's motion (0 for a camera whose
+    moves do not pair)."""
+    if recording.frame_times_s is not None:
+        return offsets_from_times(recording.frame_times_s, fps)
+    cameras = list(recording.videos)
+    pixels = np.stack([marker_track(recording.videos[c], colour, min_area_px) for c in cameras])
+    found = offsets_from_tracks(cameras, pixels, np.all(np.isfinite(pixels), axis=-1))
+    return {camera: 0.0 if f is None else f.offset_frames for camera, f in found.items()}
 
 
 def offsets_to_extras(offsets_frames: Mapping[str, float]) -> dict[str, float]:
