@@ -246,7 +246,8 @@ class TriangulateKabsch:
 
 def at_common_instants(tracks: PixelTracks, extras: dict[str, float]) -> PixelTracks:
     """The tracks with every camera's pixels interpolated to the first camera's frame
-    instants by the calibration's start offsets (`extras`; unchanged without them)."""
+    instants by the calibration's start offsets (`extras`; unchanged without them): a pixel
+    is visible where both frames around its instant saw the marker."""
     offsets = offsets_from_extras(extras, tracks.camera_names)
     offsets -= offsets[0]
     if not offsets.any():
@@ -257,6 +258,7 @@ def at_common_instants(tracks: PixelTracks, extras: dict[str, float]) -> PixelTr
             pixels[camera].transpose(1, 0, 2), visible[camera].T, float(offset)
         )
         pixels[camera], visible[camera] = moved.transpose(1, 0, 2), seen.T
+    pixels[~visible & ~tracks.predicted] = np.nan
     return dataclasses.replace(tracks, pixels_px=pixels, visible=visible)
 
 
