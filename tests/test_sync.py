@@ -3,6 +3,7 @@ the reconstruction pairing pixels at common instants."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,13 +11,19 @@ import pytest
 from scipy.spatial.transform import Rotation
 from synthetic import OBJECT, true_dlts
 
+from workbench.grading.truth import load_demo_truth
+from workbench.io import read_json
 from workbench.model import Calibration, CameraCalibration, PixelTracks, RobotCalibration
 from workbench.model.calibration import CalibrationQuality
+from workbench.scene import load_scene
 from workbench.vision import dlt
+from workbench.vision.blobs import ColourMatch
+from workbench.vision.lens import LensCamera, camera_from_dict
 from workbench.vision.sync import (
     offsets_from_extras,
     offsets_from_times,
     offsets_from_tracks,
+    offsets_of_recording,
     offsets_to_extras,
     tracks_at_instants,
 )
@@ -166,3 +173,40 @@ def test_the_reconstruction_pairs_pixels_at_common_instants() -> None:
         unpaired_poses.positions_m[inner] - true_centres[inner], axis=-1
     )
     assert np.sqrt(np.nanmean(errors**2)) < 0.5 * np.sqrt(np.nanmean(unpaired_errors**2))
+
+
+WIDE_ANGLE = Path(__file__).parents[1] / "sample_data" / "wide_angle"
+
+
+def test_the_wide_angle_scenes_start_offset_is_recovered_within_a_tenth_of_a_frame() -> None:
+    scene = load_scene(WIDE_ANGLE)
+    cameras = read_json(WIDE_ANGLE / "truth" / "cameras.json")["cameras"]
+    colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb)
+    found = offsets_of_recording(scene.calibrations["left"], colour, scene.fps)
+    assert found["cam0"] == 0.0
+    true = cameras["cam1"]["start_offset_frames"] - cameras["cam0"]["start_offset_frames"]
+    assert true == 0.4
+    assert found["cam1"] == pytest.approx(true, abs=0.1)
+
+
+def test_the_wide_angle_truth_gives_the_distorting_lens() -> None:
+    """truth/cameras.json's lens projects the true marker centres onto the true pixels of
+    visibility.csv, tens of pixels from its pinhole part's projection at the corners."""
+    lens = camera_from_dict(
+        read_json(WIDE_ANGLE / "truth" / "cameras.json")["cameras"]["cam0"]["lens"]
+    )
+    assert lens.distortions[0] == -0.3
+    T_world_from_ref = np.linalg.inv(
+        np.array(read_json(WIDE_ANGLE / "truth" / "scene.json")["T_ref_from_world"])
+    )
+    truth = load_demo_truth(WIDE_ANGLE, "demo")
+    points_ref = truth.markers_m.transpose(1, 0, 2).reshape(-1, 3)  # as pixels_px: [M, F]
+    points = points_ref @ T_world_from_ref[:3, :3].T + T_world_from_ref[:3, 3]
+    camera = truth.camera_names.index("cam0")
+    true_px = truth.pixels_px[camera].reshape(-1, 2)
+    shown = np.all(np.isfinite(true_px), axis=1) & np.all(np.isfinite(points), axis=1)
+    apart = np.linalg.norm(lens.pixels_from_points(points[shown]) - true_px[shown], axis=1)
+    assert apart.max() < 2e-3
+    pinhole = LensCamera(lens.matrix, np.zeros(5), lens.size_px, lens.rotation, lens.translation_m)
+    undistorted = pinhole.pixels_from_points(points[shown])
+    assert np.linalg.norm(undistorted - true_px[shown], axis=1).max() > 10

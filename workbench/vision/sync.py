@@ -37,6 +37,8 @@ MIN_MOVE_SAMPLES = 3
 MAX_SHIFT_FRAMES = 30  # the whole-frame shifts searched when pairing moves
 PAIRING_TOLERANCE_FRAMES = 1.5
 EXTRAS_PREFIX = "time_offset_frames."
+STATIC_SAMPLES = 40  # frames looked at to tell a still blob of the marker's colour
+STATIC_PX = 3.0
 
 
 @dataclass(frozen=True)
@@ -153,17 +155,28 @@ def offsets_from_tracks(
 
 def marker_track(video: VideoSource, colour: ColourMatch, min_area_px: int) -> np.ndarray:
     """One camera's track [F, 2] of the calibration marker in every frame (NaN where none):
-    the blob of its colour nearest the last one found (the largest at first), so that a still
-    marker of the same colour (another robot's) is not jumped to."""
-    pixels = np.full((video.frame_count, 2), np.nan)
+    of the blobs of its colour that do not stay put (another robot's marker, at one pixel in
+    most frames), the one nearest the last found (the largest at first)."""
+    found = [
+        np.array(
+            [[blob.u, blob.v] for blob in find_blobs(hsv_from_rgb(image), colour, min_area_px)]
+        ).reshape(-1, 2)
+        for image in video.frames()
+    ]
+    sample = [centres for centres in found[:: max(1, len(found) // STATIC_SAMPLES)] if len(centres)]
+
+    def still(centre: np.ndarray) -> bool:
+        near = sum(np.min(np.linalg.norm(c - centre, axis=1)) < STATIC_PX for c in sample)
+        return near > len(sample) / 2
+
+    pixels = np.full((len(found), 2), np.nan)
     last = None
-    for frame, image in enumerate(video.frames()):
-        blobs = find_blobs(hsv_from_rgb(image), colour, min_area_px)
-        if not blobs:
+    for frame, centres in enumerate(found):
+        moving = [centre for centre in centres if not still(centre)]
+        if not moving:
             continue
-        found = np.array([[blob.u, blob.v] for blob in blobs])
-        chosen = 0 if last is None else int(np.argmin(np.linalg.norm(found - last, axis=1)))
-        pixels[frame] = last = found[chosen]
+        distance = [0.0 if last is None else np.linalg.norm(c - last) for c in moving]
+        pixels[frame] = last = moving[int(np.argmin(distance))]
     return pixels
 
 
