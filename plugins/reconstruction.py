@@ -14,7 +14,8 @@ out (pose NaN, valid 0), not interpolated.
 Unsynchronised cameras: when the calibration holds start offsets per camera (its quality's
 extras `time_offset_frames.<camera>`, workbench.vision.sync), every camera's pixel tracks are
 first interpolated to the first camera's frame instants, so that each frame pairs
-observations of one instant (`sync_cameras`).
+observations of one instant (`sync_cameras`); an offset under `min_offset_frames` (0.1 frame,
+what the estimate from the calibration motion resolves) is taken as none.
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ class TriangulateKabsch:
         max_pose_sigma_mm: float,
         outlier_px: float,
         sync_cameras: bool,
+        min_offset_frames: float,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
@@ -89,6 +91,7 @@ class TriangulateKabsch:
         self.max_pose_sigma_mm = max_pose_sigma_mm
         self.outlier_px = outlier_px
         self.sync_cameras = sync_cameras
+        self.min_offset_frames = min_offset_frames
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -97,7 +100,7 @@ class TriangulateKabsch:
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
         if self.sync_cameras:
-            tracks = at_common_instants(tracks, calibration.quality.extras)
+            tracks = at_common_instants(tracks, calibration.quality.extras, self.min_offset_frames)
         seen = tracks.visible
         tracks = self._smoothed(tracks, [marker.name for marker in scene.object.markers])
         points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
@@ -244,12 +247,16 @@ class TriangulateKabsch:
         return bool(sigma_deg <= self.max_pose_sigma_deg and sigma_mm <= self.max_pose_sigma_mm)
 
 
-def at_common_instants(tracks: PixelTracks, extras: dict[str, float]) -> PixelTracks:
+def at_common_instants(
+    tracks: PixelTracks, extras: dict[str, float], min_offset_frames: float = 0.0
+) -> PixelTracks:
     """The tracks with every camera's pixels interpolated to the first camera's frame
-    instants by the calibration's start offsets (`extras`; unchanged without them): a pixel
-    is visible where both frames around its instant saw the marker."""
+    instants by the calibration's start offsets (`extras`; unchanged without them), offsets
+    under `min_offset_frames` taken as none: a pixel is visible where both frames around its
+    instant saw the marker."""
     offsets = offsets_from_extras(extras, tracks.camera_names)
     offsets -= offsets[0]
+    offsets[np.abs(offsets) < min_offset_frames] = 0.0
     if not offsets.any():
         return tracks
     pixels, visible = tracks.pixels_px.copy(), tracks.visible.copy()
@@ -367,6 +374,13 @@ PARAMETERS = (
         True,
         "",
         "pair the cameras' pixels at common instants by the calibration's start offsets",
+    ),
+    Parameter(
+        "min_offset_frames",
+        0.1,
+        "frames",
+        "a smaller start offset is taken as none (the accuracy of one from the grid motion)",
+        low=0,
     ),
 )
 

@@ -27,7 +27,7 @@ from workbench.vision.sync import (
     offsets_to_extras,
     tracks_at_instants,
 )
-from workbench_plugins.reconstruction import PARAMETERS, TriangulateKabsch
+from workbench_plugins.reconstruction import PARAMETERS, TriangulateKabsch, at_common_instants
 
 REST_FRAMES, MOVE_FRAMES, POINTS = 5, 8, 27
 CAMERAS = ("cam0", "cam1")
@@ -173,6 +173,15 @@ def test_the_reconstruction_pairs_pixels_at_common_instants() -> None:
         unpaired_poses.positions_m[inner] - true_centres[inner], axis=-1
     )
     assert np.sqrt(np.nanmean(errors**2)) < 0.5 * np.sqrt(np.nanmean(unpaired_errors**2))
+
+
+def test_offsets_under_the_tolerance_are_taken_as_none() -> None:
+    tracks, _ = object_tracks(0.5)
+    small = offsets_to_extras({"cam0": 0.02, "cam1": 0.07})
+    assert at_common_instants(tracks, small, 0.1) is tracks
+    moved = at_common_instants(tracks, small, 0.0)
+    assert not np.allclose(moved.pixels_px[1, :, 1:-1], tracks.pixels_px[1, :, 1:-1])
+    np.testing.assert_array_equal(moved.pixels_px[0], tracks.pixels_px[0])
 
 
 WIDE_ANGLE = Path(__file__).parents[1] / "sample_data" / "wide_angle"
