@@ -12,11 +12,13 @@ from pathlib import Path
 import numpy as np
 import pybullet
 import pytest
+from scipy.spatial.transform import Rotation
 
 from workbench.errors import SceneError
 from workbench.framework.cli import main
 from workbench.scene import load_scene
 from workbench.simulation import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
+from workbench.simulation.simulate import interpolated, interpolated_pose
 from workbench.simulation.video import FrameWriter, read_frames
 from workbench.vision.charuco import read_timestamps
 
@@ -352,3 +354,19 @@ def test_a_lower_bitrate_gives_a_smaller_lossier_video(tmp_path: Path) -> None:
         )
     assert sizes[0] < 0.7 * sizes[1]
     assert errors[0] > errors[1]
+
+
+def test_poses_between_frames_turn_and_move_halfway() -> None:
+    first, second = np.eye(4), np.eye(4)
+    second[:3, :3] = Rotation.from_euler("z", 40, degrees=True).as_matrix()
+    second[:3, 3] = [0.1, 0.0, 0.2]
+    between = interpolated_pose([first, second, None], 0.25)
+    assert Rotation.from_matrix(between[:3, :3]).as_euler("xyz", degrees=True)[2] == (
+        pytest.approx(10.0)
+    )
+    assert between[:3, 3] == pytest.approx([0.025, 0.0, 0.05])
+    assert interpolated_pose([first, second, None], 1.0) is second
+    assert interpolated_pose([first, second, None], 1.4) is second
+    assert interpolated_pose([first, second, None], 1.6) is None
+    assert interpolated_pose([first, second, None], -3.0) is first
+    assert interpolated(np.array([0.0, 2.0, 4.0]), 1.5) == pytest.approx(3.0)

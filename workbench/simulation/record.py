@@ -83,15 +83,15 @@ def record(
             centres_per_frame.append(_centres(client, markers))
             posed = float(frame)
             for camera, writer in zip(cameras, writers, strict=True):
-                sigma = (
-                    video.noise_sigma
-                    if camera.sensor.noise_sigma is None
-                    else (camera.sensor.noise_sigma)
-                )
+                sigma = camera.sensor.noise_sigma
                 frames, segmentation, posed = _exposure(
                     client, camera, lighting, frame, pose_at, posed
                 )
-                writer.write(expose(frames, camera, frame / video.fps, sigma, rng))
+                capture_s = (frame + camera.sensor.start_offset_frames) / video.fps
+                image = expose(
+                    frames, camera, capture_s, video.noise_sigma if sigma is None else sigma, rng
+                )
+                writer.write(image)
                 rows += _visibility(frame, camera, segmentation, markers, _centres(client, markers))
             progress(frame + 1)
     finally:
@@ -126,8 +126,8 @@ def _exposure(
     pose_at: Callable[[float], None],
     posed: float,
 ) -> tuple[list[np.ndarray], np.ndarray, float]:
-    """Renders of the camera's wide view over its frame's exposure, and the segmentation at
-    its capture time (distorted), the scene left posed at it (which is returned)."""
+    """Renders of the camera's wide (undistorted) view over its frame's exposure and its
+    segmentation at the capture time; the scene is left posed at that time, returned."""
     wide = camera.wide()
     frames = []
     for time in exposure_times(camera, frame):

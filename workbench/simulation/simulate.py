@@ -175,7 +175,7 @@ def interpolated_pose(poses: Sequence[np.ndarray | None], time: float) -> np.nda
     before, after, weight = _neighbours(time, len(poses))
     first, second = poses[before], poses[after]
     if weight == 0 or second is None or first is None:
-        return first if weight < 0.5 or second is None else second
+        return first if weight < 0.5 else second
     rotations = Rotation.from_matrix(np.stack([first[:3, :3], second[:3, :3]]))
     pose = np.eye(4)
     pose[:3, :3] = Slerp([0.0, 1.0], rotations)(weight).as_matrix()
