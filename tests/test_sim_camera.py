@@ -114,7 +114,7 @@ def test_distorted_frames_put_the_sphere_where_the_lens_model_does(client: int) 
             np.linalg.norm(blob - pixels_from_points(BARREL.P_world(), centre)[0])
         )
     assert len(errors) == 20
-    assert np.median(errors) <= 0.2 and max(errors) <= 0.8
+    assert np.median(errors) <= 0.2 and max(errors) <= 0.45
     assert max(pinhole_errors) >= 10.0
 
 
