@@ -20,7 +20,9 @@ from workbench.scene import load_scene
 from workbench.simulation import CellConfig, RecipeError, build_cell, load_recipe, simulate_scene
 from workbench.simulation.simulate import interpolated, interpolated_pose
 from workbench.simulation.video import FrameWriter, read_frames
+from workbench.vision.blobs import ColourMatch
 from workbench.vision.charuco import read_timestamps
+from workbench.vision.sync import offsets_of_recording
 
 TINY_RECIPE = """
 name = "tiny"
@@ -326,6 +328,9 @@ def test_timestamps_beside_every_recording(offset_scene: Path) -> None:
     demo = scene.demonstrations["demo"]
     assert demo.frame_times_s["cam1"] - demo.frame_times_s["cam0"] == pytest.approx(0.1)
     assert scene.calibrations["left"].frame_times_s["cam0"][1] == pytest.approx(0.1)
+    colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb)
+    offsets = offsets_of_recording(scene.calibrations["left"], colour, scene.fps)
+    assert offsets == pytest.approx({"cam0": 0.0, "cam1": 1.0})
 
 
 def test_without_timestamps_the_cameras_have_no_frame_times(tiny_scene: Path) -> None:
