@@ -6,6 +6,10 @@ blob detector the tracker uses. The reference robot's grid calibrates every came
 Hartley-normalised linear least squares, then refined). Every other robot's grid, seen by
 the same cameras, gives its transform to the reference frame (Kabsch on triangulated vs
 reported positions), and a joint refinement of all cameras and transforms follows.
+
+With `lens_distortion`, each camera's Brown-Conrady distortion is fitted jointly with its
+DLT on the reference grid, and kept only when it lowers the leave-one-out error
+(`calibrate.calibrate_choosing_lens`); the quality's `lens_model` says which was kept.
 """
 
 from __future__ import annotations
@@ -35,7 +39,12 @@ from workbench.api import (
 from workbench.geometry import kabsch, transform_from_rotation_translation, transform_points
 from workbench.vision import dlt
 from workbench.vision.blobs import COLOUR_PARAMETERS, Blob, ColourMatch, find_blobs, hsv_from_rgb
-from workbench.vision.calibrate import calibrate_cameras, calibration_quality, triangulate
+from workbench.vision.calibrate import (
+    calibrate_cameras,
+    calibrate_choosing_lens,
+    calibration_quality,
+    triangulate,
+)
 from workbench.vision.dlt import CalibrationInputError
 
 WORKBENCH_HOOK_API = 1
@@ -85,8 +94,10 @@ class DltCalibrator:
         min_value: float,
         min_area_px: int,
         static_tolerance_px: float,
+        lens_distortion: bool,
     ) -> None:
         self.refine = refine
+        self.lens_distortion = lens_distortion
         self.colour_tolerances = {
             "hue_tolerance_deg": hue_tolerance_deg,
             "min_saturation": min_saturation,
@@ -114,10 +125,7 @@ class DltCalibrator:
             for robot, recording in scene.calibrations.items()
         }
         reference = scene.reference_robot
-        grids[reference] = without_outliers(
-            grids[reference], lambda grid: (self._cameras(grid), np.eye(4))
-        )
-        cameras = self._cameras(grids[reference])
+        cameras, loo = self._reference_cameras(grids, reference)
         transforms = {reference: np.eye(4)}
         for robot, grid in grids.items():
             if robot != reference:
@@ -125,13 +133,37 @@ class DltCalibrator:
                 transforms[robot] = fit_robot(cameras, grids[robot])
         if len(grids) > 1 and self.refine:
             cameras, transforms = refine_jointly(cameras, transforms, grids, reference)
-        return self._assemble(scene, cameras, transforms, grids)
+        return self._assemble(scene, cameras, transforms, grids, loo)
 
-    def _cameras(self, grid: FittedGrid) -> dict[str, CameraCalibration]:
+    def _reference_cameras(
+        self, grids: dict[str, FittedGrid], reference: str
+    ) -> tuple[dict[str, CameraCalibration], dict[str, np.ndarray]]:
+        """The cameras from the reference grid, its outliers left out (the grid replaced in
+        `grids`), and the lens models' leave-one-out errors. Outliers are found through the
+        plain DLT, and again through the distorting model when that one is chosen (a plain DLT
+        of a distorting lens misses most at the grid's edges)."""
+        observed = grids[reference]
+        cameras, loo = {}, {}
+        for lens in (False, True):
+            grid = without_outliers(
+                observed, lambda g, lens=lens: (self._cameras(g, lens), np.eye(4))
+            )
+            if not self.lens_distortion:
+                return self._cameras(grid, False), {}
+            try:
+                cameras, loo = calibrate_choosing_lens(grid.points_m, grid.pixels_px, self.refine)
+            except CalibrationInputError as error:
+                raise grid_error(grid, str(error)) from None
+            grids[reference] = grid
+            if lens or all(camera.distortion is None for camera in cameras.values()):
+                break
+        return cameras, loo
+
+    def _cameras(self, grid: FittedGrid, lens: bool = False) -> dict[str, CameraCalibration]:
         """The cameras calibrated on the grid; a grid that cannot determine them (too few
         points, or flat) is an error naming its robot.csv and what to check."""
         try:
-            return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine)
+            return calibrate_cameras(grid.points_m, grid.pixels_px, self.refine, lens)
         except CalibrationInputError as error:
             raise grid_error(grid, str(error)) from None
 
@@ -237,6 +269,7 @@ class DltCalibrator:
         cameras: dict[str, CameraCalibration],
         transforms: dict[str, np.ndarray],
         grids: Mapping[str, FittedGrid],
+        loo_by_model: Mapping[str, np.ndarray],
     ) -> Calibration:
         reference = grids[scene.reference_robot]
         sizes = {
@@ -244,7 +277,7 @@ class DltCalibrator:
             for name, video in scene.calibrations[scene.reference_robot].videos.items()
         }
         quality = calibration_quality(
-            reference.points_m, reference.pixels_px, cameras, sizes, self.refine
+            reference.points_m, reference.pixels_px, cameras, sizes, self.refine, loo_by_model
         )
         robots = {}
         for robot, grid in grids.items():
@@ -293,7 +326,11 @@ def reprojection_errors(
     points = transform_points(T_ref_from_robot, grid.points_m)
     return np.max(
         [
-            np.linalg.norm(dlt.pixels_from_points(cameras[camera].dlt, points) - pixels, axis=-1)
+            np.linalg.norm(
+                dlt.pixels_from_points(cameras[camera].dlt, points, cameras[camera].distortion)
+                - pixels,
+                axis=-1,
+            )
             for camera, pixels in grid.pixels_px.items()
         ],
         axis=0,
@@ -334,8 +371,10 @@ def refine_jointly(
     grids: Mapping[str, FittedGrid],
     reference: str,
 ) -> tuple[dict[str, CameraCalibration], dict[str, np.ndarray]]:
-    """Refine every camera's DLT and every robot's transform together by reprojection error."""
+    """Refine every camera's DLT and every robot's transform together by reprojection error
+    (each camera's distortion kept as it is)."""
     names = list(cameras)
+    lenses = [cameras[name].distortion for name in names]
     others = [robot for robot in grids if robot != reference]
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -353,9 +392,8 @@ def refine_jointly(
         for robot, grid in grids.items():
             points = transform_points(found[robot], grid.points_m)
             for index, camera in enumerate(names):
-                parts.append(
-                    (dlt.pixels_from_points(dlts[index], points) - grid.pixels_px[camera]).ravel()
-                )
+                reprojected = dlt.pixels_from_points(dlts[index], points, lenses[index])
+                parts.append((reprojected - grid.pixels_px[camera]).ravel())
         return np.concatenate(parts)
 
     start = [cameras[name].dlt for name in names]
@@ -369,10 +407,11 @@ def refine_jointly(
         errors = []
         for robot, grid in grids.items():
             points = transform_points(found[robot], grid.points_m)
-            errors.append(dlt.pixels_from_points(dlts[index], points) - grid.pixels_px[name])
+            reprojected = dlt.pixels_from_points(dlts[index], points, lenses[index])
+            errors.append(reprojected - grid.pixels_px[name])
         stacked = np.concatenate(errors)
         rms = float(np.sqrt(np.mean(np.sum(stacked**2, axis=-1))))
-        refined[name] = CameraCalibration(dlts[index], rms, len(stacked))
+        refined[name] = CameraCalibration(dlts[index], rms, len(stacked), lenses[index])
     return refined, found
 
 
@@ -387,6 +426,13 @@ PARAMETERS = (
         "a blob this close to one place at most grid points is static (another robot's "
         "marker) and left out",
         above=0,
+    ),
+    Parameter(
+        "lens_distortion",
+        True,
+        "",
+        "fit each camera's lens distortion with its DLT; kept only when it lowers the "
+        "leave-one-out error",
     ),
 )
 

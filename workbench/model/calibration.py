@@ -1,5 +1,5 @@
-"""Camera and robot calibration: DLT coefficients per camera, transforms between robots, how
-well they fit, and the grids the calibrator observed."""
+"""Camera and robot calibration: DLT coefficients and lens distortion per camera, transforms
+between robots, how well they fit, and the grids the calibrator observed."""
 
 from __future__ import annotations
 
@@ -18,11 +18,21 @@ class CameraCalibration(Record):
     A point (x, y, z) in the reference robot's frame maps to the pixel
     u = (L1 x + L2 y + L3 z + L4) / (L9 x + L10 y + L11 z + 1) and
     v = (L5 x + L6 y + L7 z + L8) / (L9 x + L10 y + L11 z + 1), pixel origin top-left.
+
+    `distortion` (k1, k2, p1, p2, k3), Brown-Conrady as OpenCV defines it, on the normalised
+    coordinates of the intrinsics K the DLT's 3x3 part decomposes into; the DLT then maps to
+    undistorted pixels (docs/vision.md). None (as in files written before it) is no distortion.
     """
 
     dlt: np.ndarray = array_field(float, (11,))
     reprojection_rms_px: float = float("nan")
     point_count: int = 0
+    distortion: np.ndarray | None = array_field(float, (5,), optional=True)
+
+    @property
+    def lens(self) -> np.ndarray:
+        """The distortion coefficients [5], zeros for a camera without distortion."""
+        return np.zeros(5) if self.distortion is None else self.distortion
 
 
 @dataclass(eq=False)
@@ -40,13 +50,15 @@ class CalibrationQuality(Record):
     `reprojection_rms_px` per camera; `leave_one_out_rms_mm`, the RMS 3D error of each
     calibration point triangulated by cameras calibrated without it (NaN when the calibrator
     does not measure it); `warnings` in words (points left out, a flat or small grid);
-    `extras`, the calibrator's own figures by its own names.
+    `extras`, the calibrator's own figures by its own names; `lens_model`, "pinhole" or
+    "brown-conrady" (lens distortion modelled).
     """
 
     reprojection_rms_px: dict[str, float] = field(default_factory=dict)
     leave_one_out_rms_mm: float = float("nan")
     warnings: list[str] = field(default_factory=list)
     extras: dict[str, float] = field(default_factory=dict)
+    lens_model: str = "pinhole"
 
 
 @dataclass(eq=False)
@@ -116,3 +128,7 @@ class Calibration(Record):
     def dlts(self, cameras: Sequence[str]) -> np.ndarray:
         """The DLT coefficients [C, 11] of the named cameras."""
         return np.stack([self.cameras[name].dlt for name in cameras])
+
+    def distortions(self, cameras: Sequence[str]) -> np.ndarray:
+        """The distortion coefficients [C, 5] of the named cameras (zeros: none)."""
+        return np.stack([self.cameras[name].lens for name in cameras])

@@ -1,10 +1,13 @@
 """Calibrating cameras from known 3D points, how good the calibration is, and using it.
 
 Usable as a library: `calibrate_cameras` takes N >= 6 known points (any length unit) and
-their pixels in any number of cameras; `calibration_quality` reports, for points in metres,
-reprojection error, leave-one-out 3D error, and as extras the 3D error on the points and
-condition numbers, with warnings when the points are too few, too flat or too small in the
-images. `pixels_of` projects points through a `Calibration`, `points_of` triangulates.
+their pixels in any number of cameras (with `lens`, each camera's distortion is fitted
+jointly with its DLT); `calibration_quality` reports, for points in metres, reprojection
+error, leave-one-out 3D error, and as extras the 3D error on the points and condition
+numbers, with warnings when the points are too few, too flat or too small in the images.
+`calibrate_choosing_lens` fits both models and keeps the distortion only when it lowers the
+leave-one-out error. `pixels_of` projects points through a `Calibration`, `points_of`
+triangulates.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from workbench.vision.dlt import CalibrationInputError
 
 FLAT_GRID_RATIO = 0.15  # thickness / extent of the points below which a warning is given
 SMALL_IMAGE_FRACTION = 0.05  # image area covered by the points below which a warning is given
+LENS_GAIN = 0.9  # distortion is kept when it brings the leave-one-out error below this fraction
+PINHOLE, BROWN_CONRADY = "pinhole", "brown-conrady"
 
 
 def _seen(pixels_px: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -44,20 +49,28 @@ def check_correspondences(points: np.ndarray, pixels_px: Mapping[str, np.ndarray
 
 
 def calibrate_cameras(
-    points: np.ndarray, pixels_px: Mapping[str, np.ndarray], refine: bool = True
+    points: np.ndarray,
+    pixels_px: Mapping[str, np.ndarray],
+    refine: bool = True,
+    lens: bool = False,
 ) -> dict[str, CameraCalibration]:
     """DLT coefficients of every camera from known points [N, 3] and pixels per camera [N, 2]
-    (NaN where a camera did not see a point)."""
+    (NaN where a camera did not see a point); with `lens`, each camera's distortion too
+    (`dlt.lens_dlt_from_correspondences`)."""
     points = np.asarray(points, float)
     dlt.check_points(points)
     check_correspondences(points, pixels_px)
     cameras = {}
     for camera, pixels in pixels_px.items():
         seen = np.all(np.isfinite(pixels), axis=-1)
-        coefficients = dlt.dlt_from_correspondences(points[seen], pixels[seen], refine)
-        residual = dlt.pixels_from_points(coefficients, points[seen]) - pixels[seen]
+        if lens:
+            coefficients, distortion = dlt.lens_dlt_from_correspondences(points[seen], pixels[seen])
+        else:
+            coefficients = dlt.dlt_from_correspondences(points[seen], pixels[seen], refine)
+            distortion = None
+        residual = dlt.pixels_from_points(coefficients, points[seen], distortion) - pixels[seen]
         rms = float(np.sqrt(np.mean(np.sum(residual**2, axis=-1))))
-        cameras[camera] = CameraCalibration(coefficients, rms, int(seen.sum()))
+        cameras[camera] = CameraCalibration(coefficients, rms, int(seen.sum()), distortion)
     return cameras
 
 
@@ -74,18 +87,23 @@ def triangulate(
     names = list(pixels_px)
     mask = None if seen is None else np.stack([seen[name] for name in names])
     dlts = np.stack([cameras[name].dlt for name in names])
-    return dlt.points_from_pixels(dlts, np.stack([pixels_px[name] for name in names]), mask)
+    distortions = np.stack([cameras[name].lens for name in names])
+    pixels = np.stack([pixels_px[name] for name in names])
+    return dlt.points_from_pixels(dlts, pixels, mask, distortions)
 
 
 def leave_one_out_errors(
-    points: np.ndarray, pixels_px: Mapping[str, np.ndarray], refine: bool = True
+    points: np.ndarray,
+    pixels_px: Mapping[str, np.ndarray],
+    refine: bool = True,
+    lens: bool = False,
 ) -> np.ndarray:
     """3D error [N] of each point triangulated by cameras calibrated without it."""
     errors = np.empty(len(points))
     for index in range(len(points)):
         keep = np.arange(len(points)) != index
         cameras = calibrate_cameras(
-            points[keep], {c: p[keep] for c, p in pixels_px.items()}, refine
+            points[keep], {c: p[keep] for c, p in pixels_px.items()}, refine, lens
         )
         estimate = triangulate(cameras, {c: p[index : index + 1] for c, p in pixels_px.items()})
         errors[index] = np.linalg.norm(estimate[0] - points[index])
@@ -98,8 +116,13 @@ def calibration_quality(
     cameras: Mapping[str, CameraCalibration],
     image_sizes_px: Mapping[str, tuple[int, int]] | None = None,
     refine: bool = True,
+    loo_by_model: Mapping[str, np.ndarray] | None = None,
 ) -> CalibrationQuality:
     """The quality of cameras calibrated on points [N, 3] (metres) and their pixels.
+
+    `loo_by_model`: the leave-one-out errors [N] already computed per lens model
+    (`calibrate_choosing_lens`), each model's RMS then an extra
+    `leave_one_out_rms_mm.<model>`.
 
     Extras: per camera its DLT condition number (`<camera>.condition_number`); the 3D RMS on
     the points (`grid_rms_mm`), the largest leave-one-out error (`leave_one_out_max_mm`) and
@@ -116,11 +139,16 @@ def calibration_quality(
             _check_image_coverage(camera, pixels_px[camera][seen], image_sizes_px[camera], warnings)
     errors = np.linalg.norm(triangulate(cameras, pixels_px) - points_m, axis=-1)
     extras["grid_rms_mm"] = 1000.0 * _rms(errors)
-    loo = (
-        leave_one_out_errors(points_m, pixels_px, refine)
-        if len(points_m) > dlt.MIN_POINTS
-        else errors
-    )
+    lens = any(dlt.has_distortion(camera.distortion) for camera in cameras.values())
+    loo_by_model = loo_by_model or {}
+    for model, model_errors in loo_by_model.items():
+        extras[f"leave_one_out_rms_mm.{model}"] = 1000.0 * _rms(model_errors)
+    if (model := BROWN_CONRADY if lens else PINHOLE) in loo_by_model:
+        loo = loo_by_model[model]
+    elif len(points_m) > dlt.MIN_POINTS:
+        loo = leave_one_out_errors(points_m, pixels_px, refine, lens)
+    else:
+        loo = errors
     extras["leave_one_out_max_mm"] = 1000.0 * float(loo.max())
     spread = np.linalg.svd(points_m - points_m.mean(axis=0), compute_uv=False)
     extras["grid_flatness"] = float(spread[2] / spread[0])
@@ -136,9 +164,26 @@ def calibration_quality(
     return CalibrationQuality(
         reprojection_rms_px={name: camera.reprojection_rms_px for name, camera in cameras.items()},
         leave_one_out_rms_mm=1000.0 * _rms(loo),
+        lens_model=BROWN_CONRADY if lens else PINHOLE,
         warnings=warnings,
         extras=extras,
     )
+
+
+def calibrate_choosing_lens(
+    points_m: np.ndarray, pixels_px: Mapping[str, np.ndarray], refine: bool = True
+) -> tuple[dict[str, CameraCalibration], dict[str, np.ndarray]]:
+    """The cameras, with lens distortion when it brings the leave-one-out error below
+    LENS_GAIN times the plain DLT's, and each model's leave-one-out errors [N] by name
+    (PINHOLE, BROWN_CONRADY; none when too few points: the plain DLT is kept)."""
+    if len(points_m) <= dlt.MIN_POINTS + 5:  # 16 coefficients from 2 (N - 1) residuals
+        return calibrate_cameras(points_m, pixels_px, refine), {}
+    fitted, loo = {}, {}
+    for model, lens in ((PINHOLE, False), (BROWN_CONRADY, True)):
+        fitted[model] = calibrate_cameras(points_m, pixels_px, refine, lens)
+        loo[model] = leave_one_out_errors(points_m, pixels_px, refine, lens)
+    better = _rms(loo[BROWN_CONRADY]) < LENS_GAIN * _rms(loo[PINHOLE])
+    return fitted[BROWN_CONRADY if better else PINHOLE], loo
 
 
 def _rms(errors: np.ndarray) -> float:
@@ -163,8 +208,10 @@ def projection_matrix(camera: CameraCalibration) -> np.ndarray:
 
 
 def pixels_of(calibration: Calibration, camera: str, points_m: np.ndarray) -> np.ndarray:
-    """Project points [..., 3] (reference robot frame) into one camera: pixels [..., 2]."""
-    return dlt.pixels_from_points(calibration.cameras[camera].dlt, points_m)
+    """Project points [..., 3] (reference robot frame) into one camera, through its lens
+    distortion: pixels [..., 2]."""
+    found = calibration.cameras[camera]
+    return dlt.pixels_from_points(found.dlt, points_m, found.distortion)
 
 
 def points_of(

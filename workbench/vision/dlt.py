@@ -5,14 +5,23 @@ u = (L1 x + L2 y + L3 z + L4) / (L9 x + L10 y + L11 z + 1),
 v = (L5 x + L6 y + L7 z + L8) / (L9 x + L10 y + L11 z + 1).
 Pixels have their origin at the image's top-left corner, u to the right, v down, integer
 coordinates at pixel centres. Every function here is vectorised over points (and frames).
+
+Lens distortion: a camera may add Brown-Conrady distortion (k1, k2, p1, p2, k3, OpenCV's
+model) to the DLT. The DLT's 3x3 part decomposes (RQ) into intrinsics K and a rotation R,
+its last column gives the translation t (`intrinsics_from_dlt`); the distortion acts on the
+normalised coordinates K^-1 (u, v, 1) of the *undistorted* pixel the 11 coefficients map a
+point to. A measured pixel is undistorted (`undistorted_pixels`) before the linear
+triangulation; a projection is distorted after the DLT (`pixels_from_points`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
+from scipy.linalg import rq
 from scipy.optimize import least_squares
 
 from workbench.errors import StageInputError
@@ -20,6 +29,8 @@ from workbench.io import write_text
 
 MIN_POINTS = 6
 COPLANARITY_LIMIT = 0.02  # smallest / largest spread of the points below this is "flat"
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+LENS_PRIOR_PX = 1.0  # the pull (px) towards zero of each distortion coefficient of 1
 
 
 class CalibrationInputError(StageInputError):
@@ -37,11 +48,109 @@ def dlt_from_matrix(matrix: np.ndarray) -> np.ndarray:
     return (matrix / matrix[2, 3]).ravel()[:11]
 
 
-def pixels_from_points(dlt: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Project points [..., 3] through one camera's DLT to pixels [..., 2]."""
+def intrinsics_from_dlt(dlt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """K [3, 3] (positive diagonal, K[2, 2] = 1), R [3, 3] (a rotation) and t [3] of a DLT,
+    whose matrix is K [R | t] up to scale (x_cam = R x + t)."""
+    matrix = matrix_from_dlt(dlt)
+    matrix = matrix * np.sign(np.linalg.det(matrix[:, :3]))
+    upper, rotation = rq(matrix[:, :3])
+    signs = np.diag(np.sign(np.diag(upper)))
+    upper, rotation = upper @ signs, signs @ rotation
+    translation = np.linalg.solve(upper, matrix[:, 3])
+    return upper / upper[2, 2], rotation, translation
+
+
+def dlt_from_intrinsics(
+    matrix: np.ndarray, rotation: np.ndarray, translation: np.ndarray
+) -> np.ndarray:
+    """The 11 DLT coefficients of the camera K [R | t] (inverse of `intrinsics_from_dlt`)."""
+    return dlt_from_matrix(np.asarray(matrix, float) @ np.c_[rotation, translation])
+
+
+def distort_normalised(rays: np.ndarray, distortion: np.ndarray) -> np.ndarray:
+    """Brown-Conrady distortion (k1, k2, p1, p2, k3) of normalised coordinates [..., 2]."""
+    k1, k2, p1, p2, k3 = np.asarray(distortion, float)
+    x, y = rays[..., 0], rays[..., 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return np.stack(
+        [
+            x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
+        ],
+        axis=-1,
+    )
+
+
+def undistort_normalised(rays: np.ndarray, distortion: np.ndarray) -> np.ndarray:
+    """Normalised coordinates [..., 2] whose distortion gives `rays` (`cv2.undistortPoints`,
+    iterated to convergence: its default of 5 fixed iterations leaves errors of pixels towards
+    the corners of a strongly distorted image). NaN stays NaN."""
+    flat = np.asarray(rays, float).reshape(-1, 2)
+    found = np.full_like(flat, np.nan)
+    finite = np.all(np.isfinite(flat), axis=-1)
+    if finite.any():
+        found[finite] = cv2.undistortPoints(
+            flat[finite].reshape(-1, 1, 2),
+            np.eye(3),
+            np.asarray(distortion, float),
+            criteria=UNDISTORT_CRITERIA,
+        ).reshape(-1, 2)
+    return found.reshape(np.shape(rays))
+
+
+def _through_lens(
+    dlt: np.ndarray,
+    distortion: np.ndarray,
+    pixels: np.ndarray,
+    mapping: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """Pixels [..., 2] taken to normalised coordinates by the DLT's K, mapped, and back."""
+    matrix = intrinsics_from_dlt(dlt)[0]
+    rays = np.linalg.solve(matrix[:2, :2], (pixels - matrix[:2, 2]).reshape(-1, 2).T).T
+    return (mapping(rays, distortion) @ matrix[:2, :2].T + matrix[:2, 2]).reshape(pixels.shape)
+
+
+def has_distortion(distortion: np.ndarray | None) -> bool:
+    """Whether distortion coefficients (None: none) bend anything."""
+    return distortion is not None and bool(np.any(np.asarray(distortion) != 0))
+
+
+def distorted_pixels(dlt: np.ndarray, distortion: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """Where a lens with `distortion` puts the undistorted pixels [..., 2] of a DLT camera."""
+    return _through_lens(dlt, distortion, np.asarray(pixels, float), distort_normalised)
+
+
+def undistorted_pixels(
+    dlt: np.ndarray, distortion: np.ndarray | None, pixels: np.ndarray
+) -> np.ndarray:
+    """The undistorted pixels [..., 2] (those the DLT maps points to) of measured ones."""
+    pixels = np.asarray(pixels, float)
+    if not has_distortion(distortion):
+        return pixels
+    return _through_lens(dlt, distortion, pixels, undistort_normalised)
+
+
+def undistorted_all(
+    dlts: np.ndarray, distortions: np.ndarray | None, pixels: np.ndarray
+) -> np.ndarray:
+    """Every camera's measured pixels [C, ..., 2] undistorted (distortions [C, 5] or None)."""
+    if distortions is None:
+        return np.asarray(pixels, float)
+    return np.stack(
+        [undistorted_pixels(*camera) for camera in zip(dlts, distortions, pixels, strict=True)]
+    )
+
+
+def pixels_from_points(
+    dlt: np.ndarray, points: np.ndarray, distortion: np.ndarray | None = None
+) -> np.ndarray:
+    """Project points [..., 3] through one camera's DLT, then its distortion (if any), to
+    pixels [..., 2]."""
     matrix = matrix_from_dlt(dlt)
     homogeneous = points @ matrix[:, :3].T + matrix[:, 3]
-    return homogeneous[..., :2] / homogeneous[..., 2:3]
+    pixels = homogeneous[..., :2] / homogeneous[..., 2:3]
+    return distorted_pixels(dlt, distortion, pixels) if has_distortion(distortion) else pixels
 
 
 def check_points(points: np.ndarray, what: str = "calibration points") -> None:
@@ -103,6 +212,16 @@ def dlt_condition_number(points: np.ndarray, pixels: np.ndarray) -> float:
     return float(singular[0] / singular[-2])
 
 
+def _checked(points: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    points, pixels = np.asarray(points, float), np.asarray(pixels, float)
+    check_points(points)
+    if pixels.shape != (len(points), 2) or not np.all(np.isfinite(pixels)):
+        raise CalibrationInputError(
+            f"pixels: expected {len(points)} finite (u, v) pairs, found shape {pixels.shape}"
+        )
+    return points, pixels
+
+
 def dlt_from_correspondences(
     points: np.ndarray, pixels: np.ndarray, refine: bool = True
 ) -> np.ndarray:
@@ -111,12 +230,7 @@ def dlt_from_correspondences(
     Linear least squares with Hartley normalisation, then (if `refine`) a Levenberg-Marquardt
     refinement of the reprojection error in pixels.
     """
-    points, pixels = np.asarray(points, float), np.asarray(pixels, float)
-    check_points(points)
-    if pixels.shape != (len(points), 2) or not np.all(np.isfinite(pixels)):
-        raise CalibrationInputError(
-            f"pixels: expected {len(points)} finite (u, v) pairs, found shape {pixels.shape}"
-        )
+    points, pixels = _checked(points, pixels)
     dlt = dlt_from_matrix(_linear_matrix(points, pixels))
     if refine:
         dlt = least_squares(
@@ -126,6 +240,27 @@ def dlt_from_correspondences(
             x_scale="jac",
         ).x
     return dlt
+
+
+def lens_dlt_from_correspondences(
+    points: np.ndarray, pixels: np.ndarray, prior_px: float = LENS_PRIOR_PX
+) -> tuple[np.ndarray, np.ndarray]:
+    """The DLT [11] and distortion (k1, k2, p1, p2, k3) of a camera, fitted jointly to N >= 6
+    points and their pixels by Levenberg-Marquardt from the plain DLT.
+
+    Each coefficient is regularised: a residual of `prior_px` times it joins the pixel
+    residuals, so the few points of a robot's grid settle the strong terms and leave the
+    weakly determined ones (k2, k3 on a small grid) near zero.
+    """
+    points, pixels = _checked(points, pixels)
+    start = np.r_[dlt_from_correspondences(points, pixels), np.zeros(5)]
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        reprojected = pixels_from_points(x[:11], points, x[11:])
+        return np.r_[(reprojected - pixels).ravel(), prior_px * x[11:]]
+
+    solution = least_squares(residuals, start, method="lm", x_scale="jac").x
+    return solution[:11], solution[11:]
 
 
 def triangulation_system(dlts: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -144,15 +279,20 @@ def triangulation_system(dlts: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarr
 
 
 def points_from_pixels(
-    dlts: np.ndarray, pixels: np.ndarray, seen: np.ndarray | None = None
+    dlts: np.ndarray,
+    pixels: np.ndarray,
+    seen: np.ndarray | None = None,
+    distortions: np.ndarray | None = None,
 ) -> np.ndarray:
     """Triangulate pixels [C, ..., 2] of C cameras into points [..., 3] by linear least squares.
 
     `seen` [C, ...] selects the cameras used for each point; a point seen by fewer than two
     cameras is NaN. Each camera's equations are weighted by its projective depth, so the
-    residual minimised approximates reprojection error in pixels.
+    residual minimised approximates reprojection error in pixels. With `distortions` [C, 5]
+    the pixels are undistorted first.
     """
-    dlts, pixels = np.asarray(dlts, float), np.asarray(pixels, float)
+    dlts = np.asarray(dlts, float)
+    pixels = undistorted_all(dlts, distortions, pixels)
     shape = pixels.shape[1:-1]
     flat = pixels.reshape(len(dlts), -1, 2)
     finite = np.all(np.isfinite(flat), axis=-1)
@@ -200,7 +340,8 @@ def _projective_depth(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
 def triangulation_covariance(
     dlts: np.ndarray, points: np.ndarray, seen: np.ndarray, pixel_sigma_px: float
 ) -> np.ndarray:
-    """Covariance [..., 3, 3] of triangulated points, from isotropic pixel noise (px)."""
+    """Covariance [..., 3, 3] of triangulated points, from isotropic pixel noise (px) on the
+    undistorted pixels."""
     shape = points.shape[:-1]
     flat = points.reshape(-1, 3)
     a, _ = triangulation_system(dlts, pixels_from_all(dlts, flat))
@@ -214,7 +355,8 @@ def triangulation_covariance(
 
 
 def pixel_jacobians(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """d(u, v) / d(x, y, z) [N, 2, 3] of points [N, 3], each in its own camera of `dlts` [N, 11]."""
+    """d(u, v) / d(x, y, z) [N, 2, 3] of points [N, 3], each in its own camera of `dlts` [N, 11]
+    (undistorted pixels)."""
     matrices = np.stack([matrix_from_dlt(coefficients) for coefficients in dlts])
     homogeneous = np.einsum("nij,nj->ni", matrices[:, :, :3], points) + matrices[:, :, 3]
     pixels = homogeneous[:, :2] / homogeneous[:, 2:]
@@ -222,16 +364,30 @@ def pixel_jacobians(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
     return rows / homogeneous[:, 2, None, None]
 
 
-def pixels_from_all(dlts: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Project points [..., 3] through every camera: pixels [C, ..., 2]."""
-    return np.stack([pixels_from_points(dlt, np.nan_to_num(points)) for dlt in dlts])
+def pixels_from_all(
+    dlts: np.ndarray, points: np.ndarray, distortions: np.ndarray | None = None
+) -> np.ndarray:
+    """Project points [..., 3] through every camera (and its distortions [C, 5], if given):
+    pixels [C, ..., 2]."""
+    lenses = [None] * len(dlts) if distortions is None else distortions
+    return np.stack(
+        [
+            pixels_from_points(dlt, np.nan_to_num(points), lens)
+            for dlt, lens in zip(dlts, lenses, strict=True)
+        ]
+    )
 
 
 def reprojection_residuals(
-    dlts: np.ndarray, points: np.ndarray, pixels: np.ndarray, seen: np.ndarray
+    dlts: np.ndarray,
+    points: np.ndarray,
+    pixels: np.ndarray,
+    seen: np.ndarray,
+    distortions: np.ndarray | None = None,
 ) -> np.ndarray:
-    """RMS reprojection error (px) over the cameras that saw each point: [...]."""
-    errors = np.linalg.norm(pixels_from_all(dlts, points) - pixels, axis=-1)
+    """RMS reprojection error (px) over the cameras that saw each point: [...] (measured
+    pixels, through the `distortions` [C, 5] when given)."""
+    errors = np.linalg.norm(pixels_from_all(dlts, points, distortions) - pixels, axis=-1)
     squared = np.where(seen, errors, 0.0) ** 2
     counts = seen.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -256,7 +412,8 @@ def dltdv_from_dlt(dlt: np.ndarray, image_height_px: int) -> np.ndarray:
 def write_dltdv_csv(
     path: Path, dlts: Sequence[np.ndarray], image_heights_px: Sequence[int]
 ) -> None:
-    """Write coefficients as DLTdv/easyWand exchange them: 11 rows, one column per camera."""
+    """Write coefficients as DLTdv/easyWand exchange them: 11 rows, one column per camera
+    (the undistorted model: a camera's distortion is not part of the file)."""
     columns = [
         dltdv_from_dlt(dlt, height) for dlt, height in zip(dlts, image_heights_px, strict=True)
     ]

@@ -8,6 +8,9 @@ five OpenCV distortion coefficients (k1, k2, p1, p2, k3) to pixels (origin top-l
 Import and export as plain data: `camera_to_dict` / `camera_from_dict` (fields `size`,
 `matrix`, `distortions`, `rotation`, `translation`, as caliscope's camera_array.toml
 writes them), and `read_camera_array` / `write_camera_array` for such a TOML file.
+`lens_from_calibration` / `calibration_from_lens` convert to and from a `calibration.json`
+camera (a DLT and its distortion); `export_intrinsics` / `import_intrinsics` write and read
+a calibration's cameras as such a TOML file.
 """
 
 from __future__ import annotations
@@ -23,8 +26,10 @@ import numpy as np
 import tomli_w
 
 from workbench.errors import DataFileError
+from workbench.model import CameraCalibration
+from workbench.vision import dlt
+from workbench.vision.dlt import UNDISTORT_CRITERIA
 
-UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 CAMERA_FIELDS = ("size", "matrix", "distortions")
 FIELD_SHAPES = {
     "size": (2,),
@@ -158,3 +163,34 @@ def write_camera_array(path: Path, cameras: Mapping[str, LensCamera]) -> None:
     """Write cameras as a camera_array.toml that `read_camera_array` (and caliscope) read."""
     tables = {name: camera_to_dict(camera) for name, camera in cameras.items()}
     Path(path).write_text(tomli_w.dumps({"cameras": tables}), encoding="utf-8")
+
+
+def lens_from_calibration(camera: CameraCalibration, size_px: tuple[int, int]) -> LensCamera:
+    """The OpenCV-style camera of a DLT camera: K, R, t by `dlt.intrinsics_from_dlt` and its
+    distortion. OpenCV's K has no skew: a DLT's (small) skew is dropped."""
+    matrix, rotation, translation = dlt.intrinsics_from_dlt(camera.dlt)
+    matrix[0, 1] = 0.0
+    return LensCamera(matrix, camera.lens.copy(), size_px, rotation, translation)
+
+
+def calibration_from_lens(camera: LensCamera) -> CameraCalibration:
+    """The DLT camera (11 coefficients on undistorted pixels, and the distortion) of an
+    OpenCV-style camera, its world frame the DLT's."""
+    coefficients = dlt.dlt_from_intrinsics(camera.matrix, camera.rotation, camera.translation_m)
+    return CameraCalibration(coefficients, distortion=np.asarray(camera.distortions, float))
+
+
+def export_intrinsics(
+    path: Path, cameras: Mapping[str, CameraCalibration], sizes_px: Mapping[str, tuple[int, int]]
+) -> None:
+    """Write a calibration's cameras as OpenCV-style K, 5 coefficients and pose per camera
+    (a camera_array.toml)."""
+    write_camera_array(
+        path,
+        {name: lens_from_calibration(camera, sizes_px[name]) for name, camera in cameras.items()},
+    )
+
+
+def import_intrinsics(path: Path) -> dict[str, CameraCalibration]:
+    """The DLT cameras of a camera_array.toml whose poses are in the calibration's frame."""
+    return {name: calibration_from_lens(camera) for name, camera in read_camera_array(path).items()}
