@@ -155,7 +155,9 @@ def test_distortion_is_saved_and_old_files_load(tmp_path: Path) -> None:
 
 def test_opencv_intrinsics_round_trip(tmp_path: Path) -> None:
     cameras = {
-        str(index): lens.calibration_from_lens(lens_camera(eye, BARREL + [0, 0.01, 1e-3, 0, 0]))
+        str(index): lens.calibration_from_lens(
+            lens_camera(eye, BARREL + np.array([0, 0.01, 1e-3, 0, 0]))
+        )
         for index, eye in enumerate(EYES_M)
     }
     path = tmp_path / "camera_array.toml"
