@@ -143,18 +143,17 @@ class DltCalibrator:
         plain DLT, and again through the distorting model when that one is chosen (a plain DLT
         of a distorting lens misses most at the grid's edges)."""
         observed = grids[reference]
-        cameras, loo = {}, {}
         for lens in (False, True):
             grid = without_outliers(
                 observed, lambda g, lens=lens: (self._cameras(g, lens), np.eye(4))
             )
+            grids[reference] = grid
             if not self.lens_distortion:
-                return self._cameras(grid, False), {}
+                return self._cameras(grid), {}
             try:
                 cameras, loo = calibrate_choosing_lens(grid.points_m, grid.pixels_px, self.refine)
             except CalibrationInputError as error:
                 raise grid_error(grid, str(error)) from None
-            grids[reference] = grid
             if lens or all(camera.distortion is None for camera in cameras.values()):
                 break
         return cameras, loo

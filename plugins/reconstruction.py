@@ -88,6 +88,10 @@ class TriangulateKabsch:
         """Marker positions and object poses of one recording, reference robot frame."""
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
+        lenses = calibration.distortions(tracks.camera_names)  # the DLTs map undistorted pixels
+        tracks = dataclasses.replace(
+            tracks, pixels_px=dlt.undistorted_all(dlts, lenses, tracks.pixels_px)
+        )
         seen = tracks.visible
         tracks = self._smoothed(tracks, [marker.name for marker in scene.object.markers])
         points = dlt.points_from_pixels(dlts, tracks.pixels_px, seen)  # [M, F, 3]
