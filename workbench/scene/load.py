@@ -22,16 +22,20 @@ from workbench.io import read_text
 from workbench.scene.fields import TomlFields
 from workbench.scene.names import is_plain_name
 from workbench.scene.recordings import (
+    BoardRecording,
     CalibrationRecording,
     Recording,
     VideoOpener,
     check_resolutions,
+    read_board_recording,
     read_calibrations,
     read_demonstrations,
 )
 from workbench.scene.sections import (
     PLAIN_NAME_EXPECTED,
+    BoardSpec,
     check_markers_apart,
+    read_calibration_board,
     read_calibration_marker,
     read_cell,
     read_hand,
@@ -79,6 +83,8 @@ class Scene:
     demonstrations: dict[str, Recording]
     settings: dict[str, Any]
     T_ref_from_demonstration: np.ndarray = field(default_factory=lambda: np.eye(4))
+    board: BoardSpec | None = None
+    board_recording: BoardRecording | None = None
 
     @property
     def demonstrated_at_a_bench(self) -> bool:
@@ -139,11 +145,16 @@ def load_scene(
     }
     calibrations = read_calibrations(root, reach, sections["camera_names"], open_video)
     demonstrations = read_demonstrations(root, sections["camera_names"], open_video)
-    check_resolutions([*calibrations.values(), *demonstrations.values()])
+    board = None
+    if sections["board"] is not None:
+        board = read_board_recording(root, sections["camera_names"], open_video)
+    boards = [] if board is None else [board]
+    check_resolutions([*calibrations.values(), *demonstrations.values(), *boards])
     return Scene(
         root=root.resolve(),
         calibrations=calibrations,
         demonstrations=demonstrations,
+        board_recording=board,
         **sections,
     )
 
@@ -175,6 +186,7 @@ def _read_sections(
         robots=robots,
         cell=read_cell(fields, settings, robots),
         T_ref_from_demonstration=_read_demonstration_frame(fields, settings),
+        board=read_calibration_board(fields, calibration, root),
         settings=settings,
     )
     check_markers_apart(fields, sections["object"], sections["hand"])

@@ -1,5 +1,6 @@
-"""The recordings of a scene folder: each robot's calibration run (videos and robot.csv) and the
-demonstrations (videos), every one checked when the scene loads.
+"""The recordings of a scene folder: each robot's calibration run (videos and robot.csv), the
+optional board recording (`calibration/board/`) and the demonstrations (videos), every one
+checked when the scene loads.
 
 Every camera of a recording has the same frame count, at least one frame; every recording of a
 camera has that camera's resolution; robot.csv's positions are in metres, within the robot's
@@ -16,6 +17,7 @@ import numpy as np
 
 from workbench.errors import DataFileError, SceneError
 from workbench.io import read_csv
+from workbench.vision.charuco import read_timestamps
 from workbench.vision.video import VIDEO_SUFFIXES, VideoSource, camera_videos
 
 ROBOT_CSV_HEADER = ("frame", "x", "y", "z")
@@ -197,3 +199,47 @@ def check_resolutions(recordings: list[Recording]) -> None:
                     f"found {video.size_px[0]}x{video.size_px[1]} px: every recording of a "
                     "camera must have one resolution",
                 )
+
+
+@dataclass(frozen=True)
+class BoardRecording(Recording):
+    """`calibration/board/`: a video per camera of the ChArUco board, and the capture times
+    (s) of every frame per camera from its `timestamps.csv` (None without one)."""
+
+    times_s: dict[str, np.ndarray] | None = None
+
+
+def read_board_recording(
+    root: Path, cameras: tuple[str, ...], open_video: VideoOpener
+) -> BoardRecording:
+    """`calibration/board/`, which `[calibration.board]` asks for: a video per camera and the
+    optional timestamps.csv, whose `cam_id` is a camera's name or its index in `cameras`."""
+    folder = root / "calibration" / "board"
+    if not folder.is_dir():
+        raise SceneError(
+            folder,
+            "recording folder not found: [calibration.board] in scene.toml needs a video of "
+            f"the board per camera {list(cameras)} in calibration/board/",
+        )
+    videos, count = _open_recording(folder, cameras, open_video)
+    stamps = folder / "timestamps.csv"
+    if not stamps.exists():
+        return BoardRecording("board", folder, videos, count)
+    found = read_timestamps(stamps)
+    times = {}
+    for index, camera in enumerate(cameras):
+        key = camera if camera in found else str(index)
+        if key not in found:
+            raise SceneError(
+                stamps,
+                f"no rows for camera '{camera}': expected cam_id '{camera}' or {index} (its "
+                f"index in cameras.names), found cam_id {sorted(found)}",
+            )
+        if len(found[key]) != count:
+            raise SceneError(
+                stamps,
+                f"camera '{camera}' (cam_id {key}): expected {count} rows, one per frame of "
+                f"{videos[camera].path.name}, found {len(found[key])}",
+            )
+        times[camera] = found[key]
+    return BoardRecording("board", folder, videos, count, times)

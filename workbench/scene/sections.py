@@ -8,15 +8,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from workbench.geometry import transform_from_rotation_translation
 from workbench.scene import specs
 from workbench.scene.fields import MISSING, TomlFields
 from workbench.scene.names import is_plain_name
 from workbench.urdf import UrdfError, find_urdf, read_urdf, stays_inside
+from workbench.vision.charuco import BOARD_FIELDS, Board, board_from_mapping, read_board
 
 URDF_EXPECTED = "a URDF (XML whose root is <robot>, with at least one <link>)"
 MARKER_SPREAD_M = 1e-3
@@ -268,3 +272,44 @@ def check_markers_apart(
         if taken != marker.name:
             found = f"found {list(marker.color_rgb)}, the colour of '{taken}'"
             raise fields.fail(f"{path}.color", f"a colour no other marker has, {found}")
+
+
+@dataclass(frozen=True)
+class BoardSpec:
+    """`[calibration.board]`: the ChArUco board of the `calibration/board/` recording, and
+    how its frame is tied to the reference robot's: the board lies at `T_ref_from_board`
+    (4x4, the reference robot's frame from the board's) in frame `pose_frame` of the first
+    camera's board video."""
+
+    board: Board
+    pose_frame: int
+    T_ref_from_board: np.ndarray
+
+
+def read_calibration_board(
+    fields: TomlFields, calibration: Mapping[str, Any], root: Path
+) -> BoardSpec | None:
+    """The optional `[calibration.board]`: the board file (`file`, relative to the scene
+    folder) or its fields in the section itself, and the board's documented pose."""
+    where = "calibration.board"
+    table = fields.table(calibration, "board", "calibration", default=None)
+    if table is None:
+        return None
+    known = fields.known.setdefault(where, set())
+    file = fields.string(table, "file", where, default=None)
+    inline = sorted(set(table) & {*BOARD_FIELDS, "inverted"})
+    if file is not None and inline:
+        raise fields.fail(where, "either `file` or the board's fields, not both", inline)
+    if file is None:
+        known.update(BOARD_FIELDS, {"inverted"})
+        board = board_from_mapping(table, f"{fields.file}, [{where}]")
+    else:
+        board = read_board(root / file)
+    rpy = fields.vector(table, "pose_rotation_rpy_deg", where, 3, default=(0.0, 0.0, 0.0))
+    rotation = Rotation.from_euler("xyz", rpy, degrees=True).as_matrix()
+    translation = fields.vector(table, "pose_translation", where, 3)
+    return BoardSpec(
+        board,
+        fields.integer(table, "pose_frame", where, default=0),
+        transform_from_rotation_translation(rotation, translation),
+    )

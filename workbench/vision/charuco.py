@@ -39,7 +39,7 @@ import numpy as np
 
 from workbench.errors import DataFileError
 from workbench.vision.dlt import CalibrationInputError
-from workbench.vision.video import VideoFile
+from workbench.vision.video import VideoFile, VideoSource
 
 BOARD_FIELDS: dict[str, type] = {
     "columns": int,
@@ -134,12 +134,13 @@ def corners_in_image(
     return pixels
 
 
-def detect_corners(board: Board, video: Path, min_corners: int = 4) -> np.ndarray:
-    """Corner pixels [frames, corners, 2] of the board in every frame of a video (NaN where
-    not found; a frame with fewer than `min_corners` corners is left all NaN). Raises
-    CalibrationInputError when no frame shows the board."""
+def detect_corners(board: Board, video: Path | VideoSource, min_corners: int = 4) -> np.ndarray:
+    """Corner pixels [frames, corners, 2] of the board in every frame of a video (a file's
+    path, or an opened video) (NaN where not found; a frame with fewer than `min_corners`
+    corners is left all NaN). Raises CalibrationInputError when no frame shows the board."""
     detector = cv2.aruco.CharucoDetector(board.opencv_board)
-    source = VideoFile.open(Path(video))
+    source = VideoFile.open(Path(video)) if isinstance(video, str | Path) else video
+    video = source.path
     pixels = np.stack([corners_in_image(board, detector, frame) for frame in source.frames()])
     few = np.isfinite(pixels[..., 0]).sum(axis=1) < min_corners
     pixels[few] = np.nan

@@ -1,0 +1,172 @@
+"""Calibrator `charuco`: cameras with lens distortion from a ChArUco board recording.
+
+The board's corners are found in every frame of `calibration/board/` (OpenCV's aruco
+module); frames are paired by their capture times (`timestamps.csv`, else frame index over
+`cameras.fps`; the parameters count frames of the median interval), the second camera's
+time offset estimated; each camera's intrinsics and
+distortion and the cameras' relative pose come from the joint least-squares refinement over
+all views (`workbench.vision.board_recording`), in metres by the board's square size. The
+board lies at a documented pose in the reference robot's frame in one frame of the first
+camera's video (`[calibration.board]`), which ties the cameras to the robot. The result is
+the `calibration.json` every later stage reads: per camera the DLT of K [R | t] and its
+distortion.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from workbench.api import (
+    Calibration,
+    CalibrationQuality,
+    CameraCalibration,
+    Parameter,
+    Progress,
+    RobotCalibration,
+    Scene,
+    SceneError,
+    StageImplementation,
+    hookimpl,
+)
+from workbench.geometry import transform_from_rotation_translation
+from workbench.vision.board_recording import RecordingCalibration, calibrate_recording
+from workbench.vision.calibrate import BROWN_CONRADY
+from workbench.vision.charuco import Board, detect_corners
+from workbench.vision.dlt import CalibrationInputError
+from workbench.vision.lens import LensCamera, calibration_from_lens
+
+WORKBENCH_HOOK_API = 1
+MIN_POSE_CORNERS = 6  # corners the first camera must see in the pose frame
+
+
+class CharucoCalibrator:
+    """The `charuco` calibrator."""
+
+    def __init__(self, max_skew_frames: float, max_offset_frames: float) -> None:
+        self.max_skew_frames = max_skew_frames
+        self.max_offset_frames = max_offset_frames
+
+    def calibrate(self, scene: Scene, progress: Progress) -> Calibration:
+        """Calibrate the scene's two cameras on its board recording, in the reference
+        robot's frame."""
+        spec, recording = scene.board, scene.board_recording
+        if spec is None or recording is None:
+            raise SceneError(
+                scene.root / "scene.toml",
+                "the `charuco` calibrator needs a [calibration.board] section (the board and "
+                "its pose in the reference robot's frame) and a calibration/board/ recording "
+                "(docs/calibration-board.md)",
+                field="calibration.board",
+            )
+        if len(scene.camera_names) != 2 or len(scene.robots) != 1:
+            raise SceneError(
+                scene.root / "scene.toml",
+                "the `charuco` calibrator calibrates two cameras and ties them to one robot, "
+                f"found cameras {list(scene.camera_names)} and robots {sorted(scene.robots)}",
+                field="cameras.names",
+            )
+        pixels = {}
+        for index, (camera, video) in enumerate(recording.videos.items()):
+            progress("board corners", index, len(recording.videos))
+            pixels[camera] = detect_corners(spec.board, video)
+        times = recording.times_s or {
+            camera: np.arange(recording.frame_count) / scene.fps for camera in pixels
+        }
+        interval_s = (
+            float(np.median(np.diff(times[scene.camera_names[0]])))
+            if len(times[scene.camera_names[0]]) > 1
+            else 1.0 / scene.fps
+        )
+        sizes = {camera: tuple(video.size_px) for camera, video in recording.videos.items()}
+        progress("board calibration", 0, 1)
+        result = calibrate_recording(
+            spec.board,
+            pixels,
+            times,
+            sizes,
+            self.max_skew_frames * interval_s,
+            self.max_offset_frames * interval_s,
+        )
+        first = scene.camera_names[0]
+        T_first_from_ref = board_pose(
+            spec.board, result.calibration.cameras[first], pixels[first], spec.pose_frame, first
+        ) @ np.linalg.inv(spec.T_ref_from_board)
+        return assemble(scene.reference_robot, result, T_first_from_ref)
+
+
+def board_pose(
+    board: Board, camera: LensCamera, pixels_px: np.ndarray, frame: int, name: str
+) -> np.ndarray:
+    """T_camera_from_board (4x4) of the board in one frame of a camera's video (PnP)."""
+    if frame >= len(pixels_px):
+        raise CalibrationInputError(
+            f"[calibration.board] pose_frame: expected a frame of the board video of camera "
+            f"'{name}' (0..{len(pixels_px) - 1}), found {frame}"
+        )
+    seen = np.all(np.isfinite(pixels_px[frame]), axis=-1)
+    if seen.sum() < MIN_POSE_CORNERS:
+        raise CalibrationInputError(
+            f"[calibration.board] pose_frame: camera '{name}' sees {int(seen.sum())} of the "
+            f"board's corners in frame {frame}, expected {MIN_POSE_CORNERS} or more: choose "
+            "a frame where the board lies at its documented pose in full view"
+        )
+    _, rvec, tvec = cv2.solvePnP(
+        board.corners_m[seen], pixels_px[frame][seen], camera.matrix, camera.distortions
+    )
+    return transform_from_rotation_translation(cv2.Rodrigues(rvec)[0], tvec.ravel())
+
+
+def assemble(
+    reference: str, result: RecordingCalibration, T_first_from_ref: np.ndarray
+) -> Calibration:
+    """The calibration: each camera re-expressed in the reference robot's frame as a DLT
+    and its distortion; the board calibration's figures in the quality."""
+    board = result.calibration
+    cameras = {}
+    for name, camera in board.cameras.items():
+        rotation = camera.rotation @ T_first_from_ref[:3, :3]
+        translation = camera.rotation @ T_first_from_ref[:3, 3] + camera.translation_m
+        moved = LensCamera(camera.matrix, camera.distortions, camera.size_px, rotation, translation)
+        found = calibration_from_lens(moved)
+        count = int(
+            sum(np.isfinite(view[name][:, 0]).sum() for view in result.views if name in view)
+        )
+        cameras[name] = CameraCalibration(found.dlt, board.rms_px[name], count, found.distortion)
+    extras = {
+        "time_offset_s": result.offset_s,
+        "frame_pairs": float(len(result.pairs)),
+        "shared_views": float(board.shared_views),
+    }
+    extras |= {f"{name}.views": float(count) for name, count in board.views_per_camera.items()}
+    quality = CalibrationQuality(
+        reprojection_rms_px=dict(board.rms_px), extras=extras, lens_model=BROWN_CONRADY
+    )
+    return Calibration(
+        reference, cameras, {reference: RobotCalibration(np.eye(4), float("nan"))}, quality
+    )
+
+
+PARAMETERS = (
+    Parameter(
+        "max_skew_frames",
+        0.5,
+        "frames",
+        "two cameras' frames further apart in time than this are not paired",
+        above=0,
+    ),
+    Parameter(
+        "max_offset_frames",
+        1.0,
+        "frames",
+        "the second camera's time offset is searched within this (0: the stamps as they are)",
+        low=0,
+    ),
+)
+
+DESCRIPTION = "cameras with lens distortion from a ChArUco board recording, tied to the robot"
+
+
+@hookimpl
+def workbench_calibrators() -> list[StageImplementation]:
+    return [StageImplementation("charuco", CharucoCalibrator, DESCRIPTION, PARAMETERS)]
