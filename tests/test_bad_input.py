@@ -19,7 +19,7 @@ from types import ModuleType
 
 import pytest
 from bad_input.batch_cases import BATCH_CASES
-from bad_input.board_cases import LENS_CASES
+from bad_input.board_cases import BOARD_CASES, LENS_CASES
 from bad_input.case import Case, snapshot, write_earlier_run
 from bad_input.plugin_cases import PLUGIN_OUTPUT_CASES
 from bad_input.program_cases import PROGRAM_CASES, REPORT_CASES
@@ -63,6 +63,7 @@ CASES = [
     *REPORT_CASES,
     *BATCH_CASES,
     *LENS_CASES,
+    *BOARD_CASES,
 ]
 
 
