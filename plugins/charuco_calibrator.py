@@ -30,7 +30,11 @@ from workbench.api import (
     hookimpl,
 )
 from workbench.geometry import transform_from_rotation_translation
-from workbench.vision.board_recording import RecordingCalibration, calibrate_recording
+from workbench.vision.board_recording import (
+    RecordingCalibration,
+    calibrate_recording,
+    shared_view_errors,
+)
 from workbench.vision.calibrate import BROWN_CONRADY
 from workbench.vision.charuco import Board, detect_corners
 from workbench.vision.dlt import CalibrationInputError
@@ -50,49 +54,60 @@ class CharucoCalibrator:
     def calibrate(self, scene: Scene, progress: Progress) -> Calibration:
         """Calibrate the scene's two cameras on its board recording, in the reference
         robot's frame."""
-        spec, recording = scene.board, scene.board_recording
-        if spec is None or recording is None:
-            raise SceneError(
-                scene.root / "scene.toml",
-                "the `charuco` calibrator needs a [calibration.board] section (the board and "
-                "its pose in the reference robot's frame) and a calibration/board/ recording "
-                "(docs/calibration-board.md)",
-                field="calibration.board",
-            )
-        if len(scene.camera_names) != 2 or len(scene.robots) != 1:
-            raise SceneError(
-                scene.root / "scene.toml",
-                "the `charuco` calibrator calibrates two cameras and ties them to one robot, "
-                f"found cameras {list(scene.camera_names)} and robots {sorted(scene.robots)}",
-                field="cameras.names",
-            )
+        check_scene(scene)
+        result, pixels = self._calibrated(scene, progress)
+        first, spec = scene.camera_names[0], scene.board
+        camera = result.calibration.cameras[first]
+        T_first_from_board = board_pose(spec.board, camera, pixels[first], spec.pose_frame, first)
+        T_first_from_ref = T_first_from_board @ np.linalg.inv(spec.T_ref_from_board)
+        return assemble(scene.reference_robot, spec.board, result, T_first_from_ref)
+
+    def _calibrated(
+        self, scene: Scene, progress: Progress
+    ) -> tuple[RecordingCalibration, dict[str, np.ndarray]]:
+        """The board calibration of the scene's board recording, in the first camera's
+        frame, and the corner pixels [frames, corners, 2] found per camera."""
+        recording = scene.board_recording
         pixels = {}
         for index, (camera, video) in enumerate(recording.videos.items()):
             progress("board corners", index, len(recording.videos))
-            pixels[camera] = detect_corners(spec.board, video)
+            pixels[camera] = detect_corners(scene.board.board, video)
         times = recording.times_s or {
             camera: np.arange(recording.frame_count) / scene.fps for camera in pixels
         }
-        interval_s = (
-            float(np.median(np.diff(times[scene.camera_names[0]])))
-            if len(times[scene.camera_names[0]]) > 1
-            else 1.0 / scene.fps
-        )
+        steps = np.diff(times[scene.camera_names[0]])
+        interval_s = float(np.median(steps)) if len(steps) else 1.0 / scene.fps
         sizes = {camera: tuple(video.size_px) for camera, video in recording.videos.items()}
         progress("board calibration", 0, 1)
         result = calibrate_recording(
-            spec.board,
+            scene.board.board,
             pixels,
             times,
             sizes,
             self.max_skew_frames * interval_s,
             self.max_offset_frames * interval_s,
         )
-        first = scene.camera_names[0]
-        T_first_from_ref = board_pose(
-            spec.board, result.calibration.cameras[first], pixels[first], spec.pose_frame, first
-        ) @ np.linalg.inv(spec.T_ref_from_board)
-        return assemble(scene.reference_robot, result, T_first_from_ref)
+        return result, pixels
+
+
+def check_scene(scene: Scene) -> None:
+    """Refuse a scene without a board section and recording, or of other than two cameras
+    and one robot."""
+    if scene.board is None or scene.board_recording is None:
+        raise SceneError(
+            scene.root / "scene.toml",
+            "the `charuco` calibrator needs a [calibration.board] section (the board and its "
+            "pose in the reference robot's frame) and a calibration/board/ recording "
+            "(docs/calibration-board.md)",
+            field="calibration.board",
+        )
+    if len(scene.camera_names) != 2 or len(scene.robots) != 1:
+        raise SceneError(
+            scene.root / "scene.toml",
+            "the `charuco` calibrator calibrates two cameras and ties them to one robot, "
+            f"found cameras {list(scene.camera_names)} and robots {sorted(scene.robots)}",
+            field="cameras.names",
+        )
 
 
 def board_pose(
@@ -118,10 +133,11 @@ def board_pose(
 
 
 def assemble(
-    reference: str, result: RecordingCalibration, T_first_from_ref: np.ndarray
+    reference: str, board_spec: Board, result: RecordingCalibration, T_first_from_ref: np.ndarray
 ) -> Calibration:
     """The calibration: each camera re-expressed in the reference robot's frame as a DLT
-    and its distortion; the board calibration's figures in the quality."""
+    and its distortion; the board calibration's figures in the quality (the corner-distance
+    errors of the views both cameras see, triangulated, in `extras`)."""
     board = result.calibration
     cameras = {}
     for name, camera in board.cameras.items():
@@ -133,7 +149,10 @@ def assemble(
             sum(np.isfinite(view[name][:, 0]).sum() for view in result.views if name in view)
         )
         cameras[name] = CameraCalibration(found.dlt, board.rms_px[name], count, found.distortion)
+    errors_m, _ = shared_view_errors(board_spec, board.cameras, result.views)
     extras = {
+        "corner_distance_rms_mm": 1000.0 * float(np.sqrt(np.mean(errors_m**2))),
+        "corner_distance_max_mm": 1000.0 * float(np.max(errors_m)),
         "time_offset_s": result.offset_s,
         "frame_pairs": float(len(result.pairs)),
         "shared_views": float(board.shared_views),
