@@ -5,14 +5,21 @@ module); frames are paired by their capture times (`timestamps.csv`, else frame 
 `cameras.fps`; the parameters count frames of the median interval), the second camera's
 time offset estimated; each camera's intrinsics and
 distortion and the cameras' relative pose come from the joint least-squares refinement over
-all views (`workbench.vision.board_recording`), in metres by the board's square size. The
-board lies at a documented pose in the reference robot's frame in one frame of the first
-camera's video (`[calibration.board]`), which ties the cameras to the robot. The result is
-the `calibration.json` every later stage reads: per camera the DLT of K [R | t] and its
-distortion.
+all views (`workbench.vision.board_recording`), in metres by the board's square size.
+
+The cameras are tied to the reference robot (`[calibration.board] tie`) by its hand-marker
+grid (`grid`: the marker's pixels at the grid points of its calibration recording,
+triangulated by the board-calibrated cameras, Kabsch-fitted to the positions the robot
+reported; every other robot's grid gives its transform alike) or by the board lying at a
+documented pose in the robot's frame in one frame of the first camera's video (`pose`).
+The result is the `calibration.json` every later stage reads: per camera the DLT of
+K [R | t] and its distortion.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -21,6 +28,7 @@ from workbench.api import (
     Calibration,
     CalibrationQuality,
     CameraCalibration,
+    GridObservation,
     Parameter,
     Progress,
     RobotCalibration,
@@ -29,7 +37,8 @@ from workbench.api import (
     StageImplementation,
     hookimpl,
 )
-from workbench.geometry import transform_from_rotation_translation
+from workbench.geometry import transform_from_rotation_translation, transform_points
+from workbench.vision.blobs import COLOUR_PARAMETERS, ColourMatch
 from workbench.vision.board_recording import (
     RecordingCalibration,
     calibrate_recording,
@@ -38,29 +47,90 @@ from workbench.vision.board_recording import (
 from workbench.vision.calibrate import BROWN_CONRADY
 from workbench.vision.charuco import Board, detect_corners
 from workbench.vision.dlt import CalibrationInputError
-from workbench.vision.lens import LensCamera, calibration_from_lens
+from workbench.vision.grid import GRID_PARAMETERS, GridObserver, fit_robot_to
+from workbench.vision.lens import LensCamera, calibration_from_lens, points_from_pixels
 
 WORKBENCH_HOOK_API = 1
 MIN_POSE_CORNERS = 6  # corners the first camera must see in the pose frame
 
 
+class Tie(NamedTuple):
+    """How the cameras' frame (the first camera's) sits in the reference robot's:
+    T_first_from_ref, each robot's calibration, the grids observed, figures and warnings
+    (grid points left out)."""
+
+    T_first_from_ref: np.ndarray
+    robots: dict[str, RobotCalibration]
+    grids: dict[str, GridObservation]
+    extras: dict[str, float]
+    warnings: list[str]
+
+
 class CharucoCalibrator:
     """The `charuco` calibrator."""
 
-    def __init__(self, max_skew_frames: float, max_offset_frames: float) -> None:
+    def __init__(
+        self,
+        max_skew_frames: float,
+        max_offset_frames: float,
+        hue_tolerance_deg: float,
+        min_saturation: float,
+        min_value: float,
+        min_area_px: int,
+        static_tolerance_px: float,
+    ) -> None:
         self.max_skew_frames = max_skew_frames
         self.max_offset_frames = max_offset_frames
+        self.colour_tolerances = {
+            "hue_tolerance_deg": hue_tolerance_deg,
+            "min_saturation": min_saturation,
+            "min_value": min_value,
+        }
+        self.observer = GridObserver(min_area_px, static_tolerance_px)
 
     def calibrate(self, scene: Scene, progress: Progress) -> Calibration:
         """Calibrate the scene's two cameras on its board recording, in the reference
         robot's frame."""
         check_scene(scene)
         result, pixels = self._calibrated(scene, progress)
-        first, spec = scene.camera_names[0], scene.board
-        camera = result.calibration.cameras[first]
-        T_first_from_board = board_pose(spec.board, camera, pixels[first], spec.pose_frame, first)
-        T_first_from_ref = T_first_from_board @ np.linalg.inv(spec.T_ref_from_board)
-        return assemble(scene.reference_robot, spec.board, result, T_first_from_ref)
+        if scene.board.tie == "pose":
+            tie = pose_tie(scene, result, pixels)
+        else:
+            tie = self._grid_tie(scene, result, progress)
+        return assemble(scene.reference_robot, scene.board.board, result, tie)
+
+    def _grid_tie(self, scene: Scene, result: RecordingCalibration, progress: Progress) -> Tie:
+        """The tie by the robots' grids: each robot's frame Kabsch-fitted, in the first
+        camera's frame, to its grid triangulated by the board-calibrated cameras."""
+        colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb, **self.colour_tolerances)
+        cameras = result.calibration.cameras
+        transforms, rms, grids, extras, notes = {}, {}, {}, {}, []
+        for robot, recording in scene.calibrations.items():
+            grid = self.observer.observe(recording, colour, progress)
+            if robot == scene.reference_robot and scene.board.grid_points is not None:
+                count = scene.board.grid_points
+                grid = dataclasses.replace(
+                    grid,
+                    points_m=grid.points_m[:count],
+                    pixels_px={camera: found[:count] for camera, found in grid.pixels_px.items()},
+                )
+            seen = points_from_pixels(
+                [cameras[name] for name in grid.pixels_px], list(grid.pixels_px.values())
+            )
+            transforms[robot] = fit_robot_to(seen, grid)
+            fitted = transform_points(transforms[robot], grid.points_m)
+            errors = np.linalg.norm(seen - fitted, axis=-1)
+            rms[robot] = float(np.sqrt(np.mean(errors**2)))
+            grids[robot] = grid.observed
+            notes += grid.notes
+            extras[f"{robot}.grid_rms_mm"] = 1000.0 * rms[robot]
+            extras[f"{robot}.grid_points"] = float(len(grid.points_m))
+        T_first_from_ref = transforms[scene.reference_robot]
+        robots = {
+            robot: RobotCalibration(np.linalg.inv(T_first_from_ref) @ transform, rms[robot])
+            for robot, transform in transforms.items()
+        }
+        return Tie(T_first_from_ref, robots, grids, extras, notes)
 
     def _calibrated(
         self, scene: Scene, progress: Progress
@@ -90,6 +160,16 @@ class CharucoCalibrator:
         return result, pixels
 
 
+def pose_tie(scene: Scene, result: RecordingCalibration, pixels: dict[str, np.ndarray]) -> Tie:
+    """The tie by the board's documented pose in the first camera's `pose_frame`."""
+    first, spec = scene.camera_names[0], scene.board
+    camera = result.calibration.cameras[first]
+    T_first_from_board = board_pose(spec.board, camera, pixels[first], spec.pose_frame, first)
+    T_first_from_ref = T_first_from_board @ np.linalg.inv(spec.T_ref_from_board)
+    robots = {scene.reference_robot: RobotCalibration(np.eye(4), float("nan"))}
+    return Tie(T_first_from_ref, robots, {}, {}, [])
+
+
 def check_scene(scene: Scene) -> None:
     """Refuse a scene without a board section and recording, or of other than two cameras
     and one robot."""
@@ -101,12 +181,18 @@ def check_scene(scene: Scene) -> None:
             "(docs/calibration-board.md)",
             field="calibration.board",
         )
-    if len(scene.camera_names) != 2 or len(scene.robots) != 1:
+    if len(scene.camera_names) != 2:
         raise SceneError(
             scene.root / "scene.toml",
-            "the `charuco` calibrator calibrates two cameras and ties them to one robot, "
-            f"found cameras {list(scene.camera_names)} and robots {sorted(scene.robots)}",
+            f"the `charuco` calibrator calibrates two cameras, found {list(scene.camera_names)}",
             field="cameras.names",
+        )
+    if scene.board.tie == "pose" and len(scene.robots) != 1:
+        raise SceneError(
+            scene.root / "scene.toml",
+            "the board's pose ties the cameras to one robot, found robots "
+            f'{sorted(scene.robots)}: tie them by the robots\' grids (tie = "grid")',
+            field="calibration.board.tie",
         )
 
 
@@ -133,7 +219,7 @@ def board_pose(
 
 
 def assemble(
-    reference: str, board_spec: Board, result: RecordingCalibration, T_first_from_ref: np.ndarray
+    reference: str, board_spec: Board, result: RecordingCalibration, tie: Tie
 ) -> Calibration:
     """The calibration: each camera re-expressed in the reference robot's frame as a DLT
     and its distortion; the board calibration's figures in the quality (the corner-distance
@@ -141,8 +227,8 @@ def assemble(
     board = result.calibration
     cameras = {}
     for name, camera in board.cameras.items():
-        rotation = camera.rotation @ T_first_from_ref[:3, :3]
-        translation = camera.rotation @ T_first_from_ref[:3, 3] + camera.translation_m
+        rotation = camera.rotation @ tie.T_first_from_ref[:3, :3]
+        translation = camera.rotation @ tie.T_first_from_ref[:3, 3] + camera.translation_m
         moved = LensCamera(camera.matrix, camera.distortions, camera.size_px, rotation, translation)
         found = calibration_from_lens(moved)
         count = int(
@@ -156,14 +242,16 @@ def assemble(
         "time_offset_s": result.offset_s,
         "frame_pairs": float(len(result.pairs)),
         "shared_views": float(board.shared_views),
+        **tie.extras,
     }
     extras |= {f"{name}.views": float(count) for name, count in board.views_per_camera.items()}
     quality = CalibrationQuality(
-        reprojection_rms_px=dict(board.rms_px), extras=extras, lens_model=BROWN_CONRADY
+        reprojection_rms_px=dict(board.rms_px),
+        warnings=tie.warnings,
+        extras=extras,
+        lens_model=BROWN_CONRADY,
     )
-    return Calibration(
-        reference, cameras, {reference: RobotCalibration(np.eye(4), float("nan"))}, quality
-    )
+    return Calibration(reference, cameras, tie.robots, quality, tie.grids)
 
 
 PARAMETERS = (
@@ -181,6 +269,8 @@ PARAMETERS = (
         "the second camera's time offset is searched within this (0: the stamps as they are)",
         low=0,
     ),
+    *COLOUR_PARAMETERS,
+    *GRID_PARAMETERS,
 )
 
 DESCRIPTION = "cameras with lens distortion from a ChArUco board recording, tied to the robot"

@@ -39,9 +39,11 @@ rows = 5
 square_size_m = 0.054
 marker_fraction = 0.75
 dictionary = "DICT_4X4_50"
+tie = "pose"
 pose_translation = [0.4, 0.0, 0.0]
 """
-FILE_SECTION = '[calibration.board]\nfile = "board.toml"\npose_translation = [0.4, 0.0, 0.0]\n'
+FILE_SECTION = '[calibration.board]\nfile = "board.toml"\n'
+POSE_TIE = 'tie = "pose"\npose_translation = [0.4, 0.0, 0.0]'
 CHARUCO = ("calibrate", "{scene}", "--out", "{out}", "--calibrator", "charuco")
 
 
@@ -85,6 +87,27 @@ BOARD_CASES = [
         CHARUCO,
         ("calibration.board.pose_translation", "an array of 3 numbers"),
         steps(with_board("", "pose_translation = [0.4, 0.0, 0.0]"), board_videos),
+    ),
+    Case(
+        "board tie unknown",
+        CHARUCO,
+        ("calibration.board.tie", "one of ['grid', 'pose']", "'hand'"),
+        steps(with_board('tie = "hand"', 'tie = "pose"'), board_videos),
+    ),
+    Case(
+        "board pose fields with the grid tie",
+        CHARUCO,
+        ("calibration.board", "found ['pose_translation']"),
+        steps(
+            with_board('tie = "grid"\npose_translation = [0.4, 0.0, 0.0]', POSE_TIE),
+            board_videos,
+        ),
+    ),
+    Case(
+        "board grid tie of too few points",
+        CHARUCO,
+        ("calibration.board.grid_points", "an integer >= 3", "found 2"),
+        steps(with_board('tie = "grid"\ngrid_points = 2', POSE_TIE), board_videos),
     ),
     Case(
         "board file and board fields both",

@@ -277,20 +277,27 @@ def check_markers_apart(
 @dataclass(frozen=True)
 class BoardSpec:
     """`[calibration.board]`: the ChArUco board of the `calibration/board/` recording, and
-    how its frame is tied to the reference robot's: the board lies at `T_ref_from_board`
-    (4x4, the reference robot's frame from the board's) in frame `pose_frame` of the first
-    camera's board video."""
+    how its frame is tied to the reference robot's (`tie`): by the robot's hand-marker grid
+    (`grid_points`, the first so many grid points of its calibration recording; None: all),
+    or by the board lying at `T_ref_from_board` (4x4, the reference robot's frame from the
+    board's) in frame `pose_frame` of the first camera's board video."""
 
     board: Board
-    pose_frame: int
-    T_ref_from_board: np.ndarray
+    tie: str
+    grid_points: int | None = None
+    pose_frame: int = 0
+    T_ref_from_board: np.ndarray | None = None
+
+
+BOARD_TIES = ("grid", "pose")
+MIN_GRID_TIE_POINTS = 3  # a robot's frame is fitted to 3 or more points
 
 
 def read_calibration_board(
     fields: TomlFields, calibration: Mapping[str, Any], root: Path
 ) -> BoardSpec | None:
     """The optional `[calibration.board]`: the board file (`file`, relative to the scene
-    folder) or its fields in the section itself, and the board's documented pose."""
+    folder) or its fields in the section itself, and the tie to the robot's frame."""
     where = "calibration.board"
     table = fields.table(calibration, "board", "calibration", default=None)
     if table is None:
@@ -305,11 +312,23 @@ def read_calibration_board(
         board = board_from_mapping(table, f"{fields.file}, [{where}]")
     else:
         board = read_board(root / file)
+    tie = fields.string(table, "tie", where, default="grid", choices=BOARD_TIES)
+    if tie == "grid":
+        count = fields.value(
+            table,
+            "grid_points",
+            where,
+            f"an integer >= {MIN_GRID_TIE_POINTS}",
+            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= MIN_GRID_TIE_POINTS,
+            default=None,
+        )
+        return BoardSpec(board, tie, count)
     rpy = fields.vector(table, "pose_rotation_rpy_deg", where, 3, default=(0.0, 0.0, 0.0))
     rotation = Rotation.from_euler("xyz", rpy, degrees=True).as_matrix()
     translation = fields.vector(table, "pose_translation", where, 3)
     return BoardSpec(
         board,
-        fields.integer(table, "pose_frame", where, default=0),
-        transform_from_rotation_translation(rotation, translation),
+        tie,
+        pose_frame=fields.integer(table, "pose_frame", where, default=0),
+        T_ref_from_board=transform_from_rotation_translation(rotation, translation),
     )

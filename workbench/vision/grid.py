@@ -193,8 +193,15 @@ def grid_error(grid: FittedGrid, problem: str) -> CalibrationInputError:
 
 
 def fit_robot(cameras: Mapping[str, CameraCalibration], grid: FittedGrid) -> np.ndarray:
-    """T_ref_from_robot: the Kabsch fit of the reported grid to the triangulated one, from
-    three points or more not on one line."""
+    """T_ref_from_robot: the Kabsch fit of the reported grid to the one the cameras
+    triangulate (`fit_robot_to`)."""
+    return fit_robot_to(triangulate(cameras, grid.pixels_px), grid)
+
+
+def fit_robot_to(triangulated_m: np.ndarray, grid: FittedGrid) -> np.ndarray:
+    """The transform taking the grid's reported points onto `triangulated_m` [G', 3] (the
+    same points in the cameras' frame), by Kabsch, from three points or more not on one
+    line."""
     points = grid.points_m
     spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) if len(points) else []
     if len(points) < MIN_ROBOT_POINTS or spread[1] <= COLLINEAR_RATIO * spread[0]:
@@ -202,5 +209,5 @@ def fit_robot(cameras: Mapping[str, CameraCalibration], grid: FittedGrid) -> np.
             grid,
             f"its frame needs at least {MIN_ROBOT_POINTS} grid points not on one line",
         )
-    rotation, translation = kabsch(grid.points_m, triangulate(cameras, grid.pixels_px))
+    rotation, translation = kabsch(grid.points_m, triangulated_m)
     return transform_from_rotation_translation(rotation, translation)
