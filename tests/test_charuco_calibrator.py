@@ -23,7 +23,7 @@ from workbench.vision import calibrate, dlt
 from workbench.vision.board_calibration import corner_distance_errors
 from workbench.vision.board_recording import shared_views, views_from_recording
 from workbench.vision.charuco import Board, detect_corners, read_board, read_timestamps
-from workbench.vision.lens import LensCamera
+from workbench.vision.lens import LensCamera, import_intrinsics
 
 REAL = Path(__file__).parent / "fixtures" / "real" / "caliscope_charuco_2cam"
 CALISCOPE_RMS_PX = {"cam_0": 0.541, "cam_1": 0.401}
@@ -102,13 +102,18 @@ def test_real_board_corners_reproduce_the_board_within_1mm(real_calibration: Cal
     times = {name: stamps[name[-1]] for name in names}
     offset = real_calibration.quality.extras["time_offset_s"]
     views, _ = views_from_recording(pixels, times, 0.5 * np.median(np.diff(times["cam_0"])), offset)
-    errors = [
-        corner_distance_errors(board, calibrate.triangulate(real_calibration.cameras, view))
-        for view in shared_views(views, names)
-    ]
-    assert len(errors) >= 20
-    rms = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
-    assert rms < 0.001
+    caliscope = import_intrinsics(REAL / "camera_array.toml")  # its DLTs and distortions
+    caliscope = {name: caliscope[name[-1]] for name in names}
+    rms = {}
+    for which, cameras in (("ours", real_calibration.cameras), ("caliscope", caliscope)):
+        errors = [
+            corner_distance_errors(board, calibrate.triangulate(cameras, view))
+            for view in shared_views(views, names)
+        ]
+        assert len(errors) >= 20
+        rms[which] = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
+    assert rms["ours"] < 0.001
+    assert rms["ours"] <= rms["caliscope"]
     # the stamps are read and used: cam_1 runs about 0.1 s late against cam_0
     assert -0.15 < offset < -0.08
 
