@@ -47,7 +47,7 @@ from workbench.vision.board_recording import (
 from workbench.vision.calibrate import BROWN_CONRADY
 from workbench.vision.charuco import Board, detect_corners
 from workbench.vision.dlt import CalibrationInputError
-from workbench.vision.grid import GRID_PARAMETERS, GridObserver, fit_robot_to
+from workbench.vision.grid import GRID_PARAMETERS, FittedGrid, GridObserver, fit_robot_to
 from workbench.vision.lens import LensCamera, calibration_from_lens, points_from_pixels
 
 WORKBENCH_HOOK_API = 1
@@ -107,20 +107,9 @@ class CharucoCalibrator:
         transforms, rms, grids, extras, notes = {}, {}, {}, {}, []
         for robot, recording in scene.calibrations.items():
             grid = self.observer.observe(recording, colour, progress)
-            if robot == scene.reference_robot and scene.board.grid_points is not None:
-                count = scene.board.grid_points
-                grid = dataclasses.replace(
-                    grid,
-                    points_m=grid.points_m[:count],
-                    pixels_px={camera: found[:count] for camera, found in grid.pixels_px.items()},
-                )
-            seen = points_from_pixels(
-                [cameras[name] for name in grid.pixels_px], list(grid.pixels_px.values())
-            )
-            transforms[robot] = fit_robot_to(seen, grid)
-            fitted = transform_points(transforms[robot], grid.points_m)
-            errors = np.linalg.norm(seen - fitted, axis=-1)
-            rms[robot] = float(np.sqrt(np.mean(errors**2)))
+            if robot == scene.reference_robot:
+                grid = first_points(grid, scene.board.grid_points)
+            transforms[robot], rms[robot] = fit_to_cameras(cameras, grid)
             grids[robot] = grid.observed
             notes += grid.notes
             extras[f"{robot}.grid_rms_mm"] = 1000.0 * rms[robot]
@@ -160,6 +149,25 @@ class CharucoCalibrator:
         return result, pixels
 
 
+def first_points(grid: FittedGrid, count: int | None) -> FittedGrid:
+    """The grid's first `count` usable points (None: all)."""
+    if count is None:
+        return grid
+    pixels = {camera: found[:count] for camera, found in grid.pixels_px.items()}
+    return dataclasses.replace(grid, points_m=grid.points_m[:count], pixels_px=pixels)
+
+
+def fit_to_cameras(cameras: dict[str, LensCamera], grid: FittedGrid) -> tuple[np.ndarray, float]:
+    """The robot's frame in the cameras' frame (4x4), Kabsch-fitted to its grid triangulated
+    by `cameras` (distortion removed), and the fit's RMS (m)."""
+    seen = points_from_pixels(
+        [cameras[name] for name in grid.pixels_px], list(grid.pixels_px.values())
+    )
+    transform = fit_robot_to(seen, grid)
+    errors = np.linalg.norm(seen - transform_points(transform, grid.points_m), axis=-1)
+    return transform, float(np.sqrt(np.mean(errors**2)))
+
+
 def pose_tie(scene: Scene, result: RecordingCalibration, pixels: dict[str, np.ndarray]) -> Tie:
     """The tie by the board's documented pose in the first camera's `pose_frame`."""
     first, spec = scene.camera_names[0], scene.board
@@ -171,8 +179,8 @@ def pose_tie(scene: Scene, result: RecordingCalibration, pixels: dict[str, np.nd
 
 
 def check_scene(scene: Scene) -> None:
-    """Refuse a scene without a board section and recording, or of other than two cameras
-    and one robot."""
+    """Refuse a scene without a board section and recording, of other than two cameras, or
+    of several robots to tie by the board's pose."""
     if scene.board is None or scene.board_recording is None:
         raise SceneError(
             scene.root / "scene.toml",

@@ -43,8 +43,15 @@ def matrix_from_dlt(dlt: np.ndarray) -> np.ndarray:
 
 
 def dlt_from_matrix(matrix: np.ndarray) -> np.ndarray:
-    """The 11 DLT coefficients of a 3x4 projection matrix (scaled so its last element is 1)."""
+    """The 11 DLT coefficients of a 3x4 projection matrix (scaled so its last element is 1;
+    a matrix whose last element is 0, the frame's origin in the camera's principal plane,
+    has none)."""
     matrix = np.asarray(matrix, float)
+    if abs(matrix[2, 3]) <= 1e-12 * np.abs(matrix).max():
+        raise CalibrationInputError(
+            "the frame's origin lies in a camera's principal plane (the plane through its "
+            "centre parallel to the image), where a DLT cannot put it"
+        )
     return (matrix / matrix[2, 3]).ravel()[:11]
 
 
