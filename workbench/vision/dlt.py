@@ -21,7 +21,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.linalg import rq
 from scipy.optimize import least_squares
 
 from workbench.errors import StageInputError
@@ -57,14 +56,19 @@ def dlt_from_matrix(matrix: np.ndarray) -> np.ndarray:
 
 def intrinsics_from_dlt(dlt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """K [3, 3] (positive diagonal, K[2, 2] = 1), R [3, 3] (a rotation) and t [3] of a DLT,
-    whose matrix is K [R | t] up to scale (x_cam = R x + t)."""
+    whose matrix is K [R | t] up to scale (x_cam = R x + t): the RQ decomposition of its
+    3x3 part, row by row (Gram-Schmidt from the last row)."""
     matrix = matrix_from_dlt(dlt)
-    matrix = matrix * np.sign(np.linalg.det(matrix[:, :3]))
-    upper, rotation = rq(matrix[:, :3])
-    signs = np.diag(np.sign(np.diag(upper)))
-    upper, rotation = upper @ signs, signs @ rotation
-    translation = np.linalg.solve(upper, matrix[:, 3])
-    return upper / upper[2, 2], rotation, translation
+    matrix = matrix * np.sign(np.linalg.det(matrix[:, :3])) / np.linalg.norm(matrix[2, :3])
+    m1, m2, r3 = matrix[:, :3]
+    v0 = m2 @ r3
+    fy = np.linalg.norm(m2 - v0 * r3)
+    r2 = (m2 - v0 * r3) / fy
+    u0, skew = m1 @ r3, m1 @ r2
+    fx = np.linalg.norm(m1 - u0 * r3 - skew * r2)
+    r1 = (m1 - u0 * r3 - skew * r2) / fx
+    upper = np.array([[fx, skew, u0], [0.0, fy, v0], [0.0, 0.0, 1.0]])
+    return upper, np.stack([r1, r2, r3]), np.linalg.solve(upper, matrix[:, 3])
 
 
 def dlt_from_intrinsics(
@@ -113,9 +117,13 @@ def _through_lens(
     mapping: Callable[[np.ndarray, np.ndarray], np.ndarray],
 ) -> np.ndarray:
     """Pixels [..., 2] taken to normalised coordinates by the DLT's K, mapped, and back."""
-    matrix = intrinsics_from_dlt(dlt)[0]
-    rays = np.linalg.solve(matrix[:2, :2], (pixels - matrix[:2, 2]).reshape(-1, 2).T).T
-    return (mapping(rays, distortion) @ matrix[:2, :2].T + matrix[:2, 2]).reshape(pixels.shape)
+    (fx, skew, u0), (_, fy, v0), _ = intrinsics_from_dlt(dlt)[0]
+    y = (pixels[..., 1] - v0) / fy
+    rays = np.stack([(pixels[..., 0] - u0 - skew * y) / fx, y], axis=-1)
+    mapped = mapping(rays, distortion)
+    return np.stack(
+        [fx * mapped[..., 0] + skew * mapped[..., 1] + u0, fy * mapped[..., 1] + v0], axis=-1
+    )
 
 
 def has_distortion(distortion: np.ndarray | None) -> bool:
