@@ -99,6 +99,10 @@ class TriangulateKabsch:
         """Marker positions and object poses of one recording, reference robot frame."""
         progress("reconstructing", 0, 2)
         dlts = calibration.dlts(tracks.camera_names)
+        lenses = calibration.distortions(tracks.camera_names)  # the DLTs map undistorted pixels
+        tracks = dataclasses.replace(
+            tracks, pixels_px=dlt.undistorted_all(dlts, lenses, tracks.pixels_px)
+        )
         if self.sync_cameras:
             tracks = at_common_instants(tracks, calibration.quality.extras, self.min_offset_frames)
         seen = tracks.visible
