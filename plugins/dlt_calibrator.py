@@ -49,6 +49,7 @@ from workbench.vision.grid import (
     fit_robot,
     grid_error,
 )
+from workbench.vision.sync import offsets_of_recording, offsets_to_extras
 
 WORKBENCH_HOOK_API = 1
 OUTLIER_FACTOR = 4.0  # a grid point reprojecting this many times the median error is dropped,
@@ -67,9 +68,12 @@ class DltCalibrator:
         min_area_px: int,
         static_tolerance_px: float,
         lens_distortion: bool,
+        start_offsets: bool,
     ) -> None:
         self.refine = refine
         self.lens_distortion = lens_distortion
+        self.start_offsets = start_offsets
+        self.min_area_px = min_area_px
         self.colour_tolerances = {
             "hue_tolerance_deg": hue_tolerance_deg,
             "min_saturation": min_saturation,
@@ -104,7 +108,12 @@ class DltCalibrator:
                 transforms[robot] = fit_robot(cameras, grids[robot])
         if len(grids) > 1 and self.refine:
             cameras, transforms = refine_jointly(cameras, transforms, grids, reference)
-        return self._assemble(scene, cameras, transforms, grids, loo)
+        calibration = self._assemble(scene, cameras, transforms, grids, loo)
+        if self.start_offsets:
+            recording = scene.calibrations[reference]
+            offsets = offsets_of_recording(recording, colour, scene.fps, self.min_area_px)
+            calibration.quality.extras.update(offsets_to_extras(offsets))
+        return calibration
 
     def _reference_cameras(
         self, grids: dict[str, FittedGrid], reference: str
@@ -273,6 +282,13 @@ PARAMETERS = (
         "",
         "fit each camera's lens distortion with its DLT; kept only when it lowers the "
         "leave-one-out error",
+    ),
+    Parameter(
+        "start_offsets",
+        True,
+        "",
+        "estimate each camera's start offset from the calibration recording's timestamps or "
+        "its marker's moves (the reconstruction pairs the cameras' pixels by them)",
     ),
 )
 

@@ -11,7 +11,8 @@ started from the nearest posed frame, when its pixels determine all six degrees 
 well (enough markers and cameras, and a small covariance). Frames without a pose are left
 out (pose NaN, valid 0), not interpolated.
 
-Unsynchronised cameras: when the calibration holds start offsets per camera (its quality's
+Unsynchronised cameras: when the tracks carry their recording's start offsets per camera
+(from its capture times, `timestamps.csv`) or else the calibration holds them (its quality's
 extras `time_offset_frames.<camera>`, workbench.vision.sync), every camera's pixel tracks are
 first interpolated to the first camera's frame instants, so that each frame pairs
 observations of one instant (`sync_cameras`); an offset under `min_offset_frames` (0.1 frame,
@@ -255,10 +256,13 @@ def at_common_instants(
     tracks: PixelTracks, extras: dict[str, float], min_offset_frames: float = 0.0
 ) -> PixelTracks:
     """The tracks with every camera's pixels interpolated to the first camera's frame
-    instants by the calibration's start offsets (`extras`; unchanged without them), offsets
-    under `min_offset_frames` taken as none: a pixel is visible where both frames around its
-    instant saw the marker."""
-    offsets = offsets_from_extras(extras, tracks.camera_names)
+    instants by the cameras' start offsets: the recording's own (its capture times), else the
+    calibration's (`extras`; unchanged without either), offsets under `min_offset_frames`
+    taken as none: a pixel is visible where both frames around its instant saw the marker."""
+    if tracks.start_offsets_frames is not None:
+        offsets = np.array(tracks.start_offsets_frames, float)
+    else:
+        offsets = offsets_from_extras(extras, tracks.camera_names)
     offsets -= offsets[0]
     offsets[np.abs(offsets) < min_offset_frames] = 0.0
     if not offsets.any():

@@ -3,6 +3,7 @@ the reconstruction pairing pixels at common instants."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -173,6 +174,34 @@ def test_the_reconstruction_pairs_pixels_at_common_instants() -> None:
         unpaired_poses.positions_m[inner] - true_centres[inner], axis=-1
     )
     assert np.sqrt(np.nanmean(errors**2)) < 0.5 * np.sqrt(np.nanmean(unpaired_errors**2))
+
+
+def test_the_recordings_own_offsets_come_before_the_calibrations() -> None:
+    """Tracks that carry their recording's start offsets (its capture times) are paired by
+    them, whatever the calibration holds; they survive a save and a load."""
+    late, true_centres = object_tracks(0.5)
+    tracks = dataclasses.replace(late, start_offsets_frames=np.array([0.0, 0.5]))
+    wrong = offsets_to_extras({"cam0": 0.0, "cam1": -0.5})
+    _, own = reconstruct(tracks, wrong, sync=True)
+    _, by_calibration = reconstruct(late, wrong, sync=True)
+    inner = slice(2, -2)
+
+    def rms(poses) -> float:
+        errors = np.linalg.norm(poses.positions_m[inner] - true_centres[inner], axis=-1)
+        return float(np.sqrt(np.nanmean(errors**2)))
+
+    assert rms(own) < 0.5 * rms(by_calibration)
+
+
+def test_tracks_keep_their_start_offsets_through_a_file(tmp_path: Path) -> None:
+    late, _ = object_tracks(0.5)
+    tracks = dataclasses.replace(late, start_offsets_frames=np.array([0.0, 0.5]))
+    tracks.save(tmp_path / "tracks.npz")
+    np.testing.assert_array_equal(
+        PixelTracks.load(tmp_path / "tracks.npz").start_offsets_frames, [0.0, 0.5]
+    )
+    late.save(tmp_path / "plain.npz")
+    assert PixelTracks.load(tmp_path / "plain.npz").start_offsets_frames is None
 
 
 def test_offsets_under_the_tolerance_are_taken_as_none() -> None:

@@ -91,3 +91,25 @@ def test_calibrated_cameras_project_like_the_true_cameras(processed) -> None:
             )
             apart = np.linalg.norm(pixels_of(calibration, camera, points) - true_px, axis=1)
             assert np.sqrt(np.mean(apart**2)) <= 0.5 and apart.max() <= 1.3, (demo, camera)
+
+
+def test_distorting_lenses_and_a_late_camera_are_modelled(reconstructed) -> None:
+    """wide_angle is push_pick_push through barrel-distorting lenses (k1 = -0.3), its second
+    camera started 0.4 frame late: the calibration keeps the distorting lens model, recovers
+    the offset within a tenth of a frame, and the poses come within 1.2x of push_pick_push's
+    (wide_angle 0.44 mm and 0.45 deg RMS, push_pick_push 0.48 mm and 0.47 deg)."""
+    figures = {}
+    for name in ("wide_angle", "push_pick_push"):
+        scene, run = reconstructed(name)
+        markers = MarkerPath.load(run.demo_path("demo", "markers.csv"))
+        poses = PosePath.load(run.demo_path("demo", "poses.csv"))
+        figures[name] = reconstruction_errors(markers, poses, load_demo_truth(scene.root, "demo"))
+    scene, run = reconstructed("wide_angle")
+    quality = Calibration.load(run.calibration_path).quality
+    assert quality.lens_model == "brown-conrady"
+    cameras = read_json(scene.root / "truth" / "cameras.json")["cameras"]
+    true_offset = cameras["cam1"]["start_offset_frames"] - cameras["cam0"]["start_offset_frames"]
+    assert quality.extras["time_offset_frames.cam1"] == pytest.approx(true_offset, abs=0.1)
+    for figure in ("position_rms_mm", "orientation_rms_deg"):
+        assert figures["wide_angle"][figure] <= 1.2 * figures["push_pick_push"][figure], figure
+    assert figures["wide_angle"]["valid_pose_fraction"] >= 0.99  # all but the first frame

@@ -36,6 +36,8 @@ from workbench.model import (
 )
 from workbench.model.codec import encode
 from workbench.scene import Scene
+from workbench.scene.recordings import Recording
+from workbench.vision.sync import offsets_from_times
 
 Figures = dict[str, Any]
 
@@ -98,12 +100,23 @@ def track(tracker: Any, job: StageJob) -> Figures:
         with demonstration(demo):
             found = tracker.track(recording.videos, markers, scene.fps, job.progress)
             tracks = contracts.check_tracks(found, recording, names, scene.fps)
+        tracks = with_capture_offsets(tracks, recording, scene.fps)
         tracks.save(job.run.demo_path(demo, "tracks.npz"))
         figures[demo] = {
             "frames": tracks.frame_count,
             "visible_fraction": round(float(tracks.visible.mean()), 4),
         }
     return figures
+
+
+def with_capture_offsets(tracks: PixelTracks, recording: Recording, fps: float) -> PixelTracks:
+    """The tracks carrying their cameras' start offsets from the recording's capture times
+    (`timestamps.csv`), when it has them."""
+    if recording.frame_times_s is None:
+        return tracks
+    offsets = offsets_from_times(recording.frame_times_s, fps)
+    starts = np.array([offsets[camera] for camera in tracks.camera_names])
+    return dataclasses.replace(tracks, start_offsets_frames=starts)
 
 
 def calibrate(calibrator: Any, job: StageJob) -> Figures:
