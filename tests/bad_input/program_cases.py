@@ -109,8 +109,8 @@ PROGRAM_CASES = [
     Case(
         "program of another schema version",
         ("replay", PROGRAM),
-        ("field 'schema'", "'workbench-program/1'", '"workbench-program/2"'),
-        write_program(lambda data: data.update(schema="workbench-program/2")),
+        ("field 'schema'", "'workbench-program/2'", '"workbench-program/3"'),
+        write_program(lambda data: data.update(schema="workbench-program/3")),
     ),
     Case(
         "program joint NaN",

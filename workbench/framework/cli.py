@@ -216,9 +216,17 @@ def _build_parser() -> argparse.ArgumentParser:
             )
             sub.add_argument("run", type=Path, help="run folder holding the earlier stages' output")
         if stage == "executor":
-            sub.description += " RUN may also be a program.json, replayed on its own."
+            sub.description += (
+                " RUN may also be a program.json, replayed on its own, or a robot's trajectory"
+                " CSV (RUN/<demo>/trajectory_<robot>.csv) with those of the other robots after"
+                " it: each robot follows its joints and gripper openings in time, as a cell"
+                " runs them."
+            )
+            sub.add_argument("more", type=Path, nargs="*", help="the other robots' trajectory CSVs")
             sub.add_argument(
-                "--out-file", type=Path, help="replay result of a program.json (default: beside it)"
+                "--out-file",
+                type=Path,
+                help="replay result of a program.json or CSVs (default: beside it)",
             )
         _add_stage_options(sub, (stage,))
     return parser
@@ -336,9 +344,32 @@ def _command_replay_program(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _command_replay_trajectories(arguments: argparse.Namespace) -> int:
+    """Replay trajectory CSVs: the demonstration they grade against is the one of the run
+    folder they were written to."""
+    from workbench.framework.pipeline import Pipeline, replay_trajectories
+
+    manager = _discover()
+    executor = Pipeline(manager, _stage_choices(arguments, ("executor",))).implementation_object(
+        "executor"
+    )
+    files = [arguments.run, *arguments.more]
+    out = arguments.out_file or arguments.run.with_name("replay_of_trajectory.json")
+    figures = replay_trajectories(executor, files, out, manager, TerminalProgress())
+    print(f"replay of {', '.join(map(str, files))} written to {out}: {figures}")
+    return 0
+
+
 def _command_stage(arguments: argparse.Namespace, stage: str) -> int:
     from workbench.framework.pipeline import Pipeline
 
+    if stage == "executor" and arguments.run.suffix == ".csv":
+        return _command_replay_trajectories(arguments)
+    if stage == "executor" and arguments.more:
+        raise WorkbenchError(
+            f"replay takes one run folder or program.json; further files are for trajectory "
+            f"CSVs, found {arguments.more[0]} after {arguments.run}"
+        )
     if stage == "executor" and arguments.run.suffix == ".json":
         return _command_replay_program(arguments)
     manager = _discover()

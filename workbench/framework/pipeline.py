@@ -87,6 +87,34 @@ def replay_program(
     return replay(executor, job, plan, demo, out)
 
 
+def replay_trajectories(
+    executor: Any, files: list[Path], out: Path, manager: PluginManager, progress: Progress
+) -> Figures:
+    """Replay trajectory CSVs (RUN/<demo>/trajectory_<robot>.csv, one per robot, all of one
+    demonstration folder), graded against that demonstration; write the result to `out`.
+    Each robot follows its CSV's joints and gripper openings in time (workbench.exports.replay);
+    the files are checked against the scene first: nothing is simulated or written for a
+    file that does not fit."""
+    from workbench.exports.replay import trajectory_plan
+
+    folders = {Path(file).resolve().parent for file in files}
+    if len(folders) > 1:
+        raise DataFileError(
+            f"{files[1]}: expected the trajectory CSVs of one demonstration folder, found "
+            f"files in {len(folders)} folders"
+        )
+    run = RunFolder(Path(files[0]).resolve().parent.parent)
+    demo = Path(files[0]).resolve().parent.name
+    scene = load_scene(run.scene_root(), open_video=manager.open_video)
+    if demo not in scene.demonstrations:
+        raise DataFileError(
+            f"{files[0]}: expected a file in a demonstration's folder of a run of {scene.root} "
+            f"({', '.join(scene.demonstrations)}), found the folder '{demo}'"
+        )
+    plan = trajectory_plan(scene, demo, files)
+    return replay(executor, StageJob(scene, run, progress), plan, demo, out)
+
+
 class Pipeline:
     """Runs stages chosen by name; unknown names, unknown parameters and values of the wrong
     type fail when it is made, before anything is written. `notify` is told, in one line, of

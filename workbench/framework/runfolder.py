@@ -58,9 +58,8 @@ class RunFolder:
 
     def files(self, name: str) -> list[Path]:
         """The existing files called `name` (the stage table's names: "<demo>/x" is one file
-        per demonstration folder)."""
-        demo, _, file = name.rpartition("/")
-        pattern = f"*/{file}" if demo else file
+        per demonstration folder, "x_<robot>.csv" one per robot)."""
+        pattern = name.replace("<demo>/", "*/").replace("<robot>", "*")
         return sorted(path for path in self.root.glob(pattern) if path.is_file())
 
     def remove_outputs(self, stages: dict[str, tuple[str, ...]]) -> list[Path]:

@@ -17,6 +17,7 @@ from typing import Any
 
 Figures = dict[str, Any]
 DEMO = "<demo>/"  # a file name starting so is one per demonstration: RUN/<demo>/...
+ROBOT = "<robot>"  # a file name holding it is one per robot that moves: ..._<robot>.csv
 
 
 @dataclass(frozen=True)
@@ -157,7 +158,15 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
             f"{DEMO}poses.csv",
             f"{DEMO}markers.csv",
         ),
-        writes=(f"{DEMO}plan.json", f"{DEMO}program.json", f"{DEMO}program.txt"),
+        writes=(
+            f"{DEMO}plan.json",
+            f"{DEMO}program.json",
+            f"{DEMO}program.txt",
+            f"{DEMO}trajectory_{ROBOT}.csv",
+            f"{DEMO}joint_trajectory_{ROBOT}.yaml",
+            f"{DEMO}rosbag2/metadata.yaml",
+            f"{DEMO}rosbag2/rosbag2.db3",
+        ),
         work="plan",
         headline=_per_demo(_plan),
         extra_inputs=("markers", "bundle"),

@@ -28,7 +28,6 @@ from workbench.model import (
     PixelTracks,
     Plan,
     PosePath,
-    Program,
     ReplayResult,
     Segmentation,
     Segmentations,
@@ -204,6 +203,8 @@ def saved_bundle(run: RunFolder) -> TrajectoryBundle | None:
 def plan(planner: Any, job: StageJob) -> Figures:
     """Plan every demonstration; with a bundle, `selected` marks the bundle selector's choice
     (no demonstration when no single robot can follow any member)."""
+    from workbench.exports import timed_program, write_exports  # loads PyBullet
+
     scene, calibration = job.scene, job.calibration()
     bundle = saved_bundle(job.run)
     figures = {}
@@ -220,7 +221,7 @@ def plan(planner: Any, job: StageJob) -> Figures:
                 found, demo, list(scene.robots), scene.reference_robot, segmentation
             )
         found.save(job.run.plan_path(demo))
-        Program(scene.root, demo, found).save(job.run.program_path(demo))
+        write_exports(timed_program(scene, demo, found), job.run.program_path(demo).parent)
         figures[demo] = {
             "operations": [f"{op.kind} ({op.robot})" for op in found.operations],
             "duration_s": round(float(found.operations[-1].times_s[-1]), 2),

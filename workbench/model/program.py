@@ -1,6 +1,11 @@
 """The robot-agnostic program: a plan as plain JSON any controller adapter can read, and its
 human-readable listing. Schema in docs/planning.md ("The program file").
 
+A `workbench-program/2` file names each robot's arm joints and gives every waypoint its
+joint velocities; its times are time-parameterised (workbench.robotics.timing). A
+`workbench-program/1` file (no joint names, no velocities) still loads: its program has no
+`joint_names` and no `joint_velocities_rad_s`, and saves as `/1` again.
+
 `Program.load` checks every field before it builds the plan (`check_program_data`): a
 program file written by hand or by another tool gives one `DataFileError` naming the file,
 the field's path (`operations[2].waypoints[14].joints[3]`), what was expected and what was
@@ -12,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,17 +27,20 @@ from workbench.errors import DataFileError
 from workbench.io import read_json, write_json, write_text
 from workbench.model.plan import Operation, Plan
 
-SCHEMA = "workbench-program/1"
+SCHEMA = "workbench-program/2"
+SCHEMA_1 = "workbench-program/1"
+SCHEMAS = (SCHEMA, SCHEMA_1)
 UNITS = {"time": "s", "length": "m", "angle": "rad", "quaternion": "x, y, z, w"}
 POSE_VALUES = 7  # x, y, z, qx, qy, qz, qw
 _MISSING = object()
 
 
-def _waypoints(op: Operation) -> list[dict[str, Any]]:
+def _waypoints(op: Operation, velocities: np.ndarray | None) -> list[dict[str, Any]]:
     return [
         {
             "t": float(op.times_s[k]),
             "joints": op.joint_positions_rad[k].tolist(),
+            **({} if velocities is None else {"velocities": velocities[k].tolist()}),
             "gripper": float(op.gripper_opening_m[k]),
             "phase": op.phases[k],
             "tool": [*op.positions_m[k].tolist(), *op.quaternions_xyzw[k].tolist()],
@@ -44,32 +52,43 @@ def _waypoints(op: Operation) -> list[dict[str, Any]]:
 
 @dataclass
 class Program:
-    """A plan bound to the scene folder and demonstration it was made from (program.json)."""
+    """A plan bound to the scene folder and demonstration it was made from (program.json):
+    with `joint_names` (by robot, the arm joints in the order of `joints`) and
+    `joint_velocities_rad_s` (per operation, [waypoint, joint]) a `/2` program, without them
+    one loaded from a `/1` file."""
 
     scene_root: Path
     demo: str
     plan: Plan
+    joint_names: dict[str, list[str]] = field(default_factory=dict)
+    joint_velocities_rad_s: list[np.ndarray] | None = None
 
     def data(self) -> dict[str, Any]:
         """The program as JSON data: per operation, the robot, kind and timed waypoints."""
+        velocities = self.joint_velocities_rad_s
+        header = {"schema": SCHEMA_1} if velocities is None else {"schema": SCHEMA}
         return {
-            "schema": SCHEMA,
+            **header,
             "units": UNITS,
             "scene": str(Path(self.scene_root).resolve()),
             "demo": self.demo,
             "reference_robot": self.plan.reference_robot,
             "robots": self.plan.robots,
+            **({} if velocities is None else {"joint_names": self.joint_names}),
             "operations": [
                 {
                     "robot": op.robot,
                     "kind": op.kind,
                     "segment": op.segment,
                     "description": op.description,
-                    "waypoints": _waypoints(op),
+                    "waypoints": _waypoints(op, None if velocities is None else velocities[k]),
                 }
-                for op in self.plan.operations
+                for k, op in enumerate(self.plan.operations)
             ],
         }
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Program) and self.data() == other.data()
 
     def save(self, path: Path) -> None:
         """Write program.json and, beside it, the listing program.txt."""
@@ -90,7 +109,14 @@ class Program:
         check_program_data(data, path)
         operations = [_operation(entry, data["demo"]) for entry in data["operations"]]
         plan = Plan(data["reference_robot"], list(data["robots"]), operations)
-        return cls(Path(data["scene"]), data["demo"], plan)
+        if data["schema"] == SCHEMA_1:
+            return cls(Path(data["scene"]), data["demo"], plan)
+        velocities = [
+            np.array([w["velocities"] for w in entry["waypoints"]], float)
+            for entry in data["operations"]
+        ]
+        names = {robot: list(joints) for robot, joints in data["joint_names"].items()}
+        return cls(Path(data["scene"]), data["demo"], plan, names, velocities)
 
 
 def listing(plan: Plan) -> str:
@@ -165,9 +191,10 @@ class _Fields:
 
 def check_program_data(data: Any, file: Path) -> None:
     """Check a program's JSON data against the schema (docs/planning.md): the schema name,
-    units, the scene, the demonstration, the robots, and per operation its robot, kind,
-    segment, description and at least one waypoint with finite numbers of the right count,
-    times not decreasing. Raises DataFileError on the first problem."""
+    units, the scene, the demonstration, the robots (with `/2`, each robot's joint names),
+    and per operation its robot, kind, segment, description and at least one waypoint with
+    finite numbers of the right count (with `/2`, a velocity per joint), times not
+    decreasing. Raises DataFileError on the first problem."""
     fields = _Fields(file)
     if not isinstance(data, dict):
         raise DataFileError(
@@ -175,8 +202,8 @@ def check_program_data(data: Any, file: Path) -> None:
             f"found {_shown(data)}"
         )
     schema, _ = fields.at(data, "", "schema")
-    if schema != SCHEMA:
-        raise field_error(file, "schema", f"schema '{SCHEMA}'", schema)
+    if schema not in SCHEMAS:
+        raise field_error(file, "schema", f"schema '{SCHEMA_1}' or '{SCHEMA}'", schema)
     if data.get("units", UNITS) != UNITS:
         raise field_error(file, "units", json.dumps(UNITS), data["units"])
     for key in ("scene", "demo", "reference_robot"):
@@ -184,11 +211,28 @@ def check_program_data(data: Any, file: Path) -> None:
     robots = fields.items(*fields.at(data, "", "robots"))
     for k, robot in enumerate(robots):
         fields.text(robot, f"robots[{k}]")
+    names = _check_joint_names(fields, data, robots) if schema == SCHEMA else None
     for k, operation in enumerate(fields.items(*fields.at(data, "", "operations"))):
-        _check_operation(fields, operation, f"operations[{k}]", robots)
+        _check_operation(fields, operation, f"operations[{k}]", robots, names)
 
 
-def _check_operation(fields: _Fields, value: Any, path: str, robots: list[str]) -> None:
+def _check_joint_names(
+    fields: _Fields, data: Mapping[str, Any], robots: list[str]
+) -> dict[str, int]:
+    """Each robot's joint names (a `/2` program's `joint_names`): how many each robot has."""
+    table = fields.table(*fields.at(data, "", "joint_names"))
+    counts = {}
+    for robot in robots:
+        names = fields.items(*fields.at(table, "joint_names", robot))
+        for k, name in enumerate(names):
+            fields.text(name, f"joint_names.{robot}[{k}]")
+        counts[robot] = len(names)
+    return counts
+
+
+def _check_operation(
+    fields: _Fields, value: Any, path: str, robots: list[str], names: dict[str, int] | None
+) -> None:
     operation = fields.table(value, path)
     robot = fields.text(*fields.at(operation, path, "robot"))
     if robot not in robots:
@@ -198,12 +242,14 @@ def _check_operation(fields: _Fields, value: Any, path: str, robots: list[str]) 
     segment, where = fields.at(operation, path, "segment")
     if segment is not None and (not isinstance(segment, int) or isinstance(segment, bool)):
         raise field_error(fields.file, where, "a segment index or null", segment)
-    previous_t, joints = -math.inf, None
+    previous_t, joints = -math.inf, None if names is None else names[robot]
     for k, value in enumerate(fields.items(*fields.at(operation, path, "waypoints"))):
         where = f"{path}.waypoints[{k}]"
         waypoint = fields.table(value, where)
         previous_t = fields.number(*fields.at(waypoint, where, "t"), at_least=previous_t)
         joints = len(fields.numbers(*fields.at(waypoint, where, "joints"), length=joints))
+        if names is not None:
+            fields.numbers(*fields.at(waypoint, where, "velocities"), length=joints)
         fields.number(*fields.at(waypoint, where, "gripper"), at_least=0)
         fields.text(*fields.at(waypoint, where, "phase"))
         for key in ("tool", "object"):

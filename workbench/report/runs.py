@@ -21,7 +21,7 @@ from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Progress, no_progress
-from workbench.framework.table import DEMO, ENTRIES, STAGES
+from workbench.framework.table import DEMO, ENTRIES, ROBOT, STAGES
 from workbench.io import read_npz, write_json
 from workbench.model import (
     Calibration,
@@ -131,6 +131,8 @@ def expected_files(record: Mapping[str, Any], demos: Iterable[str]) -> dict[str,
     expected = {}
     for stage in record.get("stages", {}):
         for name in ENTRIES[stage].writes if stage in ENTRIES else ():
+            if ROBOT in name:
+                continue  # one per robot that moves: the plan says which
             file = name.removeprefix(DEMO)
             paths = [f"{demo}/{file}" for demo in demos] if name.startswith(DEMO) else [name]
             expected |= dict.fromkeys(paths, stage)
