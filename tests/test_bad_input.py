@@ -29,6 +29,7 @@ from bad_input.run_cases import (
     STAGE_FAILURE_CASES,
 )
 from bad_input.scene_cases import RECORDING_CASES, ROBOT_CSV_CASES, SCENE_CASES
+from bad_input.trajectory_cases import TRAJECTORY_CASES
 from scenes import write_scene
 
 from workbench.framework import cli
@@ -60,6 +61,7 @@ CASES = [
     *ROBOT_CSV_CASES,
     *PROGRAM_CASES,
     *REPORT_CASES,
+    *TRAJECTORY_CASES,
     *BATCH_CASES,
 ]
 

@@ -120,12 +120,12 @@ def _check_rows(path: Path, rows: np.ndarray) -> None:
         line = int(earlier[0]) + 3
         raise DataFileError(
             f"{path}, line {line}, column '{TIME_COLUMN}': expected a time not before the "
-            f"line above's ({rows[line - 3, 0]!r} s), found {rows[line - 2, 0]!r}"
+            f"line above's ({float(rows[line - 3, 0])!r} s), found {float(rows[line - 2, 0])!r}"
         )
     negative = np.flatnonzero(rows[:, -1] < 0)
     if len(negative):
         line = int(negative[0]) + 2
         raise DataFileError(
             f"{path}, line {line}, column '{GRIPPER_COLUMN}': expected an opening of at "
-            f"least 0 m, found {rows[line - 2, -1]!r}"
+            f"least 0 m, found {float(rows[line - 2, -1])!r}"
         )

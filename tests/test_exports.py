@@ -1,0 +1,134 @@
+"""The exports of every program (workbench.exports) on every shipped scene: program.json is a
+`workbench-program/2` within its joints' velocity limits, a `/1` file still loads, the
+trajectory CSV replays as the program does when both run open loop (as a cell runs them), and
+the rosbag2 read back by rosbags' reader holds the CSV's trajectories."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from workbench.exports import read_rosbag, read_trajectory_csv, trajectory_csv_name
+from workbench.exports.ros import topic_of
+from workbench.framework.pipeline import replay_program, replay_trajectories
+from workbench.framework.plugins import PluginManager
+from workbench.framework.stages import no_progress
+from workbench.geometry import rotation_angle_deg
+from workbench.model import Program, ReplayResult
+from workbench.robotics.timing import motion_limits, peak_ratios
+from workbench_plugins.replay.executor import PyBulletExecutor
+
+SCENES = ["push_pick_push", "regrasp", "dual", "bundle", "push_pick_push_robot_error"]
+OPEN_LOOP = {"feedback": False, "regrasp_feedback": False, "carry_feedback": False}
+
+
+def _programs(run_root: Path) -> list[Path]:
+    return sorted(run_root.glob("*/program.json"))
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_programs_keep_every_joint_within_its_urdf_velocity_limit(replayed, name) -> None:
+    scene, run = replayed(name)
+    for path in _programs(run.root):
+        program = Program.load(path)
+        assert json.loads(path.read_text())["schema"] == "workbench-program/2"
+        for robot, names in program.joint_names.items():
+            limits = motion_limits(scene.robots[robot].urdf)
+            assert tuple(names) == limits.names
+            ops = [op for op in program.plan.operations if op.robot == robot]
+            times = np.concatenate([op.times_s for op in ops])
+            joints = np.concatenate([op.joint_positions_rad for op in ops])
+            velocity, acceleration = peak_ratios(times, joints, limits)
+            assert velocity <= 1.0 and acceleration <= 1.0, (path, robot)
+            velocities = np.concatenate(
+                [program.joint_velocities_rad_s[k] for k, op in enumerate(program.plan.operations)
+                 if op.robot == robot]
+            )  # fmt: skip
+            assert np.all(np.abs(velocities) <= limits.velocity_rad_s), (path, robot)
+
+
+def _final_pose(result: Path) -> tuple[np.ndarray, np.ndarray]:
+    path = ReplayResult.load(result).path
+    return path.positions_m[-1], path.matrices()[-1, :3, :3]
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_the_csv_replays_as_the_program_does(replayed, name, tmp_path) -> None:
+    """Both open loop: the CSV ends within 0.5 mm and 0.5 deg of the program.json; neither
+    replay hits a joint limit."""
+    _, run = replayed(name)
+    manager, executor = PluginManager.discover(), PyBulletExecutor(**OPEN_LOOP)
+    for path in _programs(run.root):
+        program = Program.load(path)
+        files = [path.parent / trajectory_csv_name(robot) for robot in program.joint_names]
+        by_csv, by_program = tmp_path / "csv.json", tmp_path / "program.json"
+        replay_trajectories(executor, files, by_csv, manager, no_progress)
+        replay_program(executor, path, by_program, manager, no_progress)
+        (csv_at, csv_turn), (program_at, program_turn) = (
+            _final_pose(by_csv),
+            _final_pose(by_program),
+        )
+        assert np.linalg.norm(csv_at - program_at) <= 0.0005, path
+        assert rotation_angle_deg(csv_turn, program_turn) <= 0.5, path
+        for result in (by_csv, by_program):
+            events = ReplayResult.load(result).events
+            assert not [event for event in events if event.kind == "joint limit"], (path, events)
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_the_rosbag_holds_the_csvs_trajectories(replayed, name) -> None:
+    _, run = replayed(name)
+    for path in _programs(run.root):
+        bag = read_rosbag(path.parent / "rosbag2")
+        for robot in Program.load(path).joint_names:
+            csv = read_trajectory_csv(path.parent / trajectory_csv_name(robot))
+            messages = bag[topic_of(robot)]
+            assert all(names == list(csv.joint_names) for _, names, _, _ in messages)
+            times = np.concatenate([times for _, _, times, _ in messages])
+            positions = np.concatenate([positions for _, _, _, positions in messages])
+            kept = np.concatenate([[True], np.any(np.diff(positions, axis=0) != 0, axis=1)
+                                   | (np.diff(times) > 1e-9)])  # fmt: skip
+            assert np.allclose(times[kept], csv.times_s, atol=1e-9, rtol=0)
+            assert np.array_equal(positions[kept], csv.positions_rad)
+
+
+def test_the_yaml_holds_one_message_per_operation(replayed) -> None:
+    _, run = replayed("dual")
+    program = Program.load(run.root / "demo" / "program.json")
+    for robot in program.joint_names:
+        documents = list(
+            yaml.safe_load_all((run.root / "demo" / f"joint_trajectory_{robot}.yaml").read_text())
+        )
+        ops = [op for op in program.plan.operations if op.robot == robot]
+        assert len(documents) == len(ops)
+        for document, op in zip(documents, ops, strict=True):
+            assert document["joint_names"] == program.joint_names[robot]
+            assert np.array_equal(
+                [p["positions"] for p in document["points"]], op.joint_positions_rad
+            )
+            start = document["header"]["stamp"]
+            assert start["sec"] + start["nanosec"] / 1e9 == pytest.approx(op.times_s[0], abs=1e-9)
+
+
+def test_a_version_1_program_still_loads_and_replays(replayed, tmp_path) -> None:
+    """A /1 file (no joint names, no velocities) loads with neither and saves as /1 again."""
+    _, run = replayed("push_pick_push")
+    data = json.loads((run.root / "demo" / "program.json").read_text())
+    data["schema"] = "workbench-program/1"
+    del data["joint_names"]
+    for operation in data["operations"]:
+        for waypoint in operation["waypoints"]:
+            del waypoint["velocities"]
+    old = run.root / "demo" / "old_program.json"
+    old.write_text(json.dumps(data))
+    program = Program.load(old)
+    assert program.joint_names == {} and program.joint_velocities_rad_s is None
+    assert program.data() == data | {"scene": program.data()["scene"]}
+    assert program.plan.operations[0].times_s.tolist() == [
+        w["t"] for w in data["operations"][0]["waypoints"]
+    ]
+    old.unlink()
