@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
+from workbench.errors import DataFileError
 from workbench.exports import read_rosbag, read_trajectory_csv, trajectory_csv_name
 from workbench.exports.ros import topic_of
 from workbench.framework.pipeline import replay_program, replay_trajectories
@@ -132,3 +133,49 @@ def test_a_version_1_program_still_loads_and_replays(replayed, tmp_path) -> None
         w["t"] for w in data["operations"][0]["waypoints"]
     ]
     old.unlink()
+
+
+def test_a_version_2_program_round_trips(tmp_path) -> None:
+    """Joint names and velocities come back as written, bit for bit."""
+    program = Program.load(_version_2_file(tmp_path))
+    program.save(tmp_path / "again.json")
+    assert Program.load(tmp_path / "again.json") == program
+    assert program.joint_names == {"left": ["a", "b"]}
+    assert program.joint_velocities_rad_s[0].tolist() == [[0.0, 0.0], [0.25, -0.5], [0.0, 0.0]]
+
+
+def _version_2_file(folder: Path) -> Path:
+    waypoints = [
+        {
+            "t": t,
+            "joints": [t / 4, -t / 2],
+            "velocities": velocities,
+            "gripper": 0.04,
+            "phase": "transit",
+            "tool": [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0],
+            "object": [0.4, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0],
+        }
+        for t, velocities in ((0.0, [0.0, 0.0]), (1.0, [0.25, -0.5]), (2.0, [0.0, 0.0]))
+    ]
+    operation = {"robot": "left", "kind": "transit", "segment": None, "description": "move"}
+    data = {
+        "schema": "workbench-program/2",
+        "scene": str(folder),
+        "demo": "demo",
+        "reference_robot": "left",
+        "robots": ["left"],
+        "joint_names": {"left": ["a", "b"]},
+        "operations": [operation | {"waypoints": waypoints}],
+    }
+    path = folder / "program.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_version_2_program_without_velocities_is_refused(tmp_path) -> None:
+    path = _version_2_file(tmp_path)
+    data = json.loads(path.read_text())
+    del data["operations"][0]["waypoints"][1]["velocities"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(DataFileError, match=r"field 'operations\[0\]\.waypoints\[1\]\.velocities'"):
+        Program.load(path)

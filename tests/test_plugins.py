@@ -30,7 +30,7 @@ from workbench.framework.pipeline import Pipeline, StageChoice
 from workbench.framework.plugins import PluginManager, PluginWarning
 from workbench.framework.runfolder import RunFolder
 from workbench.framework.stages import Parameter, StageImplementation, no_progress
-from workbench.framework.table import DEMO, ENTRIES, STAGE_TABLE, STAGES
+from workbench.framework.table import DEMO, ENTRIES, ROBOT, STAGE_TABLE, STAGES
 from workbench.grading.replay import graded_against_truth, world_of
 from workbench.grading.truth import load_true_poses
 from workbench.model import Plan, PosePath, ReplayResult
@@ -451,7 +451,11 @@ def test_a_third_party_calibrator_and_planner_run_end_to_end(third_party_run) ->
 
 def test_a_run_writes_exactly_the_files_the_stage_table_declares(third_party_run) -> None:
     out, _ = third_party_run
-    declared = {name.replace(DEMO, "demo/") for entry in STAGE_TABLE for name in entry.writes} | {
+    declared = {
+        name.replace(DEMO, "demo/").replace(ROBOT, "left")  # the scene's one robot
+        for entry in STAGE_TABLE
+        for name in entry.writes
+    } | {
         "run.json",
         "summary.json",
     }
