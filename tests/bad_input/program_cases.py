@@ -81,6 +81,19 @@ def last_value_dropped(key: str, *indices: int) -> Change:
     return change
 
 
+def version_2(change: Change) -> Change:
+    """The valid program made a `workbench-program/2` one (joint names, velocities), then
+    changed by `change`."""
+
+    def changed(data: dict[str, Any]) -> None:
+        data.update(schema="workbench-program/2", joint_names={"left": [f"j{k}" for k in range(7)]})
+        for waypoint in data["operations"][0]["waypoints"]:
+            waypoint["velocities"] = [0.0] * 7
+        change(data)
+
+    return changed
+
+
 PROGRAM_CASES = [
     Case(
         "program an empty list",
@@ -217,6 +230,30 @@ PROGRAM_CASES = [
         "program file missing",
         ("replay", "{root}/nosuch.json"),
         ("nosuch.json", "file not found"),
+    ),
+    Case(
+        "program version 2 without joint names",
+        ("replay", PROGRAM),
+        ("program.json", "field 'joint_names'", "missing"),
+        write_program(version_2(lambda data: data.pop("joint_names"))),
+    ),
+    Case(
+        "program version 2 with fewer joint names than joints",
+        ("replay", PROGRAM),
+        ("field 'operations[0].waypoints[0].joints'", "a list of 6 values", "a list of 7"),
+        write_program(version_2(lambda data: data["joint_names"]["left"].pop())),
+    ),
+    Case(
+        "program version 2 naming other joints than its robot's",
+        ("replay", PROGRAM),
+        ("field 'joint_names.left'", "arm joints of panda.urdf", "panda_joint1", "a list of 7"),
+        write_program(version_2(lambda data: None)),
+    ),
+    Case(
+        "program version 2 velocity NaN",
+        ("replay", PROGRAM),
+        ("field 'operations[0].waypoints[1].velocities[2]'", "a finite number", "NaN"),
+        write_program(version_2(waypoint_set(1, "velocities", [0.0, 0.0, math.nan, 0, 0, 0, 0]))),
     ),
 ]
 

@@ -12,7 +12,8 @@ import numpy as np
 
 from workbench.errors import DataFileError
 from workbench.exports.trajectory import RobotTrajectory, read_trajectory_csv
-from workbench.model import Operation, Plan
+from workbench.model import Operation, Plan, Program
+from workbench.model.program import field_error
 from workbench.robotics.joint_limits import LIMIT_TOLERANCE_RAD, urdf_joint_limits
 from workbench.scene import Scene
 
@@ -34,6 +35,20 @@ def trajectory_plan(scene: Scene, demo: str, files: Sequence[Path]) -> Plan:
     ]
     order = [robot for robot in scene.robots if robot in robots]
     return Plan(scene.reference_robot, order, operations, demo)
+
+
+def check_joint_names(program: Program, file: Path, scene: Scene) -> None:
+    """Raise DataFileError when a `/2` program's joint names of a robot are not the arm
+    joints of that robot's URDF in order (a `/1` program names none)."""
+    for robot, names in program.joint_names.items():
+        expected = urdf_joint_limits(scene.robots[robot].urdf)
+        if tuple(names) != expected.names:
+            raise field_error(
+                file,
+                f"joint_names.{robot}",
+                f"the arm joints of {expected.urdf.name} in order ({', '.join(expected.names)})",
+                names,
+            )
 
 
 def _checked(scene: Scene, file: Path) -> RobotTrajectory:

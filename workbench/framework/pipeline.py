@@ -74,8 +74,9 @@ def replay_program(
 ) -> Figures:
     """Replay a program.json, graded against the demonstration of the run folder holding it
     (RUN/<demo>/program.json); write the result to `out`. The program is checked first, its
-    fields (`Program.load`) and against its scene (robots, joint limits): nothing is
+    fields (`Program.load`) and against its scene (robots, joint limits and names): nothing is
     simulated or written for a program that does not fit."""
+    from workbench.exports.replay import check_joint_names
     from workbench.robotics.joint_limits import check_program_for_scene
 
     loaded = Program.load(program)
@@ -83,6 +84,7 @@ def replay_program(
     demo, plan = loaded.demo, loaded.plan
     scene = load_scene(loaded.scene_root, open_video=manager.open_video)
     check_program_for_scene(loaded, program, scene)
+    check_joint_names(loaded, program, scene)
     job = StageJob(scene, RunFolder(program.parent.parent), progress)
     return replay(executor, job, plan, demo, out)
 
