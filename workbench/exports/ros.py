@@ -100,7 +100,9 @@ def write_rosbag(program: Program, folder: Path) -> None:
     types = store.types
     staging = folder.with_name(f".{folder.name}.partial")
     shutil.rmtree(staging, ignore_errors=True)
-    with Writer(staging, version=BAG_VERSION) as writer:
+    staging.mkdir()
+    bag = staging / folder.name  # the bag names its database after its folder
+    with Writer(bag, version=BAG_VERSION) as writer:
         connections = {
             robot: writer.add_connection(topic_of(robot), MESSAGE_TYPE, typestore=store)
             for robot in program.plan.robots
@@ -111,7 +113,8 @@ def write_rosbag(program: Program, folder: Path) -> None:
             stamp = _nanoseconds(float(op.times_s[0]))
             writer.write(connections[op.robot], stamp, store.serialize_cdr(message, MESSAGE_TYPE))
     shutil.rmtree(folder, ignore_errors=True)
-    staging.rename(folder)
+    bag.rename(folder)
+    staging.rmdir()
 
 
 def _message(types: dict, data: dict) -> object:

@@ -220,8 +220,10 @@ def plan(planner: Any, job: StageJob) -> Figures:
             found = contracts.check_plan(
                 found, demo, list(scene.robots), scene.reference_robot, segmentation
             )
+            program = timed_program(scene, demo, found)
+        found = program.plan  # the timed plan: the replay follows the program's times
         found.save(job.run.plan_path(demo))
-        write_exports(timed_program(scene, demo, found), job.run.program_path(demo).parent)
+        write_exports(program, job.run.program_path(demo).parent)
         figures[demo] = {
             "operations": [f"{op.kind} ({op.robot})" for op in found.operations],
             "duration_s": round(float(found.operations[-1].times_s[-1]), 2),
