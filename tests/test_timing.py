@@ -51,7 +51,7 @@ def test_a_plan_within_its_limits_keeps_its_times() -> None:
     times = np.linspace(0.0, 2.0, 21)
     plan = Plan("r", ["r"], [_operation("r", times, _ramp(0.4))])
     timed = time_parameterised(plan, {"r": LIMITS})
-    assert np.allclose(timed.operations[0].times_s, times, atol=1e-12)
+    assert np.array_equal(timed.operations[0].times_s, times)
     assert np.array_equal(timed.operations[0].joint_positions_rad, _ramp(0.4))
 
 

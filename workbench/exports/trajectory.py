@@ -85,14 +85,13 @@ def read_trajectory_csv(path: Path) -> RobotTrajectory:
         )
     if len(lines) < 2:
         raise DataFileError(f"{path}: expected at least one waypoint row, found none")
-    rows = np.array([_row(path, number, line, header) for number, line in enumerate(lines, 1)][1:])
+    rows = np.array([_row(path, number, line, header) for number, line in enumerate(lines[1:], 2)])
     _check_rows(path, rows)
     return RobotTrajectory(robot, tuple(header[1:-1]), rows[:, 0], rows[:, 1:-1], rows[:, -1])
 
 
 def _row(path: Path, number: int, line: str, header: list[str]) -> list[float]:
-    if number == 1:
-        return [0.0] * len(header)
+    """The numbers of line `number`, one per column of `header`."""
     values = line.split(",")
     if len(values) != len(header):
         raise DataFileError(

@@ -48,6 +48,10 @@ PASSES = 60
 
 _EPSILON_S = 1e-9
 
+RobotPath = tuple[np.ndarray, np.ndarray, list[slice]]
+"""A robot's waypoints, one per time: each one's knot index, its joints [waypoint, joint] and
+per stretch to the next the knot intervals it spans."""
+
 
 @dataclass(frozen=True)
 class MotionLimits:
@@ -94,7 +98,7 @@ def joint_velocities(times_s: np.ndarray, joints_rad: np.ndarray) -> np.ndarray:
     waypoint the mean of the velocities of the stretches before and after it; zero at the
     first and the last waypoint. Waypoints at one time (where an operation hands on to the
     next) share the velocity."""
-    first = np.concatenate([[True], np.diff(times_s) > _EPSILON_S])
+    first = _first_at_each_time(times_s)
     stretch = _stretch_velocities(times_s[first], joints_rad[first])
     velocities = np.zeros((int(first.sum()), joints_rad.shape[1]))
     velocities[1:-1] = 0.5 * (stretch[:-1] + stretch[1:])
@@ -105,7 +109,7 @@ def peak_ratios(times_s: np.ndarray, joints_rad: np.ndarray, limits: MotionLimit
     """The largest velocity and acceleration of a trajectory as shares of their limits:
     [velocity ratio, acceleration ratio] (1 is at the limit). Of waypoints at one time, the
     first counts (the others are where an operation hands on to the next)."""
-    keep = np.concatenate([[True], np.diff(times_s) > _EPSILON_S])
+    keep = _first_at_each_time(times_s)
     velocity, acceleration = _ratios(times_s[keep], joints_rad[keep], limits)
     return np.array([velocity.max(initial=0.0), acceleration.max(initial=0.0)])
 
@@ -133,7 +137,7 @@ def _moving(plan: Plan) -> list[str]:
     return [robot for robot in plan.robots if any(op.robot == robot for op in plan.operations)]
 
 
-def _robot_path(plan: Plan, robot: str, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+def _robot_path(plan: Plan, robot: str, knots: np.ndarray) -> RobotPath:
     """A robot's waypoints in time order, one per time: the index of each one's time among
     the knots, its joints, and per stretch to the next the knot intervals it spans (a slice).
     Raises PlanningError when the robot moves between two waypoints of the same time."""
@@ -154,11 +158,16 @@ def _robot_path(plan: Plan, robot: str, knots: np.ndarray) -> tuple[np.ndarray, 
 
 
 def _warped(knots: np.ndarray, stretch: np.ndarray) -> np.ndarray:
-    return knots[0] + np.concatenate([[0.0], np.cumsum(stretch * np.diff(knots))])
+    """The knots' times after stretching: each one delayed by what the intervals before it
+    gained (exactly its own time before the first stretch)."""
+    return knots + np.concatenate([[0.0], np.cumsum((stretch - 1.0) * np.diff(knots))])
 
 
 def _stretch_pass(
-    stretch: np.ndarray, knots: np.ndarray, robots: dict, limits: Mapping[str, MotionLimits]
+    stretch: np.ndarray,
+    knots: np.ndarray,
+    robots: Mapping[str, RobotPath],
+    limits: Mapping[str, MotionLimits],
 ) -> bool:
     """One pass of local stretching; True when it stretched anything."""
     stretched = False
@@ -176,7 +185,10 @@ def _stretch_pass(
 
 
 def _remaining(
-    stretch: np.ndarray, knots: np.ndarray, robots: dict, limits: Mapping[str, MotionLimits]
+    stretch: np.ndarray,
+    knots: np.ndarray,
+    robots: Mapping[str, RobotPath],
+    limits: Mapping[str, MotionLimits],
 ) -> float:
     """The uniform stretch that brings the worst ratio left to 1 (1 when none is over)."""
     worst = 1.0
@@ -184,6 +196,11 @@ def _remaining(
         velocity, acceleration = peak_ratios(_warped(knots, stretch)[at], joints, limits[robot])
         worst = max(worst, velocity * (1 + 1e-6), np.sqrt(acceleration) * (1 + 1e-6))
     return worst
+
+
+def _first_at_each_time(times_s: np.ndarray) -> np.ndarray:
+    """Which waypoints are the first at their time (in time order)."""
+    return np.concatenate([[True], np.diff(times_s) > _EPSILON_S])
 
 
 def _stretch_velocities(times_s: np.ndarray, joints_rad: np.ndarray) -> np.ndarray:
