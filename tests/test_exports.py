@@ -45,10 +45,14 @@ def test_programs_keep_every_joint_within_its_urdf_velocity_limit(replayed, name
             joints = np.concatenate([op.joint_positions_rad for op in ops])
             velocity, acceleration = peak_ratios(times, joints, limits)
             assert velocity <= 1.0 and acceleration <= 1.0, (path, robot)
+            of_robot = [op.robot == robot for op in program.plan.operations]
             velocities = np.concatenate(
-                [program.joint_velocities_rad_s[k] for k, op in enumerate(program.plan.operations)
-                 if op.robot == robot]
-            )  # fmt: skip
+                [
+                    v
+                    for v, mine in zip(program.joint_velocities_rad_s, of_robot, strict=True)
+                    if mine
+                ]
+            )
             assert np.all(np.abs(velocities) <= limits.velocity_rad_s), (path, robot)
 
 
@@ -91,10 +95,19 @@ def test_the_rosbag_holds_the_csvs_trajectories(replayed, name) -> None:
             assert all(names == list(csv.joint_names) for _, names, _, _ in messages)
             times = np.concatenate([times for _, _, times, _ in messages])
             positions = np.concatenate([positions for _, _, _, positions in messages])
-            kept = np.concatenate([[True], np.any(np.diff(positions, axis=0) != 0, axis=1)
-                                   | (np.diff(times) > 1e-9)])  # fmt: skip
-            assert np.allclose(times[kept], csv.times_s, atol=1e-9, rtol=0)
-            assert np.array_equal(positions[kept], csv.positions_rad)
+            bag_rows, csv_rows = (
+                _distinct(times, positions),
+                _distinct(csv.times_s, csv.positions_rad),
+            )
+            assert np.allclose(times[bag_rows], csv.times_s[csv_rows], atol=1e-9, rtol=0)
+            assert np.array_equal(positions[bag_rows], csv.positions_rad[csv_rows])
+
+
+def _distinct(times_s: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """The waypoints that differ from the one before in time or in a joint (the bag's
+    messages repeat the waypoint where one operation hands on to the next)."""
+    moved = np.any(np.diff(positions, axis=0) != 0, axis=1) | (np.diff(times_s) > 1e-9)
+    return np.concatenate([[True], moved])
 
 
 def test_the_yaml_holds_one_message_per_operation(replayed) -> None:
