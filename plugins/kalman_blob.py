@@ -12,6 +12,7 @@ one pass, and video is decoded in a background thread while frames are tracked.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import statistics
 from collections.abc import Iterable, Mapping, Sequence
@@ -41,6 +42,7 @@ from workbench.vision.blobs import (
     hsv_from_rgb,
     window_bounds,
 )
+from workbench.vision.colour import WhiteBalance, white_balance_of_frames
 from workbench.vision.video import VideoSource, prefetched
 
 WORKBENCH_HOOK_API = 1
@@ -83,6 +85,25 @@ class TrackerSettings:
     frame_wide_every: int = setting(
         2, "frames", "a lost marker is searched frame-wide every this many frames", low=1
     )
+    colour_frames: int = setting(
+        10, "frames", "first frames whose blobs fit the camera's white balance", low=1
+    )
+    neutral_gain_tolerance: float = setting(
+        0.08, "", "white-balance gains within this fraction of 1 are taken as 1", low=0
+    )
+
+    def white_balance(
+        self, frames: Sequence[np.ndarray], markers: Sequence[MarkerSpec]
+    ) -> WhiteBalance:
+        """The camera's white balance fitted from its first frames' blobs of the markers'
+        colours; neutral when every gain is within `neutral_gain_tolerance` of 1 (the fit's
+        bias on an evenly balanced camera, whose rendered colours are not quite the nominal)."""
+        fitted = white_balance_of_frames(
+            frames, [marker.color_rgb for marker in markers], self.min_area_px
+        )
+        if all(abs(gain - 1.0) <= self.neutral_gain_tolerance for gain in fitted.gains):
+            return WhiteBalance()
+        return fitted
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
         """The colour test for a marker of nominal colour `rgb`."""
@@ -431,9 +452,12 @@ class KalmanBlobTracker:
             for i, marker in enumerate(markers)
         ]
         outcomes: list[list[Outcome]] = []
-        source = frames if isinstance(frames, Sequence) else prefetched(frames)
+        source = iter(frames if isinstance(frames, Sequence) else prefetched(frames))
+        first = list(itertools.islice(source, self.settings.colour_frames))
+        balance = self.settings.white_balance(first, markers)
         search = WindowSearch()
-        for frame_index, frame in enumerate(source):
+        for frame_index, frame in enumerate(itertools.chain(first, source)):
+            frame = balance.corrected(frame)
             frame_search = FrameSearch(frame, frame_index, self.settings.min_area_px, search)
             outcomes.append(self._track_frame(frame_search, tracks, filters))
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):

@@ -1,0 +1,198 @@
+"""A camera's colour model: the diagonal white balance that maps the scene's known marker
+colours to the colours the camera records, fitted from the blobs of its first frames.
+
+A camera multiplies each channel by its own gain (its white balance) and the whole pixel by the
+light's brightness, which varies across the image and over time. Brightness leaves a pixel's
+hue and saturation as they are, so colours are matched on those (`workbench.vision.blobs`); the
+gains do not, so they are estimated per camera and undone (`WhiteBalance.corrected`) before the
+colours are matched against the scene's nominal ones. Green's gain is 1: a common gain is
+brightness, which the match ignores.
+
+The fit: the saturated blobs of a few frames, each measured by its mean colour, are assigned
+to the nearest known colour in chromaticity (r, g, b over their sum: brightness-free) after the
+current gains are undone, within a gate; the two gains are then refitted by least squares on
+the assigned blobs' chromaticity, weighted by their area, with a weak prior towards 1 (a single
+known colour, such as the calibration marker's, fixes only what it can). Assignment and fit
+alternate until the assignment no longer changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+
+RGB = tuple[int, int, int]
+GATE = 0.06  # largest chromaticity distance of a blob from its known colour's hue line
+CHROMATICITY_SIGMA = 0.02  # spread of a blob's mean chromaticity about its colour's
+PRIOR_SIGMA = 0.5  # the prior's spread on a log gain (a factor of 1.6)
+START_GRID = (0.5, 21)  # log gains searched for a start: within this, in so many steps
+MAX_ROUNDS = 10  # assignment and fit rounds at most
+CANDIDATE_SATURATION = 0.6  # saturation floor of a candidate blob's pixels
+CANDIDATE_ROUNDS = 4  # candidate searches at most, each in the frames corrected by the last fit
+CANDIDATE_VALUE = 0.2  # brightness floor of a candidate blob's pixels
+
+
+@dataclass(frozen=True)
+class WhiteBalance:
+    """A camera's per-channel gains (red, green, blue; green 1) relative to the scene's
+    nominal colours: the camera records a nominal colour c as about gains * c."""
+
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    @property
+    def is_neutral(self) -> bool:
+        """True when every gain is 1."""
+        return self.gains == (1.0, 1.0, 1.0)
+
+    @cached_property
+    def _table(self) -> np.ndarray:
+        """Lookup table (1, 256, 3; uint8) dividing each channel by its gain."""
+        levels = np.arange(256, dtype=float)[:, None] / np.array(self.gains)[None, :]
+        return np.clip(np.round(levels), 0, 255).astype(np.uint8)[None]
+
+    def corrected(self, image: np.ndarray) -> np.ndarray:
+        """An RGB image (uint8) with the gains undone: its colours as nominal ones."""
+        return image if self.is_neutral else cv2.LUT(image, self._table)
+
+    def recorded(self, rgb: RGB) -> np.ndarray:
+        """The colour (0-255, float, unclipped) the camera records for a nominal one."""
+        return np.asarray(rgb, float) * np.array(self.gains)
+
+
+def chromaticity(rgb: np.ndarray) -> np.ndarray:
+    """Colours [N, 3] as chromaticities [N, 3] (each channel over the sum)."""
+    rgb = np.asarray(rgb, float)
+    return rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1e-9)
+
+
+def candidate_blobs(image: np.ndarray, min_area_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The saturated blobs of an RGB image: their mean colours [N, 3] and areas [N] (px)."""
+    hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV_FULL)
+    floors = (0, round(CANDIDATE_SATURATION * 255), round(CANDIDATE_VALUE * 255))
+    mask = cv2.inRange(hsv, floors, (255, 255, 255))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    kept = np.flatnonzero(areas >= min_area_px) + 1
+    if len(kept) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    flat = labels.ravel()
+    sums = np.stack(
+        [np.bincount(flat, image[..., c].ravel(), minlength=count) for c in range(3)], axis=1
+    )
+    return sums[kept] / areas[kept - 1, None], areas[kept - 1].astype(float)
+
+
+def fit_white_balance(
+    observed_rgb: np.ndarray, frame_of_blob: np.ndarray, known_rgb: Sequence[RGB]
+) -> WhiteBalance:
+    """The gains that map the known colours to the observed blobs' (mean colours [N, 3], the
+    frame each is in [N]): a grid search for a start, then assignment and least squares
+    alternated (module docstring). Neutral when no blob is near any known colour."""
+    known = np.asarray(known_rgb, float)
+    if len(observed_rgb) == 0:
+        return WhiteBalance()
+    fit = _Fit(observed_rgb, frame_of_blob, known)
+    log_gains = fit.best_start()  # red, blue
+    pairs = None
+    for _ in range(MAX_ROUNDS):
+        chosen = fit.pairs(log_gains)
+        if len(chosen) == 0:
+            return WhiteBalance()
+        if pairs is not None and np.array_equal(chosen, pairs):
+            break
+        pairs = chosen
+        log_gains = fit.refit(pairs)
+    red, blue = np.exp(log_gains)
+    return WhiteBalance((float(red), 1.0, float(blue)))
+
+
+def _gains(log_gains: np.ndarray) -> np.ndarray:
+    return np.exp([log_gains[0], 0.0, log_gains[1]])
+
+
+class _Fit:
+    """The blobs of some frames and the known colours, scored for candidate gains: in each
+    frame, each known colour takes its nearest blob (a marker shows once in a frame; blobs of
+    colours the scene does not list, such as the robot's hand marker, take part only where
+    they lie nearest a known colour)."""
+
+    def __init__(self, observed: np.ndarray, frames: np.ndarray, known: np.ndarray) -> None:
+        self.observed, self.known = observed, known
+        self.groups = [np.flatnonzero(frames == frame) for frame in np.unique(frames)]
+
+    def distances(self, log_gains: np.ndarray) -> np.ndarray:
+        """[N, K]: each blob's distance from each known colour's hue line."""
+        return np.linalg.norm(_off_hue(self.observed, self.known, log_gains), axis=2)
+
+    def pairs(self, log_gains: np.ndarray) -> np.ndarray:
+        """[P, 2] (blob, known colour): each frame's nearest blob of each known colour, where
+        within `GATE`."""
+        distances, found = self.distances(log_gains), []
+        for group in self.groups:
+            nearest = group[distances[group].argmin(axis=0)]
+            for colour, blob in enumerate(nearest):
+                if distances[blob, colour] <= GATE:
+                    found.append((blob, colour))
+        return np.array(found, int).reshape(-1, 2)
+
+    def cost(self, log_gains: np.ndarray) -> float:
+        """Each frame's nearest blob of each known colour: squared distance, capped at the
+        gate's (a colour out of view costs the cap at any gains)."""
+        distances = np.minimum(self.distances(log_gains), GATE) ** 2
+        return float(sum(distances[group].min(axis=0).sum() for group in self.groups))
+
+    def best_start(self) -> np.ndarray:
+        """The log gains on a grid (`START_GRID`) of the least cost: a start from neutral gains
+        would assign the blobs of a strong cast to the wrong colours."""
+        steps = np.linspace(-START_GRID[0], START_GRID[0], START_GRID[1])
+        starts = np.stack(np.meshgrid(steps, steps), axis=-1).reshape(-1, 2)
+        return starts[int(np.argmin([self.cost(start) for start in starts]))]
+
+    def refit(self, pairs: np.ndarray) -> np.ndarray:
+        """Log gains (red, blue) minimising the paired blobs' distances from their colours'
+        hue lines, with the prior towards 1."""
+        observed, known = self.observed[pairs[:, 0]], self.known[pairs[:, 1]]
+        rows = np.arange(len(pairs))
+
+        def residuals(log_gains: np.ndarray) -> np.ndarray:
+            off = _off_hue(observed, known, log_gains)[rows, rows] / CHROMATICITY_SIGMA
+            return np.concatenate([off.ravel(), log_gains / PRIOR_SIGMA])
+
+        return least_squares(residuals, np.zeros(2)).x
+
+
+def _off_hue(observed: np.ndarray, known: np.ndarray, log_gains: np.ndarray) -> np.ndarray:
+    """[N, K, 3]: each blob's chromaticity, gains undone, off each known colour's hue line
+    (the chromaticities from white through the colour, which mixing it with white light and
+    brightening it keep it on); a blob on the white side of the line is as far as white."""
+    white = np.full(3, 1.0 / 3.0)
+    points = chromaticity(observed / _gains(log_gains)) - white
+    lines = chromaticity(known) - white
+    lines /= np.linalg.norm(lines, axis=1, keepdims=True)
+    along = np.maximum(points @ lines.T, 0.0)
+    return points[:, None] - along[..., None] * lines[None]
+
+
+def white_balance_of_frames(
+    frames: Sequence[np.ndarray], known_rgb: Sequence[RGB], min_area_px: int
+) -> WhiteBalance:
+    """A camera's white balance fitted from the saturated blobs of `frames` (RGB, uint8).
+
+    The blobs are found again in the frames corrected by each fit (a strong cast saturates
+    the table and the carton, and their regions swallow the markers), up to `CANDIDATE_ROUNDS`
+    times or until the fit stays as it is."""
+    balance = WhiteBalance()
+    for _ in range(CANDIDATE_ROUNDS):
+        found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
+        colours = np.concatenate([colour for colour, _ in found]) * np.array(balance.gains)
+        frame_of_blob = np.concatenate([np.full(len(c), i) for i, (c, _) in enumerate(found)])
+        fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
+        if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
+            return fitted
+        balance = fitted
+    return balance
