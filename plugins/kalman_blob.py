@@ -6,7 +6,9 @@ filter's innovation covariance, is searched, and blobs outside the gate are reje
 marker not found (occluded, or shrunk below a fraction of its usual area by partial
 occlusion) keeps its prediction and is flagged `predicted`; after a few missed frames it is
 searched frame-wide and re-acquired. The windows of all markers in a frame are searched in
-one pass, and video is decoded in a background thread while frames are tracked.
+one pass, and video is decoded in a background thread while frames are tracked. Each camera's
+white balance is fitted from its first frames and undone before colours are matched
+(`workbench.vision.colour`).
 """
 
 from __future__ import annotations

@@ -26,9 +26,9 @@ def seen_through(frames: list[np.ndarray], gains: tuple[float, float, float]) ->
     width = frames[0].shape[1]
     ramp = np.linspace(1.0, 0.7, width)[None, :, None]
     return [
-        np.clip(
-            frame * ramp * (1.0 + 0.1 * np.sin(index)) * np.array(gains), 0, 255
-        ).astype(np.uint8)
+        np.clip(frame * ramp * (1.0 + 0.1 * np.sin(index)) * np.array(gains), 0, 255).astype(
+            np.uint8
+        )
         for index, frame in enumerate(frames)
     ]
 

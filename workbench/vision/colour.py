@@ -8,12 +8,15 @@ gains do not, so they are estimated per camera and undone (`WhiteBalance.correct
 colours are matched against the scene's nominal ones. Green's gain is 1: a common gain is
 brightness, which the match ignores.
 
-The fit: the saturated blobs of a few frames, each measured by its mean colour, are assigned
-to the nearest known colour in chromaticity (r, g, b over their sum: brightness-free) after the
-current gains are undone, within a gate; the two gains are then refitted by least squares on
-the assigned blobs' chromaticity, weighted by their area, with a weak prior towards 1 (a single
-known colour, such as the calibration marker's, fixes only what it can). Assignment and fit
-alternate until the assignment no longer changes.
+The fit (`fit_white_balance`): the saturated blobs of a few frames, each by its mean colour,
+are compared with the known colours by chromaticity (r, g, b over their sum). A blob belongs to
+a colour when it lies near that colour's hue line, the chromaticities from white through it
+(shading and the white light a marker reflects move its colour along that line), once the gains
+are undone. In each frame each known colour takes its nearest blob, so that blobs of colours
+the scene does not list count only where they lie nearest one. A grid search over the two log
+gains for the least gated cost gives the start; assignment and a least-squares fit of the gains
+(with a weak prior towards 1: a single known colour, such as the calibration marker's, fixes
+only what it can) then alternate until the assignment no longer changes.
 """
 
 from __future__ import annotations
@@ -59,10 +62,6 @@ class WhiteBalance:
         """An RGB image (uint8) with the gains undone: its colours as nominal ones."""
         return image if self.is_neutral else cv2.LUT(image, self._table)
 
-    def recorded(self, rgb: RGB) -> np.ndarray:
-        """The colour (0-255, float, unclipped) the camera records for a nominal one."""
-        return np.asarray(rgb, float) * np.array(self.gains)
-
 
 def chromaticity(rgb: np.ndarray) -> np.ndarray:
     """Colours [N, 3] as chromaticities [N, 3] (each channel over the sum)."""
@@ -70,8 +69,9 @@ def chromaticity(rgb: np.ndarray) -> np.ndarray:
     return rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1e-9)
 
 
-def candidate_blobs(image: np.ndarray, min_area_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """The saturated blobs of an RGB image: their mean colours [N, 3] and areas [N] (px)."""
+def candidate_blobs(image: np.ndarray, min_area_px: int) -> np.ndarray:
+    """The mean colours [N, 3] of the saturated blobs of an RGB image (`min_area_px` or more:
+    8-connected regions of pixels above the candidate floors)."""
     hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV_FULL)
     floors = (0, round(CANDIDATE_SATURATION * 255), round(CANDIDATE_VALUE * 255))
     mask = cv2.inRange(hsv, floors, (255, 255, 255))
@@ -79,12 +79,12 @@ def candidate_blobs(image: np.ndarray, min_area_px: int) -> tuple[np.ndarray, np
     areas = stats[1:, cv2.CC_STAT_AREA]
     kept = np.flatnonzero(areas >= min_area_px) + 1
     if len(kept) == 0:
-        return np.zeros((0, 3)), np.zeros(0)
+        return np.zeros((0, 3))
     flat = labels.ravel()
     sums = np.stack(
         [np.bincount(flat, image[..., c].ravel(), minlength=count) for c in range(3)], axis=1
     )
-    return sums[kept] / areas[kept - 1, None], areas[kept - 1].astype(float)
+    return sums[kept] / areas[kept - 1, None]
 
 
 def fit_white_balance(
@@ -189,8 +189,8 @@ def white_balance_of_frames(
     balance = WhiteBalance()
     for _ in range(CANDIDATE_ROUNDS):
         found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
-        colours = np.concatenate([colour for colour, _ in found]) * np.array(balance.gains)
-        frame_of_blob = np.concatenate([np.full(len(c), i) for i, (c, _) in enumerate(found)])
+        colours = np.concatenate(found) * np.array(balance.gains)
+        frame_of_blob = np.concatenate([np.full(len(blobs), i) for i, blobs in enumerate(found)])
         fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
         if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
             return fitted
