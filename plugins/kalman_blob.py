@@ -98,14 +98,11 @@ class TrackerSettings:
         self, frames: Sequence[np.ndarray], markers: Sequence[MarkerSpec]
     ) -> WhiteBalance:
         """The camera's white balance fitted from its first frames' blobs of the markers'
-        colours; neutral when every gain is within `neutral_gain_tolerance` of 1 (the fit's
-        bias on an evenly balanced camera, whose rendered colours are not quite the nominal)."""
-        fitted = white_balance_of_frames(
-            frames, [marker.color_rgb for marker in markers], self.min_area_px
+        colours."""
+        colours = [marker.color_rgb for marker in markers]
+        return white_balance_of_frames(
+            frames, colours, self.min_area_px, self.neutral_gain_tolerance
         )
-        if all(abs(gain - 1.0) <= self.neutral_gain_tolerance for gain in fitted.gains):
-            return WhiteBalance()
-        return fitted
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
         """The colour test for a marker of nominal colour `rgb`."""

@@ -81,3 +81,11 @@ def test_the_tracker_keeps_every_marker_through_a_cast_and_uneven_light() -> Non
     errors = np.linalg.norm(pixels - paths, axis=-1)
     assert visible.all()
     assert np.median(errors) < 0.3 and errors.max() < 1.0
+
+
+def test_gains_within_the_neutral_tolerance_are_taken_as_one() -> None:
+    frames, markers = scene_frames()
+    cast = seen_through(frames[:10], (1.04, 1.0, 0.96))
+    colours = [m.color_rgb for m in markers]
+    assert not white_balance_of_frames(cast, colours, 4).is_neutral
+    assert white_balance_of_frames(cast, colours, 4, neutral_tolerance=0.08).is_neutral

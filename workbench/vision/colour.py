@@ -179,9 +179,14 @@ def _off_hue(observed: np.ndarray, known: np.ndarray, log_gains: np.ndarray) -> 
 
 
 def white_balance_of_frames(
-    frames: Sequence[np.ndarray], known_rgb: Sequence[RGB], min_area_px: int
+    frames: Sequence[np.ndarray],
+    known_rgb: Sequence[RGB],
+    min_area_px: int,
+    neutral_tolerance: float = 0.0,
 ) -> WhiteBalance:
-    """A camera's white balance fitted from the saturated blobs of `frames` (RGB, uint8).
+    """A camera's white balance fitted from the saturated blobs of `frames` (RGB, uint8);
+    neutral when every gain is within `neutral_tolerance` of 1 (the fit's bias on an evenly
+    balanced camera, whose rendered colours are not quite the nominal ones).
 
     The blobs are found again in the frames corrected by each fit (a strong cast saturates
     the table and the carton, and their regions swallow the markers), up to `CANDIDATE_ROUNDS`
@@ -193,6 +198,8 @@ def white_balance_of_frames(
         frame_of_blob = np.concatenate([np.full(len(blobs), i) for i, blobs in enumerate(found)])
         fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
         if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
-            return fitted
+            break
         balance = fitted
-    return balance
+    if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains):
+        return WhiteBalance()
+    return fitted
