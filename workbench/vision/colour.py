@@ -80,10 +80,9 @@ def candidate_blobs(image: np.ndarray, min_area_px: int) -> np.ndarray:
     kept = np.flatnonzero(areas >= min_area_px) + 1
     if len(kept) == 0:
         return np.zeros((0, 3))
-    flat = labels.ravel()
-    sums = np.stack(
-        [np.bincount(flat, image[..., c].ravel(), minlength=count) for c in range(3)], axis=1
-    )
+    rows, columns = np.nonzero(mask)
+    owners, colours = labels[rows, columns], image[rows, columns].astype(float)
+    sums = np.stack([np.bincount(owners, colours[:, c], minlength=count) for c in range(3)], 1)
     return sums[kept] / areas[kept - 1, None]
 
 
@@ -122,8 +121,10 @@ class _Fit:
     they lie nearest a known colour)."""
 
     def __init__(self, observed: np.ndarray, frames: np.ndarray, known: np.ndarray) -> None:
-        self.observed, self.known = observed, known
-        self.groups = [np.flatnonzero(frames == frame) for frame in np.unique(frames)]
+        order = np.argsort(frames, kind="stable")
+        self.observed, self.known = observed[order], known
+        frames = frames[order]
+        self.starts = np.flatnonzero(np.r_[True, frames[1:] != frames[:-1]])  # of each frame's
 
     def distances(self, log_gains: np.ndarray) -> np.ndarray:
         """[N, K]: each blob's distance from each known colour's hue line."""
@@ -133,9 +134,9 @@ class _Fit:
         """[P, 2] (blob, known colour): each frame's nearest blob of each known colour, where
         within `GATE`."""
         distances, found = self.distances(log_gains), []
-        for group in self.groups:
-            nearest = group[distances[group].argmin(axis=0)]
-            for colour, blob in enumerate(nearest):
+        for start, stop in zip(self.starts, [*self.starts[1:], len(distances)], strict=True):
+            nearest = start + distances[start:stop].argmin(axis=0)
+            for colour, blob in enumerate(nearest.tolist()):
                 if distances[blob, colour] <= GATE:
                     found.append((blob, colour))
         return np.array(found, int).reshape(-1, 2)
@@ -144,7 +145,7 @@ class _Fit:
         """Each frame's nearest blob of each known colour: squared distance, capped at the
         gate's (a colour out of view costs the cap at any gains)."""
         distances = np.minimum(self.distances(log_gains), GATE) ** 2
-        return float(sum(distances[group].min(axis=0).sum() for group in self.groups))
+        return float(np.minimum.reduceat(distances, self.starts, axis=0).sum())
 
     def best_start(self) -> np.ndarray:
         """The log gains on a grid (`START_GRID`) of the least cost: a start from neutral gains
