@@ -189,9 +189,9 @@ def white_balance_of_frames(
     neutral when every gain is within `neutral_tolerance` of 1 (the fit's bias on an evenly
     balanced camera, whose rendered colours are not quite the nominal ones).
 
-    The blobs are found again in the frames corrected by each fit (a strong cast saturates
-    the table and the carton, and their regions swallow the markers), up to `CANDIDATE_ROUNDS`
-    times or until the fit stays as it is."""
+    The blobs are found again in the frames corrected by each fit (a strong cast can lift the
+    table or the carton over the saturation floor, and their regions swallow the markers), up
+    to `CANDIDATE_ROUNDS` times or until the fit stays as it is."""
     balance = WhiteBalance()
     for _ in range(CANDIDATE_ROUNDS):
         found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
