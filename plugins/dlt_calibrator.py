@@ -15,6 +15,7 @@ DLT on the reference grid, and kept only when it lowers the leave-one-out error
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -41,6 +42,7 @@ from workbench.vision.calibrate import (
     calibration_quality,
     triangulate,
 )
+from workbench.vision.colour import WhiteBalance, white_balance_of_frames
 from workbench.vision.dlt import CalibrationInputError
 from workbench.vision.grid import (
     GRID_PARAMETERS,
@@ -69,11 +71,15 @@ class DltCalibrator:
         static_tolerance_px: float,
         lens_distortion: bool,
         start_offsets: bool,
+        colour_frames: int,
+        neutral_gain_tolerance: float,
     ) -> None:
         self.refine = refine
         self.lens_distortion = lens_distortion
         self.start_offsets = start_offsets
         self.min_area_px = min_area_px
+        self.colour_frames = colour_frames
+        self.neutral_gain_tolerance = neutral_gain_tolerance
         self.colour_tolerances = {
             "hue_tolerance_deg": hue_tolerance_deg,
             "min_saturation": min_saturation,
@@ -95,8 +101,9 @@ class DltCalibrator:
                 field="demonstration",
             )
         colour = ColourMatch.from_rgb(scene.calibration_marker.color_rgb, **self.colour_tolerances)
+        balances = self._white_balances(scene)
         grids = {
-            robot: self.observer.observe(recording, colour, progress)
+            robot: self.observer.observe(recording, colour, progress, balances)
             for robot, recording in scene.calibrations.items()
         }
         reference = scene.reference_robot
@@ -114,6 +121,36 @@ class DltCalibrator:
             offsets = offsets_of_recording(recording, colour, scene.fps, self.min_area_px)
             calibration.quality.extras.update(offsets_to_extras(offsets))
         return calibration
+
+    def _white_balances(self, scene: Scene) -> dict[str, WhiteBalance]:
+        """Each camera's white balance, fitted by the blobs of the scene's known colours (the
+        object's, the hand's and the calibration marker's; one colour alone would fix only a
+        ratio of the gains) in `colour_frames` frames spread over each calibration recording
+        (the marker under the light of every grid point) and the first `colour_frames` of each
+        demonstration."""
+        known = [
+            *(marker.color_rgb for marker in (*scene.object.markers, *scene.hand_markers)),
+            scene.calibration_marker.color_rgb,
+        ]
+        return {
+            camera: white_balance_of_frames(
+                self._colour_samples(scene, camera),
+                known,
+                self.min_area_px,
+                self.neutral_gain_tolerance,
+            )
+            for camera in scene.camera_names
+        }
+
+    def _colour_samples(self, scene: Scene, camera: str) -> list[np.ndarray]:
+        """A camera's frames the white balance is fitted from (see `_white_balances`)."""
+        samples = []
+        for recording in scene.calibrations.values():
+            step = max(1, recording.frame_count // self.colour_frames)
+            samples += itertools.islice(recording.videos[camera].frames(), 0, None, step)
+        for recording in scene.demonstrations.values():
+            samples += itertools.islice(recording.videos[camera].frames(), self.colour_frames)
+        return samples
 
     def _reference_cameras(
         self, grids: dict[str, FittedGrid], reference: str
@@ -289,6 +326,20 @@ PARAMETERS = (
         "",
         "estimate each camera's start offset from the calibration recording's timestamps or "
         "its marker's moves (the reconstruction pairs the cameras' pixels by them)",
+    ),
+    Parameter(
+        "colour_frames",
+        10,
+        "frames",
+        "frames of each recording whose blobs fit each camera's white balance",
+        low=1,
+    ),
+    Parameter(
+        "neutral_gain_tolerance",
+        0.08,
+        "",
+        "white-balance gains within this fraction of 1 are taken as 1",
+        low=0,
     ),
 )
 

@@ -22,6 +22,7 @@ from workbench.model import CameraCalibration, GridObservation
 from workbench.scene import CalibrationRecording
 from workbench.vision.blobs import Blob, ColourMatch, find_blobs, hsv_from_rgb
 from workbench.vision.calibrate import triangulate
+from workbench.vision.colour import WhiteBalance
 from workbench.vision.dlt import CalibrationInputError
 
 MERGED_AREA_RATIO = 1.6  # a marker blob this much larger than usual has merged with another
@@ -79,9 +80,14 @@ class GridObserver:
         self.static_tolerance_px = static_tolerance_px
 
     def observe(
-        self, recording: CalibrationRecording, colour: ColourMatch, progress: Progress
+        self,
+        recording: CalibrationRecording,
+        colour: ColourMatch,
+        progress: Progress,
+        balances: Mapping[str, WhiteBalance] | None = None,
     ) -> FittedGrid:
-        """The median marker pixel of every grid point in every camera.
+        """The median marker pixel of every grid point in every camera, each camera's frames
+        corrected by its white balance in `balances` (none: taken as they are).
 
         A rest frame where the marker is hidden, or where its blob has merged with another
         (much larger than usual), is not used; a grid point left without any rest frame in
@@ -93,8 +99,9 @@ class GridObserver:
         pixels: dict[str, np.ndarray] = {}
         reasons: dict[int, list[str]] = {}
         for camera, video in recording.videos.items():
+            balance = (balances or {}).get(camera, WhiteBalance())
             blobs = self._blobs_at(
-                video.frames(),
+                map(balance.corrected, video.frames()),
                 set(rest_frames.tolist()),
                 colour,
                 progress,
