@@ -339,14 +339,17 @@ def test_without_timestamps_the_cameras_have_no_frame_times(tiny_scene: Path) ->
     assert scene.calibrations["left"].frame_times_s is None
 
 
-def test_a_lower_bitrate_gives_a_smaller_lossier_video(tmp_path: Path) -> None:
+@pytest.mark.parametrize("codec", ["mp4v", "h264"])
+def test_a_lower_bitrate_gives_a_smaller_lossier_video(tmp_path: Path, codec: str) -> None:
+    """Either codec, read back by OpenCV frame for frame: fewer bytes and larger errors at a
+    lower bitrate."""
     rng = np.random.default_rng(2)
     base = rng.integers(0, 255, (64, 96, 3)).astype(np.uint8)
     frames = [np.roll(base, k, axis=1) for k in range(10)]
     sizes, errors = [], []
     for bitrate in (20.0, 2000.0):
         path = tmp_path / f"b{bitrate:.0f}.mp4"
-        writer = FrameWriter(path, "mp4v", 10.0, (96, 64), 90, bitrate)
+        writer = FrameWriter(path, codec, 10.0, (96, 64), 90, bitrate)
         for frame in frames:
             writer.write(frame)
         writer.close()

@@ -19,7 +19,7 @@ from workbench.urdf import find_urdf, urdf_folders
 STOCK_TABLE_HEIGHT_M = 0.625
 STOCK_TABLE_SIZE_M = (1.5, 1.0)
 GRIPPER_MAX_OPENING_M = 0.08
-CODECS = ("mp4v", "MJPG", "png")
+CODECS = ("mp4v", "h264", "MJPG", "png")
 STEP_KINDS = ("rest", "slide", "carry")
 HAND_MARKER_PLACES = ("wrist", "thumb", "index")
 FINGER_RADIUS_M = 0.009  # the simulated hand's fingers (capsules)
