@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,6 @@ from workbench.robotics.feasibility import (
     top_down_grasps,
 )
 from workbench.robotics.kinematics import (
-    GRASP_FRAMES,
     jacobian,
     load_robot,
     manipulability,
@@ -33,6 +33,7 @@ from workbench.robotics.kinematics import (
     tool_pose,
 )
 from workbench.scene import load_scene
+from workbench.scene.specs import PANDA_GRIPPER
 from workbench.trajectory.align import (
     align_paths,
     energy_cost_m2,
@@ -164,18 +165,22 @@ def test_ik_reaches_a_top_down_grasp_within_tolerance(panda):
     np.testing.assert_allclose(tool_pose(robot, solution.joints_rad), target, atol=1e-3)
 
 
-def test_hand_fallback_puts_the_tool_on_the_hand_axis(panda):
+ON_THE_HAND = dataclasses.replace(PANDA_GRIPPER, tool_link="panda_hand", tool_offset_m=0.1034)
+"""The Panda's tool given as the hand link and an offset along its z instead of its own link."""
+
+
+def test_a_tool_offset_puts_the_tool_on_the_hand_axis(panda):
     grasp_target = load_robot(panda, PANDA)
-    hand = load_robot(panda, PANDA, GRASP_FRAMES[1:])
+    hand = load_robot(panda, PANDA, ON_THE_HAND)
     joints = grasp_target.rest_rad + 0.2
     along_z = tool_pose(hand, joints)[:3, 2]
     offset = tool_pose(grasp_target, joints)[:3, 3] - tool_pose(hand, joints)[:3, 3]
     np.testing.assert_allclose(offset, (0.105 - 0.1034) * along_z, atol=1e-6)
 
 
-@pytest.mark.parametrize("frames", [GRASP_FRAMES, GRASP_FRAMES[1:]])
-def test_jacobian_matches_finite_differences_of_the_tool_point(panda, frames):
-    robot = load_robot(panda, PANDA, frames)
+@pytest.mark.parametrize("gripper", [PANDA_GRIPPER, ON_THE_HAND])
+def test_jacobian_matches_finite_differences_of_the_tool_point(panda, gripper):
+    robot = load_robot(panda, PANDA, gripper)
     joints = robot.rest_rad + np.linspace(-0.3, 0.3, len(robot.rest_rad))
     analytic = jacobian(robot, joints)[:3]
     step = 1e-3

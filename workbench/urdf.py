@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ARM_JOINT_TYPES = ("revolute", "continuous")
+MOVABLE_JOINT_TYPES = (*ARM_JOINT_TYPES, "prismatic")
 UNBOUNDED_JOINT_TYPES = ("floating", "planar")
 
 
@@ -59,6 +60,15 @@ class UrdfModel:
     def arm_joint_count(self) -> int:
         """How many revolute (or continuous) joints the model declares."""
         return sum(joint.type in ARM_JOINT_TYPES for joint in self.joints)
+
+    def arm_joints(self, fingers: Sequence[str]) -> tuple[str, ...]:
+        """The names of the movable joints (revolute, continuous, prismatic) other than the
+        `fingers`, in the file's order."""
+        return tuple(
+            joint.name
+            for joint in self.joints
+            if joint.type in MOVABLE_JOINT_TYPES and joint.name not in fingers
+        )
 
     def reach_m(self, link: str | None = None) -> float:
         """An upper bound (m) of how far `link` (None: any link) gets from the base link's

@@ -80,22 +80,30 @@ class Timeline:
 
 
 def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
-    """Gear the two fingers of every robot together and set the contact friction."""
+    """Gear every robot's finger joints to its first one, as its gripper spec couples them
+    (in proportion to their travel), and set the contact friction."""
     for robot in cell.robots.values():
-        left, right = robot.kinematics.finger_joints
-        gear = p.createConstraint(
-            robot.body,
-            left,
-            robot.body,
-            right,
-            p.JOINT_GEAR,
-            [1, 0, 0],
-            [0, 0, 0],
-            [0, 0, 0],
-            physicsClientId=cell.client,
+        first, *others = robot.kinematics.finger_joints
+        spans = np.subtract(
+            robot.kinematics.gripper.finger_open, robot.kinematics.gripper.finger_closed
         )
-        p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=cell.client)
-        for finger in (left, right):
+        for joint, span in zip(others, spans[1:], strict=True):
+            gear = p.createConstraint(
+                robot.body,
+                first,
+                robot.body,
+                joint,
+                p.JOINT_GEAR,
+                [1, 0, 0],
+                [0, 0, 0],
+                [0, 0, 0],
+                physicsClientId=cell.client,
+            )
+            ratio = -float(spans[0] / span)
+            p.changeConstraint(
+                gear, gearRatio=ratio, erp=0.1, maxForce=50, physicsClientId=cell.client
+            )
+        for finger in robot.kinematics.finger_joints:
             p.changeDynamics(
                 robot.body,
                 finger,

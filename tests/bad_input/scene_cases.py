@@ -50,6 +50,11 @@ def write_file(relative: str, content: str | bytes | None) -> Setup:
     return setup
 
 
+def gripper(**fields: object) -> Callable[[dict], object]:
+    """A change giving the robot the Panda's gripper preset with `fields` over it."""
+    return lambda s: s["robots"][0].update(gripper={"preset": "panda", **fields})
+
+
 def with_urdf(text: str) -> Setup:
     """A setup that gives the robot a URDF of its own, beside scene.toml, holding `text`."""
 
@@ -171,6 +176,29 @@ SCENE_CASES = [
          edit_settings(placement(home=[0.0] * 6))),
     Case("marker link not in the URDF", RUN, ("'calibration.marker.link'", "panda_hand"),
          edit_settings(lambda s: s["calibration"]["marker"].update(link="hand"))),
+    Case("gripper preset unknown", RUN, ("'robots[0].gripper'", "['panda'", "'kuka'"),
+         edit_settings(lambda s: s["robots"][0].update(gripper="kuka"))),
+    Case("gripper neither preset nor table", RUN, ("'robots[0].gripper'", "a gripper preset"),
+         edit_settings(lambda s: s["robots"][0].update(gripper=3))),
+    Case("gripper hand link not in the URDF", RUN,
+         ("'robots[0].gripper.hand'", "a link of franka_panda/panda.urdf", "'panda_palm'"),
+         edit_settings(gripper(hand="panda_palm"))),
+    Case("gripper tool link not in the URDF", RUN, ("'robots[0].gripper.tool'", "'tcp'"),
+         edit_settings(gripper(tool="tcp"))),
+    Case("gripper finger joint not in the URDF", RUN,
+         ("'robots[0].gripper.finger_joints'", "movable joints", "panda_finger_joint9"),
+         edit_settings(gripper(finger_joints=["panda_finger_joint1", "panda_finger_joint9"]))),
+    Case("gripper finger positions of another count", RUN,
+         ("'robots[0].gripper.finger_open'", "2 positions, one per finger joint"),
+         edit_settings(gripper(finger_open=[0.04]))),
+    Case("gripper rest posture of 6 joints", RUN,
+         ("'robots[0].gripper.home'", "7 angles (deg), one per arm joint"),
+         edit_settings(gripper(home=[0.0] * 6))),
+    Case("gripper field unknown", RUN, ("'robots[0].gripper'", "'finger_joint'"),
+         edit_settings(gripper(finger_joint="panda_finger_joint1"))),
+    Case("gripper without a preset lacks a field", RUN,
+         ("'robots[0].gripper.finger'", "a non-empty string, found nothing"),
+         edit_settings(lambda s: s["robots"][0].update(gripper={"hand": "panda_hand"}))),
 ]  # fmt: skip
 
 RECORDING_CASES = [

@@ -28,6 +28,7 @@ from workbench.robotics.kinematics import (
     solve_ik,
 )
 from workbench.robotics.limits import FeasibilityLimits
+from workbench.scene.specs import PANDA_GRIPPER, GripperSpec
 from workbench.trajectory.align import spaced_indices
 
 TOP_DOWN = np.diag([1.0, -1.0, -1.0])
@@ -71,13 +72,18 @@ class FeasibilityChecker:
     """Checks paths against robots in one PyBullet DIRECT client, open while in a `with` block.
 
     `robots` maps a robot name to its URDF and T_ref_from_robot; they are tried in order.
+    `grippers` gives a robot's gripper and tool (absent: the Panda's).
     """
 
     def __init__(
-        self, robots: Mapping[str, tuple[Path, np.ndarray]], limits: FeasibilityLimits
+        self,
+        robots: Mapping[str, tuple[Path, np.ndarray]],
+        limits: FeasibilityLimits,
+        grippers: Mapping[str, GripperSpec] | None = None,
     ) -> None:
         self.robots = dict(robots)
         self.limits = limits
+        self.grippers = dict(grippers or {})
         self._client: int | None = None
         self._loaded: dict[str, Robot] = {}
 
@@ -85,7 +91,8 @@ class FeasibilityChecker:
         self._client = p.connect(p.DIRECT)
         try:
             self._loaded = {
-                name: load_robot(self._client, urdf) for name, (urdf, _) in self.robots.items()
+                name: load_robot(self._client, urdf, self.grippers.get(name, PANDA_GRIPPER))
+                for name, (urdf, _) in self.robots.items()
             }
         except BaseException:
             self.__exit__(None, None, None)

@@ -2,7 +2,8 @@
 
 Everything is in the tool frame (the grasp point between the fingertips): z is the approach
 direction (from the hand towards the fingertips), y the closing axis, x = y cross z. The
-shape comes from the robot's URDF: its palm and finger collision meshes enclosed in boxes.
+shape comes from the robot's URDF and its gripper spec (the scene's `[[robots]] gripper`):
+the palm and finger collision meshes enclosed in boxes.
 """
 
 from __future__ import annotations
@@ -14,9 +15,12 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 import numpy as np
+import pybullet as p
 import trimesh
 
-from workbench.geometry import transform_from_rotation_translation
+from workbench.geometry import transform_from_rotation_translation, transform_points
+from workbench.robotics.kinematics import Robot, link_pose, load_robot, tool_pose
+from workbench.scene.specs import PANDA_GRIPPER, GripperSpec
 
 
 @dataclass(frozen=True)
@@ -57,60 +61,58 @@ class Gripper:
         return self.finger.upper_m[2]
 
 
-@dataclass(frozen=True)
-class GripperLinks:
-    """Which URDF links make the gripper: the palm, the finger that opens towards +y, and the
-    tool (grasp) frame, all children of the palm link."""
-
-    palm: str = "panda_hand"
-    finger: str = "panda_leftfinger"
-    tool: str = "panda_grasptarget"
-
-
 @cache
-def gripper_from_urdf(urdf: Path, links: GripperLinks = GripperLinks()) -> Gripper:
-    """The gripper of a robot URDF: its palm's and finger's collision meshes (read with trimesh)
-    enclosed in boxes, placed in the tool frame; the span from the finger joint's limit."""
+def gripper_from_urdf(urdf: Path, spec: GripperSpec = PANDA_GRIPPER) -> Gripper:
+    """The gripper of a robot URDF as `spec` names its parts: the palm's and finger's
+    collision meshes (read with trimesh) enclosed in boxes in the tool frame, the fingers
+    closed (forward kinematics in a private PyBullet client); the span is the spec's."""
+    client = p.connect(p.DIRECT)
+    try:
+        robot = load_robot(client, urdf, spec)
+        links = {name: index for index, name in enumerate(_link_names(robot))}
+        closed = dict(zip(spec.finger_joints, spec.finger_positions(0.0), strict=True))
+        rest = [closed.get(name, 0.0) for name in robot.joint_names]
+        T_base_from_tool = tool_pose(robot, np.array(rest))
+        T_tool_from_base = np.linalg.inv(T_base_from_tool)
+        palm, finger = (
+            _box(_mesh_corners(urdf, link), T_tool_from_base @ link_pose(robot, links[link]))
+            for link in (spec.hand_link, spec.finger_link)
+        )
+    finally:
+        p.disconnect(client)
+    return Gripper(palm=palm, finger=finger, max_opening_m=spec.max_opening_m)
+
+
+def _link_names(robot: Robot) -> list[str]:
+    count = p.getNumJoints(robot.body, physicsClientId=robot.client)
+    return [
+        p.getJointInfo(robot.body, j, physicsClientId=robot.client)[12].decode()
+        for j in range(count)
+    ]
+
+
+def _box(corners: np.ndarray, T_tool_from_link: np.ndarray) -> Box:
+    """The axis-aligned box (tool frame) enclosing link-frame corners [8, 3]."""
+    points = transform_points(T_tool_from_link, corners)
+    return Box(tuple(points.min(axis=0)), tuple(points.max(axis=0)))
+
+
+def _mesh_corners(urdf: Path, link: str) -> np.ndarray:
+    """The corners [8, 3] of the box enclosing a link's collision mesh, in the link frame."""
     root = ElementTree.parse(urdf).getroot()
-    tool_joint = _joint_to(root, links.tool)
-    finger_joint = _joint_to(root, links.finger)
-    tool_offset = _origin(tool_joint)
-    palm_lower, palm_upper = _mesh_bounds(root, links.palm, urdf.parent)
-    finger_lower, finger_upper = _mesh_bounds(root, links.finger, urdf.parent)
-    finger_offset = _origin(finger_joint)
-    return Gripper(
-        palm=Box(tuple(palm_lower - tool_offset), tuple(palm_upper - tool_offset)),
-        finger=Box(
-            tuple(finger_lower + finger_offset - tool_offset),
-            tuple(finger_upper + finger_offset - tool_offset),
-        ),
-        max_opening_m=2 * float(finger_joint.find("limit").get("upper")),
-    )
-
-
-def _joint_to(root: ElementTree.Element, child: str) -> ElementTree.Element:
-    for joint in root.iter("joint"):
-        if joint.find("child").get("link") == child:
-            return joint
-    raise ValueError(f"the URDF has no joint to the link {child!r}")
+    for element in root.iter("link"):
+        if element.get("name") == link:
+            collision = element.find("collision")
+            mesh = collision.find("geometry/mesh")
+            path = urdf.parent / mesh.get("filename").removeprefix("package://")
+            bounds = trimesh.load(path, force="mesh").bounds + _origin(collision)
+            return Box(tuple(bounds[0]), tuple(bounds[1])).corners()
+    raise ValueError(f"the URDF has no link {link!r}")
 
 
 def _origin(element: ElementTree.Element) -> np.ndarray:
     origin = element.find("origin")
     return np.zeros(3) if origin is None else np.array(origin.get("xyz", "0 0 0").split(), float)
-
-
-def _mesh_bounds(
-    root: ElementTree.Element, link: str, folder: Path
-) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper corners of a link's collision mesh, in the link frame."""
-    for element in root.iter("link"):
-        if element.get("name") == link:
-            mesh = element.find("collision/geometry/mesh")
-            path = folder / mesh.get("filename").removeprefix("package://")
-            bounds = trimesh.load(path, force="mesh").bounds + _origin(element.find("collision"))
-            return bounds[0], bounds[1]
-    raise ValueError(f"the URDF has no link {link!r}")
 
 
 @dataclass(frozen=True)

@@ -2,13 +2,12 @@
 
 `load_robot` loads an arm into a PyBullet client that the caller opened (DIRECT mode) and will
 close; the other functions take the `Robot` it returns. Poses are 4x4 transforms in the robot's
-own base frame (metres). The tool is the grasp frame: a named link, or a link with an offset
-along its z axis.
+own base frame (metres). The tool is the grasp frame the robot's gripper spec names: a link,
+with an offset along its z axis.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,9 +16,7 @@ import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from workbench.geometry import transform_from_rotation_translation
-
-GRASP_FRAMES = (("panda_grasptarget", 0.0), ("panda_hand", 0.1034))
-"""Candidate grasp frames (link name, offset along its z in metres), the first present wins."""
+from workbench.scene.specs import PANDA_GRIPPER, GripperSpec
 
 
 @dataclass(frozen=True)
@@ -27,7 +24,8 @@ class Robot:
     """An arm loaded at the identity base of a PyBullet client.
 
     `joints` are the movable joints in PyBullet's degree-of-freedom order (the order of IK
-    solutions); `chain` marks those that move the tool; limits and rest posture in radians.
+    solutions), the gripper's finger joints among them; `chain` marks those that move the tool;
+    limits and rest posture in radians.
     """
 
     client: int
@@ -51,17 +49,15 @@ class IKSolution:
     angle_error_deg: float
 
 
-def _find_tool(
-    client: int, body: int, grasp_frames: Sequence[tuple[str, float]]
-) -> tuple[int, float]:
+def _find_link(client: int, body: int, name: str) -> int:
+    """The index of the link `name` of a loaded body; ValueError when it has none."""
     links = {
         p.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
         for j in range(p.getNumJoints(body, physicsClientId=client))
     }
-    for name, offset_m in grasp_frames:
-        if name in links:
-            return links[name], offset_m
-    raise ValueError(f"robot has none of the grasp links {[name for name, _ in grasp_frames]}")
+    if name not in links:
+        raise ValueError(f"robot has no link {name!r} (links: {sorted(links)})")
+    return links[name]
 
 
 def _ancestors(client: int, body: int, link: int) -> set[int]:
@@ -72,12 +68,11 @@ def _ancestors(client: int, body: int, link: int) -> set[int]:
     return chain
 
 
-def load_robot(
-    client: int, urdf: Path, grasp_frames: Sequence[tuple[str, float]] = GRASP_FRAMES
-) -> Robot:
-    """Load `urdf` with a fixed base at the origin; the rest posture is mid-range."""
+def load_robot(client: int, urdf: Path, gripper: GripperSpec = PANDA_GRIPPER) -> Robot:
+    """Load `urdf` with a fixed base at the origin, its tool where `gripper` says; the rest
+    posture is mid-range."""
     body = p.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
-    tool_link, offset_m = _find_tool(client, body, grasp_frames)
+    tool_link, offset_m = _find_link(client, body, gripper.tool_link), gripper.tool_offset_m
     infos = [
         p.getJointInfo(body, j, physicsClientId=client)
         for j in range(p.getNumJoints(body, physicsClientId=client))
@@ -106,9 +101,10 @@ def set_joints(robot: Robot, joints_rad: np.ndarray) -> None:
         p.resetJointState(robot.body, joint, float(angle), physicsClientId=robot.client)
 
 
-def _link_transform(robot: Robot) -> np.ndarray:
+def link_pose(robot: Robot, link: int) -> np.ndarray:
+    """The 4x4 pose of a link's frame in the base frame, as the joints stand now."""
     state = p.getLinkState(
-        robot.body, robot.tool_link, computeForwardKinematics=True, physicsClientId=robot.client
+        robot.body, link, computeForwardKinematics=True, physicsClientId=robot.client
     )
     return transform_from_rotation_translation(Rotation.from_quat(state[5]).as_matrix(), state[4])
 
@@ -116,7 +112,7 @@ def _link_transform(robot: Robot) -> np.ndarray:
 def tool_pose(robot: Robot, joints_rad: np.ndarray) -> np.ndarray:
     """Forward kinematics: the 4x4 tool pose in the robot's base frame at `joints_rad`."""
     set_joints(robot, joints_rad)
-    return _link_transform(robot) @ robot.T_link_from_tool
+    return link_pose(robot, robot.tool_link) @ robot.T_link_from_tool
 
 
 def _ik_pass(robot: Robot, T_link: np.ndarray, seed_rad: np.ndarray, settings: dict) -> np.ndarray:

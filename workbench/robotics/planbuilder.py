@@ -451,9 +451,9 @@ def planning_arms(
         yield [
             Arm(
                 name,
-                load_robot(client, scene.robots[name].urdf),
+                load_robot(client, scene.robots[name].urdf, scene.robots[name].gripper),
                 calibration.robots[name].T_ref_from_robot,
-                gripper_from_urdf(scene.robots[name].urdf),
+                gripper_from_urdf(scene.robots[name].urdf, scene.robots[name].gripper),
                 plane,
                 limits,
             )

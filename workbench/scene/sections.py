@@ -14,9 +14,16 @@ from typing import Any
 import numpy as np
 
 from workbench.scene import specs
-from workbench.scene.fields import MISSING, TomlFields
+from workbench.scene.fields import MISSING, TomlFields, join
 from workbench.scene.names import is_plain_name
-from workbench.urdf import UrdfError, find_urdf, read_urdf, stays_inside
+from workbench.urdf import (
+    MOVABLE_JOINT_TYPES,
+    UrdfError,
+    UrdfModel,
+    find_urdf,
+    read_urdf,
+    stays_inside,
+)
 
 URDF_EXPECTED = "a URDF (XML whose root is <robot>, with at least one <link>)"
 MARKER_SPREAD_M = 1e-3
@@ -160,10 +167,151 @@ def read_robots(
     of the model `folders`."""
     items = fields.tables(settings, "robots", "", 1)
     names = unique_names(fields, items, "robots", plain=True)
-    return {
-        name: specs.RobotSpec(name, *_read_urdf(fields, item, f"robots[{i}]", root, folders))
-        for i, (name, item) in enumerate(zip(names, items, strict=True))
+    robots = {}
+    for i, (name, item) in enumerate(zip(names, items, strict=True)):
+        urdf, given = _read_urdf(fields, item, f"robots[{i}]", root, folders)
+        gripper = read_gripper(fields, item, f"robots[{i}]", urdf, given)
+        robots[name] = specs.RobotSpec(name, urdf, given, gripper)
+    return robots
+
+
+GRIPPER_EXPECTED = (
+    f"a gripper preset (one of {sorted(specs.GRIPPER_PRESETS)}) or a table of the gripper's "
+    "fields (docs/scene-format.md)"
+)
+GRIPPER_FIELDS = {
+    "hand": "hand_link",
+    "finger": "finger_link",
+    "finger_joints": "finger_joints",
+    "finger_open": "finger_open",
+    "finger_closed": "finger_closed",
+    "max_opening": "max_opening_m",
+    "tool": "tool_link",
+    "tool_offset": "tool_offset_m",
+    "home": "home_deg",
+}
+"""A `gripper` table's keys and the GripperSpec fields they fill."""
+
+
+def gripper_fields(gripper: specs.GripperSpec) -> dict[str, Any]:
+    """A robot's `gripper` as scene.toml writes it: nothing for the default (the Panda's), a
+    preset's name, or the table of every field."""
+    if gripper == specs.PANDA_GRIPPER:
+        return {}
+    if gripper.preset is not None and gripper == specs.GRIPPER_PRESETS[gripper.preset]:
+        return {"gripper": gripper.preset}
+    table = {key: getattr(gripper, attribute) for key, attribute in GRIPPER_FIELDS.items()}
+    return {"gripper": {key: list(v) if isinstance(v, tuple) else v for key, v in table.items()}}
+
+
+def read_gripper(
+    fields: TomlFields, item: Mapping[str, Any], where: str, urdf: Path, urdf_name: str
+) -> specs.GripperSpec:
+    """A robot's optional `gripper`: a preset's name, or a table of fields starting from its
+    `preset` (without one every field but `finger_closed` and `tool_offset` is required);
+    checked against the URDF. Absent: the first preset that fits the URDF, else the Panda's
+    (a model without a gripper, which no stage that moves it accepts)."""
+    model = read_urdf(urdf)
+    given = fields.value(
+        item, "gripper", where, GRIPPER_EXPECTED, lambda v: isinstance(v, str | Mapping), None
+    )
+    if given is None:
+        fitting = (
+            g
+            for g in specs.GRIPPER_PRESETS.values()
+            if _gripper_problem(g, model, urdf_name) is None
+        )
+        return next(fitting, specs.PANDA_GRIPPER)
+    if isinstance(given, str):
+        if given not in specs.GRIPPER_PRESETS:
+            raise fields.fail(join(where, "gripper"), GRIPPER_EXPECTED, given)
+        _check_gripper(
+            fields, join(where, "gripper"), specs.GRIPPER_PRESETS[given], model, urdf_name
+        )
+        return specs.GRIPPER_PRESETS[given]
+    where = join(where, "gripper")
+    preset = fields.string(given, "preset", where, None, choices=tuple(specs.GRIPPER_PRESETS))
+    base = specs.GRIPPER_PRESETS.get(preset)
+    found = {
+        attribute: _gripper_field(fields, given, where, key, base)
+        for key, attribute in GRIPPER_FIELDS.items()
     }
+    if found["finger_closed"] is None:
+        found["finger_closed"] = (0.0,) * len(found["finger_joints"])
+    overridden = any(key in given for key in GRIPPER_FIELDS)
+    gripper = specs.GripperSpec(**found, preset=None if overridden else preset)
+    _check_gripper(fields, where, gripper, model, urdf_name)
+    return gripper
+
+
+def _gripper_field(
+    fields: TomlFields,
+    table: Mapping[str, Any],
+    where: str,
+    key: str,
+    base: specs.GripperSpec | None,
+) -> Any:
+    """One field of a `gripper` table; its default the preset's, else none (required), except
+    `finger_closed` (None: all 0) and `tool_offset` (0)."""
+    fallback = {"finger_closed": None, "tool_offset": 0.0}.get(key, MISSING)
+    default = fallback if base is None else getattr(base, GRIPPER_FIELDS[key])
+    if key in ("hand", "finger", "tool"):
+        return fields.string(table, key, where, default)
+    if key == "finger_joints":
+        names = fields.value(
+            table,
+            key,
+            where,
+            "an array of joint names",
+            lambda v: isinstance(v, list) and v and all(isinstance(n, str) for n in v),
+            default,
+        )
+        return tuple(names)
+    if key in ("max_opening", "tool_offset"):
+        return fields.number(table, key, where, default, positive=key == "max_opening")
+    return fields.vector(table, key, where, None, default)
+
+
+def _check_gripper(
+    fields: TomlFields,
+    where: str,
+    gripper: specs.GripperSpec,
+    model: UrdfModel,
+    urdf_name: str,
+) -> None:
+    """Refuse a gripper that does not fit the URDF (`_gripper_problem`)."""
+    problem = _gripper_problem(gripper, model, urdf_name)
+    if problem is not None:
+        key, expected, found = problem
+        raise fields.fail(join(where, key), expected, found)
+
+
+def _gripper_problem(
+    gripper: specs.GripperSpec, model: UrdfModel, urdf_name: str
+) -> tuple[str, str, Any] | None:
+    """The first misfit of a gripper and a URDF (its key, what was expected, what was found):
+    a link or finger joint the URDF lacks, or finger positions and a rest posture that do not
+    match the finger joints and the arm joints in number; None when it fits."""
+    for key in ("hand", "finger", "tool"):
+        name = getattr(gripper, GRIPPER_FIELDS[key])
+        if name not in model.links:
+            return key, f"a link of {urdf_name}, one of {list(model.links)}", name
+    movable = [joint.name for joint in model.joints if joint.type in MOVABLE_JOINT_TYPES]
+    if not set(gripper.finger_joints) <= set(movable):
+        return (
+            "finger_joints",
+            f"movable joints of {urdf_name}, among {movable}",
+            list(gripper.finger_joints),
+        )
+    count = len(gripper.finger_joints)
+    for key in ("finger_open", "finger_closed"):
+        if len(getattr(gripper, key)) != count:
+            return key, f"{count} positions, one per finger joint", list(getattr(gripper, key))
+    arm = model.arm_joints(gripper.finger_joints)
+    if len(gripper.home_deg) != len(arm):
+        expected = f"{len(arm)} angles (deg), one per arm joint of {urdf_name} {list(arm)}"
+        return "home", expected, list(gripper.home_deg)
+    return None
 
 
 def _read_urdf(
@@ -219,7 +367,7 @@ def _read_placement(
         base_position_m=fields.vector(table, "base_position", where, 3),
         base_rpy_deg=fields.vector(table, "base_rpy", where, 3, default.base_rpy_deg),
         joint_offsets_deg=_joint_vector(fields, table, where, "joint_offsets", robot, ()),
-        home_deg=_joint_vector(fields, table, where, "home", robot, default.home_deg),
+        home_deg=_joint_vector(fields, table, where, "home", robot, robot.gripper.home_deg),
     )
 
 
@@ -231,9 +379,10 @@ def _joint_vector(
     robot: specs.RobotSpec,
     default: tuple[float, ...],
 ) -> tuple[float, ...]:
-    """Angles (deg), one per arm joint of the robot's URDF; `default` when absent."""
+    """Angles (deg), one per arm joint of the robot's URDF (its movable joints but the
+    fingers); `default` when absent."""
     angles = fields.vector(table, key, where, None, default)
-    count = read_urdf(robot.urdf).arm_joint_count
+    count = len(read_urdf(robot.urdf).arm_joints(robot.gripper.finger_joints))
     if angles and len(angles) != count:
         expected = f"{count} angles (deg), one per arm joint of {robot.urdf_name}"
         raise fields.fail(f"{where}.{key}", expected, list(angles) if key in table else MISSING)

@@ -13,8 +13,6 @@ from pathlib import Path
 Vector3 = tuple[float, float, float]
 Color = tuple[int, int, int]
 
-PANDA_HOME_DEG = (0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0)
-"""The joint angles a Franka Panda rests at out of the way, deg."""
 TABLE_CENTER_XY_M = (0.5, 0.0)
 """Where the simulated cell's table stands (world x, y; m) unless a scene or recipe says."""
 
@@ -82,13 +80,88 @@ class HandSpec:
 
 
 @dataclass(frozen=True)
+class GripperSpec:
+    """A robot's parallel gripper and tool, by the names of its URDF (docs/scene-format.md).
+
+    `hand_link`: the palm, whose collision shape is the gripper's back and which carries the
+    calibration marker; `finger_link`: the finger that opens towards the tool's +y (the other
+    is its mirror image); `finger_joints`: every joint that moves the fingers, each at
+    `finger_closed[i]` when they touch and `finger_open[i]` at `max_opening_m` (in between:
+    linear in the opening; metres or radians, as the joint), geared together in the
+    simulator; `tool_link` and `tool_offset_m` (along that link's z): the grasp point between
+    the fingertips; `home_deg`: the arm's rest posture out of the way (one angle per arm
+    joint). `preset` names the preset it came from (None: given field by field).
+    """
+
+    hand_link: str
+    finger_link: str
+    finger_joints: tuple[str, ...]
+    finger_open: tuple[float, ...]
+    finger_closed: tuple[float, ...]
+    max_opening_m: float
+    tool_link: str
+    tool_offset_m: float
+    home_deg: tuple[float, ...]
+    preset: str | None = None
+
+    def finger_positions(self, opening_m: float) -> list[float]:
+        """Each finger joint's position for a distance between the fingers (m)."""
+        return [
+            closed + opening_m * ((opened - closed) / self.max_opening_m)
+            for opened, closed in zip(self.finger_open, self.finger_closed, strict=True)
+        ]
+
+
+PANDA_GRIPPER = GripperSpec(
+    hand_link="panda_hand",
+    finger_link="panda_leftfinger",
+    finger_joints=("panda_finger_joint1", "panda_finger_joint2"),
+    finger_open=(0.04, 0.04),
+    finger_closed=(0.0, 0.0),
+    max_opening_m=0.08,
+    tool_link="panda_grasptarget",
+    tool_offset_m=0.0,
+    home_deg=(0.0, -60.0, 0.0, -150.0, 0.0, 95.0, 45.0),
+    preset="panda",
+)
+"""The Franka Panda's hand (pybullet_data's franka_panda/panda.urdf)."""
+XARM6_GRIPPER = GripperSpec(
+    hand_link="xarm_gripper_base_link",
+    finger_link="left_finger",
+    finger_joints=(
+        "drive_joint",
+        "left_finger_joint",
+        "left_inner_knuckle_joint",
+        "right_outer_knuckle_joint",
+        "right_finger_joint",
+        "right_inner_knuckle_joint",
+    ),
+    finger_open=(0.0,) * 6,
+    finger_closed=(0.85,) * 6,
+    max_opening_m=0.088,
+    tool_link="xarm_gripper_base_link",
+    tool_offset_m=0.16,
+    home_deg=(0.0, -60.0, -30.0, 0.0, 90.0, 0.0),
+    preset="xarm6",
+)
+"""The UFactory xArm 6's gripper (pybullet_data's xarm/xarm6_with_gripper.urdf): a linkage whose
+six joints turn together (0 rad open, 0.85 rad closed; the opening is close to linear in the
+angle); the tool point 0.16 m out from the gripper's base, 15 mm inside the fingertips."""
+GRIPPER_PRESETS = {"panda": PANDA_GRIPPER, "xarm6": XARM6_GRIPPER}
+"""The grippers a scene or recipe names by `gripper = "<preset>"`."""
+PANDA_HOME_DEG = PANDA_GRIPPER.home_deg
+"""The joint angles a Franka Panda rests at out of the way, deg."""
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """A robot of the cell: `urdf` is the model's absolute path, `urdf_name` the name the file
-    gave (relative to it or to a model folder)."""
+    gave (relative to it or to a model folder), `gripper` its gripper and tool."""
 
     name: str
     urdf: Path
     urdf_name: str
+    gripper: GripperSpec = PANDA_GRIPPER
 
 
 @dataclass(frozen=True)

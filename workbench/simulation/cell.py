@@ -1,4 +1,4 @@
-"""The simulated robot cell: table, Panda arms with hand markers, the marked carton, a hand.
+"""The simulated robot cell: table, robot arms with hand markers, the marked carton, a hand.
 
 `build_cell` puts everything into a PyBullet client the caller owns, so the renderer and a
 physics executor use the very same cell. Robot joint angles are always *commanded* angles:
@@ -29,6 +29,7 @@ from workbench.scene import (
     RobotSpec,
     Scene,
 )
+from workbench.scene.specs import PANDA_GRIPPER, GripperSpec
 from workbench.simulation.recipe import (
     FINGER_RADIUS_M,
     PALM_CENTRE_M,
@@ -38,7 +39,6 @@ from workbench.simulation.recipe import (
     Recipe,
 )
 
-HAND_LINK = "panda_hand"
 IK_ITERATIONS = 200
 IK_RESIDUAL_M = 1e-5
 IK_TOLERANCE_M = 1e-4
@@ -103,29 +103,36 @@ def _rgba(color: tuple[int, int, int]) -> list[float]:
     return [c / 255 for c in color] + [1.0]
 
 
-def _joint_indices(body: int, client: int) -> tuple[list[int], list[int], int]:
-    """Revolute arm joints, prismatic finger joints and the hand link of a loaded robot."""
-    arm, fingers, hand = [], [], -1
-    for j in range(p.getNumJoints(body, physicsClientId=client)):
-        info = p.getJointInfo(body, j, physicsClientId=client)
-        if info[2] == p.JOINT_REVOLUTE:
-            arm.append(j)
-        elif info[2] == p.JOINT_PRISMATIC:
-            fingers.append(j)
-        if info[12].decode() == HAND_LINK:
-            hand = j
-    if hand < 0:
-        raise ValueError(f"robot URDF has no link named {HAND_LINK!r}")
-    return arm, fingers, hand
+def _joint_indices(
+    body: int, client: int, gripper: GripperSpec
+) -> tuple[list[int], list[int], int]:
+    """The arm joints (movable, not the fingers'), the finger joints in the gripper spec's
+    order and the hand link of a loaded robot."""
+    count = p.getNumJoints(body, physicsClientId=client)
+    infos = [p.getJointInfo(body, j, physicsClientId=client) for j in range(count)]
+    joints = {info[1].decode(): info[0] for info in infos}
+    links = {info[12].decode(): info[0] for info in infos}
+    missing = [name for name in gripper.finger_joints if name not in joints]
+    if missing or gripper.hand_link not in links:
+        raise ValueError(
+            f"robot URDF lacks the gripper's finger joints {missing} or hand link "
+            f"{gripper.hand_link!r}"
+        )
+    fingers = [joints[name] for name in gripper.finger_joints]
+    arm = [info[0] for info in infos if info[2] != p.JOINT_FIXED and info[0] not in fingers]
+    return arm, fingers, links[gripper.hand_link]
 
 
 class Kinematics:
     """Forward and inverse kinematics of one robot in its own base frame (private client)."""
 
-    def __init__(self, urdf_path: str) -> None:
+    def __init__(self, urdf_path: str, gripper: GripperSpec = PANDA_GRIPPER) -> None:
         self.client = p.connect(p.DIRECT)
         self.body = p.loadURDF(urdf_path, useFixedBase=True, physicsClientId=self.client)
-        self.arm_joints, self.finger_joints, self.hand_link = _joint_indices(self.body, self.client)
+        self.gripper = gripper
+        self.arm_joints, self.finger_joints, self.hand_link = _joint_indices(
+            self.body, self.client, gripper
+        )
 
     def _reset(self, angles_rad: np.ndarray) -> None:
         for joint, angle in zip(self.arm_joints, angles_rad, strict=True):
@@ -238,8 +245,11 @@ class Cell:
         arm = robot.kinematics.arm_joints
         for joint, angle in zip(arm, robot.true_angles(commanded_rad), strict=True):
             p.resetJointState(robot.body, joint, float(angle), physicsClientId=self.client)
-        for joint in robot.kinematics.finger_joints:
-            p.resetJointState(robot.body, joint, gripper_opening_m / 2, physicsClientId=self.client)
+        k = robot.kinematics
+        for joint, position in zip(
+            k.finger_joints, k.gripper.finger_positions(gripper_opening_m), strict=True
+        ):
+            p.resetJointState(robot.body, joint, position, physicsClientId=self.client)
 
     def drive_robot(
         self, name: str, commanded_rad: np.ndarray, gripper_opening_m: float, force_n: float = 100.0
@@ -258,7 +268,7 @@ class Cell:
             robot.body,
             k.finger_joints,
             p.POSITION_CONTROL,
-            targetPositions=[gripper_opening_m / 2] * len(k.finger_joints),
+            targetPositions=k.gripper.finger_positions(gripper_opening_m),
             forces=[force_n] * len(k.finger_joints),
             physicsClientId=self.client,
         )
@@ -364,7 +374,7 @@ def _build_robot(
     T = T_world_from_base(placement)
     position, quat = pose_from_matrix(T)
     body = p.loadURDF(str(spec.urdf), position, quat, useFixedBase=True, physicsClientId=client)
-    kinematics = Kinematics(str(spec.urdf))
+    kinematics = Kinematics(str(spec.urdf), spec.gripper)
     offsets_deg = placement.joint_offsets_deg or (0.0,) * len(kinematics.arm_joints)
     return CellRobot(
         name=spec.name,

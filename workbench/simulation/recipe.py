@@ -14,6 +14,7 @@ import numpy as np
 from workbench.errors import WorkbenchError
 from workbench.scene import specs
 from workbench.scene.fields import TomlFields, join
+from workbench.scene.sections import read_gripper
 from workbench.urdf import find_urdf, urdf_folders
 
 STOCK_TABLE_HEIGHT_M = 0.625
@@ -284,17 +285,19 @@ def _robot(
     if urdf is None:
         expected = "a URDF path relative to the recipe or inside pybullet_data"
         raise read.fail(join(where, "urdf"), expected, given)
+    gripper = read_gripper(read, t, where, urdf, given)
+    joints = len(gripper.home_deg)
     placement = specs.RobotPlacement(
         base_position_m=read.vector(t, "base_position", where, 3),
         base_rpy_deg=read.vector(t, "base_rpy", where, 3, [0.0, 0.0, 0.0]),
-        joint_offsets_deg=read.vector(t, "joint_offsets", where, 7, [0.0] * 7),
-        home_deg=read.vector(t, "home", where, 7, list(specs.PANDA_HOME_DEG)),
+        joint_offsets_deg=read.vector(t, "joint_offsets", where, joints, [0.0] * joints),
+        home_deg=read.vector(t, "home", where, joints, list(gripper.home_deg)),
     )
     grid = GridSpec(
         center_m=read.vector(t, "grid_center", where, 3, [0.5, 0.0, 0.2]),
         extent_m=read.vector(t, "grid_extent", where, 3, [0.3, 0.3, 0.2]),
     )
-    return specs.RobotSpec(name, urdf, given), placement, grid
+    return specs.RobotSpec(name, urdf, given, gripper), placement, grid
 
 
 def _calibration(

@@ -11,8 +11,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.io import write_csv, write_json, write_text
+from workbench.scene.sections import gripper_fields
 from workbench.simulation.camera import PIXEL_CONVENTION, Camera
-from workbench.simulation.cell import HAND_LINK
 from workbench.simulation.recipe import STOCK_TABLE_HEIGHT_M, STOCK_TABLE_SIZE_M, Recipe
 from workbench.simulation.record import Visibility
 
@@ -63,6 +63,13 @@ def _hand_geometry(recipe: Recipe) -> dict[str, Any]:
     }
 
 
+def _shared_hand_link(recipe: Recipe) -> dict[str, str]:
+    """The calibration marker's `link` when every robot's hand is the same link (else none:
+    each robot's gripper names its own)."""
+    links = {robot.gripper.hand_link for robot in recipe.robots}
+    return {"link": links.pop()} if len(links) == 1 else {}
+
+
 def scene_toml(recipe: Recipe) -> str:
     """The scene.toml of the DESIGN.md contract for a recipe (what the pipeline may know)."""
     c, o = recipe.calibration, recipe.object
@@ -80,7 +87,7 @@ def scene_toml(recipe: Recipe) -> str:
                     "color": list(c.marker.color_rgb),
                     "radius": c.marker.radius_m,
                     "offset": list(c.marker.position_m),
-                    "link": HAND_LINK,
+                    **_shared_hand_link(recipe),
                 },
             },
         ),
@@ -103,7 +110,8 @@ def scene_toml(recipe: Recipe) -> str:
         markers = [{"name": m.name, "color": list(m.color_rgb)} for m in recipe.hand.markers]
         parts.append(_toml_table("hand", {"markers": markers, "geometry": _hand_geometry(recipe)}))
     parts += [
-        "[[robots]]\n" + _toml_table("", {"name": r.name, "urdf": r.urdf_name})
+        "[[robots]]\n"
+        + _toml_table("", {"name": r.name, "urdf": r.urdf_name, **gripper_fields(r.gripper)})
         for r in recipe.robots
     ]
     cell: dict[str, Any] = {
@@ -162,7 +170,7 @@ def write_robots_json(
             "T_ref_from_robot": _matrix(T_ref_from_world @ T_world_from_robots[r.name]),
             "joint_offsets_deg": list(recipe.cell.robots[r.name].joint_offsets_deg),
             "marker_offset_m": list(recipe.calibration.marker.position_m),
-            "marker_link": HAND_LINK,
+            "marker_link": r.gripper.hand_link,
         }
         for r in recipe.robots
     }

@@ -137,7 +137,8 @@ class EnergySelector:
         from workbench.robotics.feasibility import FeasibilityChecker  # loads PyBullet
 
         members = []
-        with FeasibilityChecker(self.robots(scene, calibration), self.limits) as checker:
+        grippers = {name: robot.gripper for name, robot in scene.robots.items()}
+        with FeasibilityChecker(self.robots(scene, calibration), self.limits, grippers) as checker:
             for done, (name, cost) in enumerate(paths.costs.items()):
                 progress(paths.task, done, len(paths.costs))
                 feasible, reason = paths.verdict(checker, name)
