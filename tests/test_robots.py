@@ -13,9 +13,16 @@ import pytest
 import trimesh
 from scenes import SETTINGS, write_scene
 
+from workbench.model import Plan, ReplayResult
 from workbench.robotics.feasibility import TOP_DOWN
 from workbench.robotics.gripper import gripper_from_urdf
-from workbench.robotics.kinematics import link_pose, load_robot, solve_ik, tool_pose
+from workbench.robotics.kinematics import (
+    link_pose,
+    load_robot,
+    solve_ik,
+    tool_pose,
+    with_opening,
+)
 from workbench.scene import load_scene
 from workbench.scene.sections import gripper_fields
 from workbench.scene.specs import GRIPPER_PRESETS, PANDA_GRIPPER, XARM6_GRIPPER, GripperSpec
@@ -71,9 +78,7 @@ def test_the_tool_point_sits_between_the_fingertips(preset: str) -> None:
     client = p.connect(p.DIRECT)
     try:
         robot = load_robot(client, URDFS[preset], spec)
-        half = spec.finger_positions(spec.max_opening_m / 2)
-        positions = dict(zip(spec.finger_joints, half, strict=True))
-        joints = np.array([positions.get(name, 0.0) for name in robot.joint_names])
+        joints = with_opening(robot, np.zeros(len(robot.joints)), spec.max_opening_m / 2)
         T_tool_from_base = np.linalg.inv(tool_pose(robot, joints))
         links = [
             p.getJointInfo(robot.body, j, physicsClientId=client)[12].decode() for j in robot.joints
@@ -136,3 +141,18 @@ def test_finger_positions_are_linear_between_closed_and_open() -> None:
     assert spec.finger_positions(0.08) == pytest.approx([0.04, 0.0])
     assert spec.finger_positions(0.0) == pytest.approx([0.0, 0.85])
     assert spec.finger_positions(0.02) == pytest.approx([0.01, 0.6375])
+
+
+def test_the_xarm_runs_push_pick_push_within_the_replay_goals(replayed) -> None:
+    scene, run = replayed("push_pick_push_xarm")
+    assert scene.robots["left"].gripper == XARM6_GRIPPER
+    plan = Plan.load(run.plan_path("demo"))
+    kinds = [op.kind for op in plan.operations if op.kind != "transit"]
+    assert kinds == ["push", "pick_place", "push"]
+    assert {op.joint_positions_rad.shape[1] for op in plan.operations} == {6}
+    result = ReplayResult.load(run.replay_path("demo"))
+    truth = {error.goal: error for error in result.goal_errors}["truth"]
+    assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
+    assert not result.events, result.events
+    # the linkage's fingers let the carton slide a few millimetres as the lift starts
+    assert result.max_slip_m <= 0.010

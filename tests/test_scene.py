@@ -416,7 +416,9 @@ def test_every_shipped_scene_and_recipe_loads() -> None:
     scenes = sorted(path.parent for path in SAMPLE_DATA.glob("*/scene.toml"))
     assert len(scenes) >= 5
     for root in scenes:
-        assert load_scene(root).calibration_marker.link == "panda_hand"
+        scene = load_scene(root)
+        hands = {robot.gripper.hand_link for robot in scene.robots.values()}  # panda_hand, ...
+        assert scene.calibration_marker.link == (hands.pop() if len(hands) == 1 else None)
     for recipe in sorted((SAMPLE_DATA / "recipes").glob("*.toml")):
         load_recipe(recipe)
 

@@ -81,7 +81,8 @@ class Timeline:
 
 def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
     """Gear every robot's finger joints to its first one, as its gripper spec couples them
-    (in proportion to their travel), and set the contact friction."""
+    (in proportion to their travel), free the passive ones of their motors, and set the
+    contact friction."""
     for robot in cell.robots.values():
         first, *others = robot.kinematics.finger_joints
         spans = np.subtract(
@@ -103,6 +104,11 @@ def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
             p.changeConstraint(
                 gear, gearRatio=ratio, erp=0.1, maxForce=50, physicsClientId=cell.client
             )
+        for finger, driven in zip(others, robot.kinematics.gripper.driven[1:], strict=True):
+            if not driven:  # a passive joint: no motor, the gear moves it
+                p.setJointMotorControl2(
+                    robot.body, finger, p.VELOCITY_CONTROL, force=0, physicsClientId=cell.client
+                )
         for finger in robot.kinematics.finger_joints:
             p.changeDynamics(
                 robot.body,
@@ -385,7 +391,10 @@ class Replay:
     def _watch_robots(self, time_s: float) -> None:
         """Record the first table collision and joint-limit hit of each robot."""
         for name, robot in self.cell.robots.items():
-            if p.getContactPoints(robot.body, self.cell.table, physicsClientId=self.cell.client):
+            contacts = p.getContactPoints(
+                robot.body, self.cell.table, physicsClientId=self.cell.client
+            )
+            if any(c[3] not in robot.kinematics.fixed_links for c in contacts):
                 self._event_once(time_s, "table collision", name, "a robot link touches the table")
             for joint, lower, upper, joint_name in self.joint_limits[name]:
                 angle = p.getJointState(robot.body, joint, physicsClientId=self.cell.client)[0]

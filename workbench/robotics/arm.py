@@ -24,6 +24,7 @@ from workbench.robotics.kinematics import (
     set_joints,
     solve_ik,
     tool_pose,
+    with_opening,
 )
 from workbench.robotics.settings import Limits
 
@@ -116,11 +117,9 @@ class Arm:
         raise failure
 
     def _clear_of_table(self, joints_rad: np.ndarray, opening_m: float) -> np.ndarray:
-        """`joints_rad` if every link but the base keeps the margin from the table, else
-        raise WaypointFailure naming the link."""
-        posture = joints_rad.copy()
-        posture[~self.robot.chain] = opening_m / 2
-        set_joints(self.robot, posture)
+        """`joints_rad` if every link but the fixed ones (the base) keeps the margin from the
+        table, else raise WaypointFailure naming the link."""
+        set_joints(self.robot, with_opening(self.robot, joints_rad, opening_m))
         near = [
             point
             for point in p.getClosestPoints(
@@ -129,7 +128,7 @@ class Arm:
                 self.limits.table_margin_m,
                 physicsClientId=self.robot.client,
             )
-            if point[3] >= 0
+            if point[3] not in self.robot.fixed_links
         ]
         if near:
             link = p.getJointInfo(self.robot.body, near[0][3], physicsClientId=self.robot.client)

@@ -19,7 +19,7 @@ import pybullet as p
 import trimesh
 
 from workbench.geometry import transform_from_rotation_translation, transform_points
-from workbench.robotics.kinematics import Robot, link_pose, load_robot, tool_pose
+from workbench.robotics.kinematics import Robot, link_pose, load_robot, tool_pose, with_opening
 from workbench.scene.specs import PANDA_GRIPPER, GripperSpec
 
 
@@ -70,9 +70,7 @@ def gripper_from_urdf(urdf: Path, spec: GripperSpec = PANDA_GRIPPER) -> Gripper:
     try:
         robot = load_robot(client, urdf, spec)
         links = {name: index for index, name in enumerate(_link_names(robot))}
-        closed = dict(zip(spec.finger_joints, spec.finger_positions(0.0), strict=True))
-        rest = [closed.get(name, 0.0) for name in robot.joint_names]
-        T_base_from_tool = tool_pose(robot, np.array(rest))
+        T_base_from_tool = tool_pose(robot, with_opening(robot, np.zeros(len(robot.joints)), 0.0))
         T_tool_from_base = np.linalg.inv(T_base_from_tool)
         palm, finger = (
             _box(_mesh_corners(urdf, link), T_tool_from_base @ link_pose(robot, links[link]))

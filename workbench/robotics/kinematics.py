@@ -24,8 +24,9 @@ class Robot:
     """An arm loaded at the identity base of a PyBullet client.
 
     `joints` are the movable joints in PyBullet's degree-of-freedom order (the order of IK
-    solutions), the gripper's finger joints among them; `chain` marks those that move the tool;
-    limits and rest posture in radians.
+    solutions), the gripper's finger joints among them (`fingers`: their places in `joints`,
+    in the gripper spec's order); `chain` marks those that move the tool; limits and rest
+    posture in radians. `fixed_links` are the links no joint moves (-1: the root).
     """
 
     client: int
@@ -38,6 +39,9 @@ class Robot:
     lower_rad: np.ndarray
     upper_rad: np.ndarray
     rest_rad: np.ndarray
+    gripper: GripperSpec
+    fingers: np.ndarray
+    fixed_links: frozenset[int]
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,7 @@ def load_robot(client: int, urdf: Path, gripper: GripperSpec = PANDA_GRIPPER) ->
         for j in range(p.getNumJoints(body, physicsClientId=client))
     ]
     movable = [info for info in infos if info[2] != p.JOINT_FIXED]
+    names = [info[1].decode() for info in movable]
     moving_tool = _ancestors(client, body, tool_link)
     lower = np.array([info[8] for info in movable])
     upper = np.array([info[9] for info in movable])
@@ -87,12 +92,33 @@ def load_robot(client: int, urdf: Path, gripper: GripperSpec = PANDA_GRIPPER) ->
         tool_link=tool_link,
         T_link_from_tool=transform_from_rotation_translation(np.eye(3), [0.0, 0.0, offset_m]),
         joints=tuple(info[0] for info in movable),
-        joint_names=tuple(info[1].decode() for info in movable),
+        joint_names=tuple(names),
         chain=np.array([info[0] in moving_tool for info in movable]),
         lower_rad=lower,
         upper_rad=upper,
         rest_rad=(lower + upper) / 2,
+        gripper=gripper,
+        fingers=np.array([names.index(name) for name in gripper.finger_joints], dtype=int),
+        fixed_links=fixed_links(client, body),
     )
+
+
+def fixed_links(client: int, body: int) -> frozenset[int]:
+    """The links of a loaded body that no joint moves: the root (-1) and those fixed to it."""
+    count = p.getNumJoints(body, physicsClientId=client)
+    moved = {
+        j
+        for j in range(count)
+        if p.getJointInfo(body, j, physicsClientId=client)[2] != p.JOINT_FIXED
+    }
+    return frozenset({-1} | {j for j in range(count) if not _ancestors(client, body, j) & moved})
+
+
+def with_opening(robot: Robot, joints_rad: np.ndarray, opening_m: float) -> np.ndarray:
+    """`joints_rad` with the finger joints set for a distance between the fingers (m)."""
+    posture = np.array(joints_rad, dtype=float)
+    posture[robot.fingers] = robot.gripper.finger_positions(opening_m)
+    return posture
 
 
 def set_joints(robot: Robot, joints_rad: np.ndarray) -> None:

@@ -189,6 +189,8 @@ GRIPPER_FIELDS = {
     "tool": "tool_link",
     "tool_offset": "tool_offset_m",
     "home": "home_deg",
+    "finger_driven": "finger_driven",
+    "finger_effort": "finger_effort_per_n",
 }
 """A `gripper` table's keys and the GripperSpec fields they fill."""
 
@@ -208,7 +210,7 @@ def read_gripper(
     fields: TomlFields, item: Mapping[str, Any], where: str, urdf: Path, urdf_name: str
 ) -> specs.GripperSpec:
     """A robot's optional `gripper`: a preset's name, or a table of fields starting from its
-    `preset` (without one every field but `finger_closed` and `tool_offset` is required);
+    `preset` (without one, every field that `_gripper_field` gives no default is required);
     checked against the URDF. Absent: the first preset that fits the URDF, else the Panda's
     (a model without a gripper, which no stage that moves it accepts)."""
     model = read_urdf(urdf)
@@ -252,12 +254,18 @@ def _gripper_field(
     base: specs.GripperSpec | None,
 ) -> Any:
     """One field of a `gripper` table; its default the preset's, else none (required), except
-    `finger_closed` (None: all 0) and `tool_offset` (0)."""
-    fallback = {"finger_closed": None, "tool_offset": 0.0}.get(key, MISSING)
+    `finger_closed` (None: all 0), `tool_offset` (0), `finger_driven` (none named: all) and
+    `finger_effort` (1)."""
+    fallback = {
+        "finger_closed": None,
+        "tool_offset": 0.0,
+        "finger_driven": (),
+        "finger_effort": 1.0,
+    }.get(key, MISSING)
     default = fallback if base is None else getattr(base, GRIPPER_FIELDS[key])
     if key in ("hand", "finger", "tool"):
         return fields.string(table, key, where, default)
-    if key == "finger_joints":
+    if key in ("finger_joints", "finger_driven"):
         names = fields.value(
             table,
             key,
@@ -267,8 +275,8 @@ def _gripper_field(
             default,
         )
         return tuple(names)
-    if key in ("max_opening", "tool_offset"):
-        return fields.number(table, key, where, default, positive=key == "max_opening")
+    if key in ("max_opening", "tool_offset", "finger_effort"):
+        return fields.number(table, key, where, default, positive=key != "tool_offset")
     return fields.vector(table, key, where, None, default)
 
 
@@ -303,6 +311,9 @@ def _gripper_problem(
             f"movable joints of {urdf_name}, among {movable}",
             list(gripper.finger_joints),
         )
+    if not set(gripper.finger_driven) <= set(gripper.finger_joints):
+        expected = f"finger joints among {list(gripper.finger_joints)}"
+        return "finger_driven", expected, list(gripper.finger_driven)
     count = len(gripper.finger_joints)
     for key in ("finger_open", "finger_closed"):
         if len(getattr(gripper, key)) != count:

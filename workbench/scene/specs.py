@@ -90,7 +90,10 @@ class GripperSpec:
     linear in the opening; metres or radians, as the joint), geared together in the
     simulator; `tool_link` and `tool_offset_m` (along that link's z): the grasp point between
     the fingertips; `home_deg`: the arm's rest posture out of the way (one angle per arm
-    joint). `preset` names the preset it came from (None: given field by field).
+    joint); `finger_driven`: the finger joints the simulator's motors drive (empty: all; the
+    others follow through the gears, as a linkage's passive joints do); `finger_effort_per_n`:
+    a finger motor's effort per newton of grip (1 for a prismatic joint, the lever arm in m
+    for a revolute one). `preset` names the preset it came from (None: given field by field).
     """
 
     hand_link: str
@@ -102,7 +105,14 @@ class GripperSpec:
     tool_link: str
     tool_offset_m: float
     home_deg: tuple[float, ...]
+    finger_driven: tuple[str, ...] = ()
+    finger_effort_per_n: float = 1.0
     preset: str | None = None
+
+    @property
+    def driven(self) -> tuple[bool, ...]:
+        """For each finger joint, whether a motor drives it."""
+        return tuple(not self.finger_driven or j in self.finger_driven for j in self.finger_joints)
 
     def finger_positions(self, opening_m: float) -> list[float]:
         """Each finger joint's position for a distance between the fingers (m)."""
@@ -142,11 +152,14 @@ XARM6_GRIPPER = GripperSpec(
     tool_link="xarm_gripper_base_link",
     tool_offset_m=0.16,
     home_deg=(0.0, -60.0, -30.0, 0.0, 90.0, 0.0),
+    finger_driven=("drive_joint", "right_outer_knuckle_joint"),
+    finger_effort_per_n=0.05,
     preset="xarm6",
 )
 """The UFactory xArm 6's gripper (pybullet_data's xarm/xarm6_with_gripper.urdf): a linkage whose
 six joints turn together (0 rad open, 0.85 rad closed; the opening is close to linear in the
-angle); the tool point 0.16 m out from the gripper's base, 15 mm inside the fingertips."""
+angle), its two outer knuckles driven (0.05 m from knuckle to finger pad), the others following;
+the tool point 0.16 m out from the gripper's base, 15 mm inside the fingertips."""
 GRIPPER_PRESETS = {"panda": PANDA_GRIPPER, "xarm6": XARM6_GRIPPER}
 """The grippers a scene or recipe names by `gripper = "<preset>"`."""
 PANDA_HOME_DEG = PANDA_GRIPPER.home_deg

@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.errors import SceneError
 from workbench.geometry import matrix_from_pose, pose_from_matrix
+from workbench.robotics.kinematics import fixed_links
 from workbench.scene import (
     CellSpec,
     HandGeometry,
@@ -133,6 +134,7 @@ class Kinematics:
         self.arm_joints, self.finger_joints, self.hand_link = _joint_indices(
             self.body, self.client, gripper
         )
+        self.fixed_links = fixed_links(self.client, self.body)
 
     def _reset(self, angles_rad: np.ndarray) -> None:
         for joint, angle in zip(self.arm_joints, angles_rad, strict=True):
@@ -264,12 +266,22 @@ class Cell:
             targetPositions=robot.true_angles(commanded_rad).tolist(),
             physicsClientId=self.client,
         )
+        driven = [
+            (joint, position)
+            for joint, position, motor in zip(
+                k.finger_joints,
+                k.gripper.finger_positions(gripper_opening_m),
+                k.gripper.driven,
+                strict=True,
+            )
+            if motor
+        ]
         p.setJointMotorControlArray(
             robot.body,
-            k.finger_joints,
+            [joint for joint, _ in driven],
             p.POSITION_CONTROL,
-            targetPositions=k.gripper.finger_positions(gripper_opening_m),
-            forces=[force_n] * len(k.finger_joints),
+            targetPositions=[position for _, position in driven],
+            forces=[force_n * k.gripper.finger_effort_per_n] * len(driven),
             physicsClientId=self.client,
         )
 
