@@ -154,5 +154,32 @@ def test_the_xarm_runs_push_pick_push_within_the_replay_goals(replayed) -> None:
     truth = {error.goal: error for error in result.goal_errors}["truth"]
     assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
     assert not result.events, result.events
-    # the linkage's fingers let the carton slide a few millimetres as the lift starts
-    assert result.max_slip_m <= 0.010
+    assert result.max_slip_m <= 0.004
+
+
+def test_the_panda_hands_the_carton_over_to_the_xarm_in_dual_mixed(replayed) -> None:
+    """The carton starts in reach of the Panda only and ends in reach of the xArm only: the
+    carry is split at a put-down on the table, in the plan and in the replay."""
+    scene, run = replayed("dual_mixed")
+    assert {name: robot.gripper.preset for name, robot in scene.robots.items()} == {
+        "left": "panda",
+        "right": "xarm6",
+    }
+    plan = Plan.load(run.plan_path("demo"))
+    working = [op for op in plan.operations if op.kind != "transit"]
+    assert [(op.kind, op.robot) for op in working] == [
+        ("push", "left"),
+        ("pick_place", "left"),
+        ("handover", "right"),
+    ]
+    put_down, handover = working[1], working[2]
+    result = ReplayResult.load(run.replay_path("demo"))
+    at_handover = np.searchsorted(result.path.times_s, handover.times_s[0])
+    resting = result.path.positions_m[at_handover]
+    planned = put_down.object_positions_m[-1]
+    assert np.linalg.norm(resting[:2] - planned[:2]) <= 0.003  # set down where planned
+    assert resting[2] == pytest.approx(scene.object.size_m[2] / 2, abs=0.003)  # on the table
+    truth = {error.goal: error for error in result.goal_errors}["truth"]
+    assert truth.position_error_m <= 0.005 and truth.orientation_error_deg <= 3.0, truth
+    assert not result.events, result.events
+    assert result.max_slip_m <= 0.002

@@ -199,6 +199,8 @@ def test_interrupted_render_leaves_nothing(tmp_path: Path) -> None:
         ("size = [0.05, 0.06, 0.08]", "size = [0.05, 0.09, 0.08]", "object.size"),
         ("grid_center = [0.5, 0.0, 0.2]", "grid_center = [1.5, 0.0, 0.2]", "robots[0].grid_center"),
         ('kind = "slide"', 'kind = "fly"', "demonstrations[0].steps[1].kind"),
+        ('name = "left"', 'name = "left"\ngripper = "kuka"', "robots[0].gripper"),
+        ('name = "left"', 'name = "left"\ngripper = { hand = "hand" }', "robots[0].gripper.finger"),
     ],
 )
 def test_malformed_recipe_names_file_and_field(

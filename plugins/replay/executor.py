@@ -81,8 +81,7 @@ class Timeline:
 
 def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
     """Gear every robot's finger joints to its first one, as its gripper spec couples them
-    (in proportion to their travel), free the passive ones of their motors, and set the
-    contact friction."""
+    (in proportion to their travel), and set the contact friction."""
     for robot in cell.robots.values():
         first, *others = robot.kinematics.finger_joints
         spans = np.subtract(
@@ -104,11 +103,6 @@ def couple_fingers(cell: Cell, settings: ReplaySettings) -> None:
             p.changeConstraint(
                 gear, gearRatio=ratio, erp=0.1, maxForce=50, physicsClientId=cell.client
             )
-        for finger, driven in zip(others, robot.kinematics.gripper.driven[1:], strict=True):
-            if not driven:  # a passive joint: no motor, the gear moves it
-                p.setJointMotorControl2(
-                    robot.body, finger, p.VELOCITY_CONTROL, force=0, physicsClientId=cell.client
-                )
         for finger in robot.kinematics.finger_joints:
             p.changeDynamics(
                 robot.body,

@@ -318,6 +318,9 @@ def _gripper_problem(
     for key in ("finger_open", "finger_closed"):
         if len(getattr(gripper, key)) != count:
             return key, f"{count} positions, one per finger joint", list(getattr(gripper, key))
+    if any(o == c for o, c in zip(gripper.finger_open, gripper.finger_closed, strict=True)):
+        expected = "open positions other than the closed ones (each finger joint moves)"
+        return "finger_open", expected, list(gripper.finger_open)
     arm = model.arm_joints(gripper.finger_joints)
     if len(gripper.home_deg) != len(arm):
         expected = f"{len(arm)} angles (deg), one per arm joint of {urdf_name} {list(arm)}"

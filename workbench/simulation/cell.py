@@ -45,6 +45,9 @@ IK_RESIDUAL_M = 1e-5
 IK_TOLERANCE_M = 1e-4
 HIDDEN_POSITION_M = (0.0, 0.0, -20.0)
 PUSH_GAP_M = 0.03
+PASSIVE_FINGER_STRENGTH = 5.0
+"""How many times the driven finger joints' effort holds a linkage's passive finger joints to
+their lead: a linkage is rigid, and gears alone let its finger pads twist off the carton."""
 
 
 class UnreachableError(ValueError):
@@ -266,22 +269,35 @@ class Cell:
             targetPositions=robot.true_angles(commanded_rad).tolist(),
             physicsClientId=self.client,
         )
-        driven = [
-            (joint, position)
-            for joint, position, motor in zip(
-                k.finger_joints,
-                k.gripper.finger_positions(gripper_opening_m),
-                k.gripper.driven,
-                strict=True,
-            )
-            if motor
-        ]
+        gripper, fingers = k.gripper, k.finger_joints
+        driven = [i for i, motor in enumerate(gripper.driven) if motor]
+        effort = force_n * gripper.finger_effort_per_n
+        targets = gripper.finger_positions(gripper_opening_m)
         p.setJointMotorControlArray(
             robot.body,
-            [joint for joint, _ in driven],
+            [fingers[i] for i in driven],
             p.POSITION_CONTROL,
-            targetPositions=[position for _, position in driven],
-            forces=[force_n * k.gripper.finger_effort_per_n] * len(driven),
+            targetPositions=[targets[i] for i in driven],
+            forces=[effort] * len(driven),
+            physicsClientId=self.client,
+        )
+        passive = [i for i, motor in enumerate(gripper.driven) if not motor]
+        if passive:
+            self._follow_lead(robot, passive, driven[0], PASSIVE_FINGER_STRENGTH * effort)
+
+    def _follow_lead(self, robot: CellRobot, passive: list[int], lead: int, effort: float) -> None:
+        """Hold a linkage's passive finger joints (indices into the finger joints) where the
+        lead finger joint's measured position puts them, in proportion to their travel."""
+        gripper, fingers = robot.kinematics.gripper, robot.kinematics.finger_joints
+        closed, opened = np.array(gripper.finger_closed), np.array(gripper.finger_open)
+        angle = p.getJointState(robot.body, fingers[lead], physicsClientId=self.client)[0]
+        share = (angle - closed[lead]) / (opened[lead] - closed[lead])
+        p.setJointMotorControlArray(
+            robot.body,
+            [fingers[i] for i in passive],
+            p.POSITION_CONTROL,
+            targetPositions=(closed + share * (opened - closed))[passive].tolist(),
+            forces=[effort] * len(passive),
             physicsClientId=self.client,
         )
 
