@@ -27,6 +27,7 @@ from workbench.scene import (
     run_folder_name,
 )
 from workbench.scene.sections import robot_reach_m
+from workbench.scene.specs import PANDA_GRIPPER
 from workbench.simulation import RecipeError, load_recipe
 from workbench.urdf import read_urdf, urdf_folders
 
@@ -469,7 +470,8 @@ def test_panda_reach_and_joints_from_its_urdf() -> None:
     panda = urdf_folders()[0] / "franka_panda" / "panda.urdf"
     model = read_urdf(panda)
     hand_m = 0.333 + 0.316 + 0.0825 + np.hypot(0.0825, 0.384) + 0.088 + 0.107
-    assert model.arm_joint_count == 7
+    panda_joints = tuple(f"panda_joint{i}" for i in range(1, 8))
+    assert model.arm_joints(PANDA_GRIPPER.finger_joints) == panda_joints
     assert model.reach_m("panda_hand") == pytest.approx(hand_m)
     assert model.reach_m() == pytest.approx(hand_m + 0.105)  # to the grasp target
     marker = RobotMarkerSpec("calibration", (0, 0, 0), (0.0, 0.0, 0.15), link="panda_hand")

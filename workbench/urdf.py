@@ -56,11 +56,6 @@ class UrdfModel:
     links: tuple[str, ...]
     joints: tuple[UrdfJoint, ...]
 
-    @property
-    def arm_joint_count(self) -> int:
-        """How many revolute (or continuous) joints the model declares."""
-        return sum(joint.type in ARM_JOINT_TYPES for joint in self.joints)
-
     def arm_joints(self, fingers: Sequence[str]) -> tuple[str, ...]:
         """The names of the movable joints (revolute, continuous, prismatic) other than the
         `fingers`, in the file's order."""
