@@ -225,6 +225,8 @@ def test_interrupted_render_leaves_nothing(tmp_path: Path) -> None:
             "cameras[0].light_flicker",
         ),
         ('codec = "mp4v"', 'codec = "mp4v"\ntimestamps = 1', "video.timestamps"),
+        ('name = "left"', 'name = "left"\ngripper = "kuka"', "robots[0].gripper"),
+        ('name = "left"', 'name = "left"\ngripper = { hand = "hand" }', "robots[0].gripper.finger"),
     ],
 )
 def test_malformed_recipe_names_file_and_field(
