@@ -20,7 +20,7 @@ from workbench.framework.plugins import PluginManager
 from workbench.framework.stages import no_progress
 from workbench.geometry import rotation_angle_deg
 from workbench.model import Program, ReplayResult
-from workbench.robotics.timing import motion_limits, peak_ratios
+from workbench.robotics.timing import peak_ratios, robot_motion_limits
 from workbench_plugins.replay.executor import PyBulletExecutor
 
 SCENES = ["push_pick_push", "regrasp", "dual", "bundle", "push_pick_push_robot_error"]
@@ -38,7 +38,7 @@ def test_programs_keep_every_joint_within_its_urdf_velocity_limit(replayed, name
         program = Program.load(path)
         assert json.loads(path.read_text())["schema"] == "workbench-program/2"
         for robot, names in program.joint_names.items():
-            limits = motion_limits(scene.robots[robot].urdf)
+            limits = robot_motion_limits(scene, robot)
             assert tuple(names) == limits.names
             ops = [op for op in program.plan.operations if op.robot == robot]
             times = np.concatenate([op.times_s for op in ops])
@@ -105,8 +105,10 @@ def test_the_rosbag_holds_the_csvs_trajectories(replayed, name) -> None:
 
 def _distinct(times_s: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """The waypoints that differ from the one before in time or in a joint (the bag's
-    messages repeat the waypoint where one operation hands on to the next)."""
-    moved = np.any(np.diff(positions, axis=0) != 0, axis=1) | (np.diff(times_s) > 1e-9)
+    messages repeat the waypoint where one operation hands on to the next, its time then
+    rounded to the nanosecond twice, as one message's end and the next one's stamp: a
+    difference of 2 ns or less is no difference)."""
+    moved = np.any(np.diff(positions, axis=0) != 0, axis=1) | (np.diff(times_s) > 2e-9)
     return np.concatenate([[True], moved])
 
 

@@ -386,7 +386,8 @@ def test_a_box_too_wide_for_the_gripper_is_refused_naming_the_span() -> None:
 # 0.6 mm or 0.6 deg of the tolerance, as push_pick_push's last push, 1.4 deg off here and up to
 # 2.1 deg on another machine).
 SEGMENT_END_BOUNDS = {
-    "push_pick_push": (7.0, 18.6, {1}, False),  # 0.4-3.5 mm, 0.2-9.3 deg: the corner push
+    "push_pick_push": (7.0, 18.6, set(), False),  # 0.1-0.5 mm, 0.4-1.4 deg (the corner push
+    # ended 9.3 deg off before the program was timed against the joints' limits)
     "regrasp": (2.6, 1.0, set(), True),  # 1.3 mm, 0.3 deg
     "dual": (5.2, 1.0, set(), True),  # 1.3-2.6 mm, 0.1-0.2 deg
     "push_pick_push_robot_error": (7.8, 5.0, set(), False),  # 0.5-3.9 mm, 0.7-2.5 deg

@@ -14,7 +14,7 @@ from workbench.exports.trajectory import (
     write_trajectory_csv,
 )
 from workbench.model import Plan, Program
-from workbench.robotics.timing import joint_velocities, motion_limits, time_parameterised
+from workbench.robotics.timing import joint_velocities, robot_motion_limits, time_parameterised
 from workbench.scene import Scene
 
 ROSBAG_FOLDER = "rosbag2"
@@ -30,7 +30,7 @@ def timed_program(scene: Scene, demo: str, plan: Plan) -> Program:
     acceleration limits of its robot (workbench.robotics.timing), its robots' joint names,
     and per waypoint the joint velocities along each robot's whole trajectory."""
     robots = [robot for robot in plan.robots if any(op.robot == robot for op in plan.operations)]
-    limits = {robot: motion_limits(scene.robots[robot].urdf) for robot in robots}
+    limits = {robot: robot_motion_limits(scene, robot) for robot in robots}
     timed = time_parameterised(plan, limits)
     velocities = [np.zeros_like(op.joint_positions_rad) for op in timed.operations]
     for robot in robots:

@@ -14,7 +14,7 @@ from workbench.errors import DataFileError
 from workbench.exports.trajectory import RobotTrajectory, read_trajectory_csv
 from workbench.model import Operation, Plan, Program
 from workbench.model.program import field_error
-from workbench.robotics.joint_limits import LIMIT_TOLERANCE_RAD, urdf_joint_limits
+from workbench.robotics.joint_limits import LIMIT_TOLERANCE_RAD, robot_joint_limits
 from workbench.scene import Scene
 
 KIND = "trajectory"
@@ -41,7 +41,7 @@ def check_joint_names(program: Program, file: Path, scene: Scene) -> None:
     """Raise DataFileError when a `/2` program's joint names of a robot are not the arm
     joints of that robot's URDF in order (a `/1` program names none)."""
     for robot, names in program.joint_names.items():
-        expected = urdf_joint_limits(scene.robots[robot].urdf)
+        expected = robot_joint_limits(scene, robot)
         if tuple(names) != expected.names:
             raise field_error(
                 file,
@@ -58,7 +58,7 @@ def _checked(scene: Scene, file: Path) -> RobotTrajectory:
             f"{file}: expected the trajectory of a robot of {scene.root} "
             f"({', '.join(scene.robots)}), found robot '{trajectory.robot}' in its name"
         )
-    limits = urdf_joint_limits(scene.robots[trajectory.robot].urdf)
+    limits = robot_joint_limits(scene, trajectory.robot)
     if trajectory.joint_names != limits.names:
         raise DataFileError(
             f"{file}, line 1: expected the arm joints of {limits.urdf.name} in order "

@@ -6,6 +6,7 @@ joint angle is within the limits of its robot's URDF. The URDF is read by
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,15 +42,27 @@ def _limits(joint: UrdfJoint) -> tuple[float, float]:
     return (lower, upper) if lower <= upper else (-np.inf, np.inf)
 
 
-def urdf_joint_limits(urdf: Path) -> JointLimits:
-    """The arm joints' names and limits of `urdf`; DataFileError when it is not a URDF."""
+def urdf_joint_limits(urdf: Path, fingers: Sequence[str] = ()) -> JointLimits:
+    """The arm joints' names and limits of `urdf`: its revolute and continuous joints but the
+    gripper's `fingers` (a linkage gripper's knuckles are revolute too); DataFileError when it
+    is not a URDF."""
     try:
-        joints = [joint for joint in read_urdf(urdf).joints if joint.type in ARM_JOINT_TYPES]
+        joints = [
+            joint
+            for joint in read_urdf(urdf).joints
+            if joint.type in ARM_JOINT_TYPES and joint.name not in fingers
+        ]
         limits = np.array([_limits(joint) for joint in joints], float).reshape(-1, 2)
     except (UrdfError, ValueError) as error:
         raise DataFileError(f"{urdf}: not a readable URDF ({error})") from None
     names = tuple(joint.name for joint in joints)
     return JointLimits(Path(urdf), names, limits[:, 0], limits[:, 1])
+
+
+def robot_joint_limits(scene: Scene, robot: str) -> JointLimits:
+    """The arm joints' names and limits of one of the scene's robots."""
+    spec = scene.robots[robot]
+    return urdf_joint_limits(spec.urdf, spec.gripper.finger_joints)
 
 
 def check_program_for_scene(
@@ -65,7 +78,7 @@ def check_program_for_scene(
         if robot not in scene.robots:
             expected = f"a robot of {scene.root} ({', '.join(scene.robots)})"
             raise field_error(file, f"robots[{k}]", expected, robot)
-    limits = {robot: urdf_joint_limits(scene.robots[robot].urdf) for robot in program.plan.robots}
+    limits = {robot: robot_joint_limits(scene, robot) for robot in program.plan.robots}
     for k, operation in enumerate(program.plan.operations):
         _check_joints(
             operation.joint_positions_rad, limits[operation.robot], file, k, tolerance_rad

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +33,7 @@ import pybullet as p
 from workbench.errors import PlanningError
 from workbench.model import Plan
 from workbench.robotics.joint_limits import urdf_joint_limits
+from workbench.scene import Scene
 
 ACCELERATION_LIMITS_RAD_S2: dict[str, tuple[float, ...]] = {
     # Franka Emika Panda, the maker's data sheet (joints 1-7).
@@ -63,11 +64,18 @@ class MotionLimits:
     acceleration_rad_s2: np.ndarray
 
 
-def motion_limits(urdf: Path) -> MotionLimits:
-    """The arm joints of `urdf` (revolute and continuous, in URDF order) with their limits:
-    velocity from the URDF, acceleration from `ACCELERATION_LIMITS_RAD_S2` or the default.
-    Raises PlanningError for a joint without a positive velocity limit."""
-    names = urdf_joint_limits(urdf).names
+def robot_motion_limits(scene: Scene, robot: str) -> MotionLimits:
+    """`motion_limits` of one of the scene's robots, its gripper's joints left out."""
+    spec = scene.robots[robot]
+    return motion_limits(spec.urdf, spec.gripper.finger_joints)
+
+
+def motion_limits(urdf: Path, fingers: Sequence[str] = ()) -> MotionLimits:
+    """The arm joints of `urdf` (revolute and continuous, in URDF order, but the gripper's
+    `fingers`) with their limits: velocity from the URDF, acceleration from
+    `ACCELERATION_LIMITS_RAD_S2` or the default. Raises PlanningError for a joint without a
+    positive velocity limit."""
+    names = urdf_joint_limits(urdf, fingers).names
     client = p.connect(p.DIRECT)
     try:
         body = p.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
