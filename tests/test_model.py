@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -365,3 +366,22 @@ def test_a_replay_written_before_segment_end_errors_and_shortfalls_loads(tmp_pat
     assert loaded.shortfalls == [] and deviation.mean_m == 0.002
     assert np.isnan(deviation.mean_deg) and np.isnan(deviation.end_time_s)
     assert deviation.end_frame == -1 and deviation.end_error("reconstructed") is None
+
+
+@given(replay_results(), replay_results())
+@settings(max_examples=5, deadline=None)
+def test_a_replay_saved_beside_the_runs_leaves_the_runs_files_as_they_were(first, second) -> None:
+    """A program's replay written beside the run's (replay_of_program.json) has its own poses
+    and frames files; the run's replay.json still loads as it was saved."""
+    with tempfile.TemporaryDirectory() as folder:
+        run = Path(folder) / "replay.json"
+        first.save(run)
+        before = {path.name: path.read_bytes() for path in Path(folder).iterdir()}
+        second.save(Path(folder) / "replay_of_program.json")
+        after = {path.name: path.read_bytes() for path in Path(folder).iterdir()}
+        assert {name: after[name] for name in before} == before
+        assert sorted(set(after) - set(before)) == [
+            "replay_of_program.json",
+            "replay_of_program_frames.npz",
+            "replay_of_program_poses.csv",
+        ]

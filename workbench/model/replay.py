@@ -16,7 +16,13 @@ from workbench.model.codec import Record, array_field, decode_record, encode
 from workbench.model.paths import PosePath
 from workbench.model.world import World
 
-FRAMES_FILE = "replay_frames.npz"
+
+def beside(path: Path, suffix: str) -> Path:
+    """A file beside a result's JSON `path`, named by its stem: replay.json's
+    replay_poses.csv, replay_of_program.json's replay_of_program_poses.csv, ..."""
+    return path.with_name(f"{path.stem}_{suffix}")
+
+
 SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots")
 NO_FRAMES = {"times_s": np.zeros(0), "frames": np.zeros((0, 0, 0, 3), np.uint8)}
 
@@ -145,11 +151,12 @@ class ReplayResult(Record):
     shortfalls: list[Shortfall] = field(default_factory=list)
 
     def save(self, path: Path) -> None:
-        """Write replay.json and, beside it, the object path as replay_poses.csv and the
-        snapshots as replay_frames.npz."""
-        self.path.save(path.with_name("replay_poses.csv"))
+        """Write replay.json (or another name) and, beside it, the object path as
+        replay_poses.csv and the snapshots as replay_frames.npz (named by the JSON's stem), so
+        that a program's replay beside the run's leaves the run's files as they were."""
+        self.path.save(beside(path, "poses.csv"))
         write_npz(
-            path.with_name(FRAMES_FILE),
+            beside(path, "frames.npz"),
             {"times_s": self.snapshot_times_s, "frames": self.snapshots},
         )
         fields = {
@@ -161,10 +168,10 @@ class ReplayResult(Record):
 
     @classmethod
     def load(cls, path: Path) -> ReplayResult:
-        """Read replay.json, its replay_poses.csv and replay_frames.npz (no snapshots when
+        """Read replay.json (or another name), its poses and frames (no snapshots when
         that file is absent)."""
-        object_path = PosePath.load(path.with_name("replay_poses.csv"))
-        frames_path = path.with_name(FRAMES_FILE)
+        object_path = PosePath.load(beside(path, "poses.csv"))
+        frames_path = beside(path, "frames.npz")
         frames = read_npz(frames_path) if frames_path.exists() else NO_FRAMES
         try:
             return decode_record(
