@@ -31,7 +31,7 @@ def _programs(run_root: Path) -> list[Path]:
     return sorted(run_root.glob("*/program.json"))
 
 
-@pytest.mark.parametrize("name", SCENES)
+@pytest.mark.parametrize("name", [*SCENES, "push_pick_push_xarm", "dual_mixed"])
 def test_programs_keep_every_joint_within_its_urdf_velocity_limit(replayed, name) -> None:
     scene, run = replayed(name)
     for path in _programs(run.root):

@@ -352,9 +352,13 @@ class Replay:
         progress("replaying", steps, steps)
 
     def _snapshot(self, time_s: float) -> None:
-        """Render the cell as it stands, markers in place."""
+        """Render the cell as it stands, markers in place; the simulation's state (contacts
+        included) is restored after, so that looking changes nothing of what follows."""
+        state = p.saveState(physicsClientId=self.cell.client)
         self.cell.sync_markers()
         rgb, _ = render(SNAPSHOT_CAMERA, SNAPSHOT_LIGHT, self.cell.client)
+        p.restoreState(stateId=state, physicsClientId=self.cell.client)
+        p.removeState(state, physicsClientId=self.cell.client)
         self.snapshots.append(rgb)
         self.snapshot_times_s.append(time_s)
 
