@@ -51,14 +51,15 @@ def measured(scene: Path, run: Path, settings: tuple[str, ...]) -> dict[str, obj
     workbench("calibrate", str(scene), "--out", str(run), *flags)
     workbench("track", str(scene), "--out", str(run))
     workbench("reconstruct", str(run))
-    quality = Calibration.load(run / "calibration.json").quality
+    calibration = Calibration.load(run / "calibration.json")
+    quality = calibration.quality
     markers = MarkerPath.load(run / "demo" / "markers.csv")
     poses = PosePath.load(run / "demo" / "poses.csv")
     errors = reconstruction_errors(markers, poses, load_demo_truth(scene, "demo"))
     return {
         "reprojection_px": {
             name: round(camera.reprojection_rms_px, 3)
-            for name, camera in Calibration.load(run / "calibration.json").cameras.items()
+            for name, camera in calibration.cameras.items()
         },
         "leave_one_out_mm": round(quality.leave_one_out_rms_mm, 3),
         "lens_model": quality.lens_model,
