@@ -29,6 +29,11 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.scheduler.allowed-failures": 0,
     # one task on a worker per thread: a death touches only the task that was running
     "distributed.scheduler.worker-saturation": 1.0,
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ in its workers, which pins glibc's threshold
+    # for serving an allocation by mmap at 128 KiB: every frame-sized array is then mapped
+    # and unmapped anew and its pages faulted in each time (a scene's system time triples,
+    # 1.7 s to 4.9 s, its wall time 15 % longer). Unset, glibc's thresholds adapt.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
 }
 
 
