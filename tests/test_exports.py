@@ -84,6 +84,26 @@ def test_the_csv_replays_as_the_program_does(replayed, name, tmp_path) -> None:
             assert not [event for event in events if event.kind == "joint limit"], (path, events)
 
 
+@pytest.mark.parametrize("name", [*SCENES, "push_pick_push_xarm", "dual_mixed"])
+def test_the_replays_commands_replay_as_the_run_did(replayed, name, tmp_path) -> None:
+    """The commands the run's closed-loop replay sent (replay_trajectory_<robot>.csv, one per
+    robot that moves), replayed as trajectory CSVs, end within 0.5 mm and 0.5 deg of it."""
+    _, run = replayed(name)
+    manager, executor = PluginManager.discover(), PyBulletExecutor()
+    for path in _programs(run.root):
+        robots = Program.load(path).joint_names
+        files = [path.parent / f"replay_{trajectory_csv_name(robot)}" for robot in robots]
+        assert set(ReplayResult.load(path.parent / "replay.json").commands) == set(robots)
+        by_csv = tmp_path / f"{path.parent.name}.json"
+        replay_trajectories(executor, files, by_csv, manager, no_progress)
+        (csv_at, csv_turn), (run_at, run_turn) = (
+            _final_pose(by_csv),
+            _final_pose(path.parent / "replay.json"),
+        )
+        assert np.linalg.norm(csv_at - run_at) <= 0.0005, path
+        assert rotation_angle_deg(csv_turn, run_turn) <= 0.5, path
+
+
 @pytest.mark.parametrize("name", SCENES)
 def test_the_rosbag_holds_the_csvs_trajectories(replayed, name) -> None:
     _, run = replayed(name)

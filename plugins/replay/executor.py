@@ -27,6 +27,7 @@ from workbench.model import (
     PosePath,
     ReplayEvent,
     ReplayResult,
+    RobotTrajectory,
     Segmentation,
     World,
 )
@@ -271,6 +272,8 @@ class Replay:
         self.slip_m = 0.0
         self.segment_slips_m: dict[int, float] = {}  # the largest slip per carried segment
         self.snapshots: list[np.ndarray] = []
+        self.sent: dict[str, list[np.ndarray]] = {name: [] for name in self.timelines}
+        self.commands_until = 0  # the last step whose commands are kept
         self.snapshot_times_s: list[float] = []
         self.reported_from_true = {
             name: reported_from_true(cell, name, timeline.joints_rad)
@@ -310,8 +313,9 @@ class Replay:
 
     def run(self, progress: Progress) -> None:
         """Step the physics through the plan and the settling time after it."""
-        end_s = max(op.times_s[-1] for op in self.plan.operations) + self.settings.settle_s
-        steps = int(np.ceil(end_s * PHYSICS_HZ))
+        plan_end_s = max(op.times_s[-1] for op in self.plan.operations)
+        steps = _steps_until(plan_end_s + self.settings.settle_s)
+        self.commands_until = _steps_until(plan_end_s)  # held from there on
         every = max(round(PHYSICS_HZ / self.settings.sample_hz), 1)
         holds = [(op, window) for op in self.plan.operations if (window := _hold_window(op))]
         snapshot_steps = {0, steps} | {
@@ -331,9 +335,10 @@ class Replay:
                     held.pop(name, None)
                 elif step % every == 0 or name not in held:
                     held[name] = feedback.command(time_s, held.get(name, joints))
-                self.cell.drive_robot(
-                    name, held.get(name, joints), opening, self.settings.finger_force_n
-                )
+                command = held.get(name, joints)
+                self.cell.drive_robot(name, command, opening, self.settings.finger_force_n)
+                if step <= self.commands_until:
+                    self.sent[name].append(np.r_[command, opening])
             p.stepSimulation(physicsClientId=self.cell.client)
             for index, (op, (first_s, last_s)) in enumerate(holds):
                 if first_s <= time_s <= last_s:
@@ -468,7 +473,28 @@ class Replay:
             snapshot_times_s=np.array(self.snapshot_times_s),
             snapshots=np.array(self.snapshots),
             shortfalls=shortfalls,
+            commands=self._commands(),
         )
+
+    def _commands(self) -> dict[str, RobotTrajectory]:
+        """Each robot's commands, step by step until the plan's end (the last held after it)."""
+        times_s = np.arange(self.commands_until + 1) / PHYSICS_HZ
+        return {
+            name: RobotTrajectory.commanded(
+                name,
+                tuple(limit[3] for limit in self.joint_limits[name]),
+                times_s,
+                np.array(rows),
+            )
+            for name, rows in self.sent.items()
+        }
+
+
+def _steps_until(time_s: float) -> int:
+    """The physics steps to reach `time_s`, counted as the replay of a commands CSV counts
+    them from its last row's time: rounded to 1e-6 of a step first, so that k steps' time
+    counts as k steps."""
+    return int(np.ceil(round(time_s * PHYSICS_HZ, 6)))
 
 
 def _hold_window(op: Operation) -> tuple[float, float] | None:

@@ -2,12 +2,11 @@
 robot and operation a ROS 2 `trajectory_msgs/msg/JointTrajectory`, as YAML and in a rosbag2.
 Formats in docs/planning.md ("Exports")."""
 
-from workbench.exports.program import timed_program, write_exports
+from workbench.exports.program import robot_trajectories, timed_program, write_exports
 from workbench.exports.ros import read_rosbag, write_rosbag, write_yaml
-from workbench.exports.trajectory import (
+from workbench.model.joint_trajectory import (
     RobotTrajectory,
     read_trajectory_csv,
-    robot_trajectories,
     trajectory_csv_name,
     write_trajectory_csv,
 )

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from workbench.exports.ros import write_rosbag, write_yaml
-from workbench.exports.trajectory import (
-    robot_trajectories,
+from workbench.model import Plan, Program
+from workbench.model.joint_trajectory import (
+    RobotTrajectory,
     trajectory_csv_name,
     write_trajectory_csv,
 )
-from workbench.model import Plan, Program
 from workbench.robotics.timing import joint_velocities, robot_motion_limits, time_parameterised
 from workbench.scene import Scene
 
@@ -43,6 +43,28 @@ def timed_program(scene: Scene, demo: str, plan: Plan) -> Program:
             velocities[k] = part
     names = {robot: list(limits[robot].names) for robot in robots}
     return Program(scene.root, demo, timed, names, velocities)
+
+
+def robot_trajectories(program: Program) -> dict[str, RobotTrajectory]:
+    """Each robot's operations joined in time order; a waypoint that repeats the one before
+    it (same time, joints and opening: where one operation hands on to the next) is left out."""
+    trajectories = {}
+    for robot in program.plan.robots:
+        ops = [op for op in program.plan.operations if op.robot == robot]
+        if not ops:
+            continue
+        rows = np.column_stack(
+            [
+                np.concatenate([op.times_s for op in ops]),
+                np.concatenate([op.joint_positions_rad for op in ops]),
+                np.concatenate([op.gripper_opening_m for op in ops]),
+            ]
+        )
+        keep = np.concatenate([[True], np.any(rows[1:] != rows[:-1], axis=1)])
+        rows = rows[keep]
+        names = tuple(program.joint_names[robot])
+        trajectories[robot] = RobotTrajectory(robot, names, rows[:, 0], rows[:, 1:-1], rows[:, -1])
+    return trajectories
 
 
 def write_exports(program: Program, folder: Path) -> None:

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import DataFileError
-from workbench.exports.trajectory import RobotTrajectory, read_trajectory_csv
 from workbench.model import Operation, Plan, Program
+from workbench.model.joint_trajectory import RobotTrajectory, read_trajectory_csv
 from workbench.model.program import field_error
 from workbench.robotics.joint_limits import LIMIT_TOLERANCE_RAD, robot_joint_limits
 from workbench.scene import Scene
@@ -52,7 +52,7 @@ def check_joint_names(program: Program, file: Path, scene: Scene) -> None:
 
 
 def _checked(scene: Scene, file: Path) -> RobotTrajectory:
-    trajectory = read_trajectory_csv(file)
+    trajectory = read_trajectory_csv(file, list(scene.robots))
     if trajectory.robot not in scene.robots:
         raise DataFileError(
             f"{file}: expected the trajectory of a robot of {scene.root} "

@@ -177,7 +177,12 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         "execute",
         "pybullet",
         reads=("segments.json", f"{DEMO}plan.json", f"{DEMO}poses.csv"),
-        writes=(f"{DEMO}replay.json", f"{DEMO}replay_poses.csv", f"{DEMO}replay_frames.npz"),
+        writes=(
+            f"{DEMO}replay.json",
+            f"{DEMO}replay_poses.csv",
+            f"{DEMO}replay_frames.npz",
+            f"{DEMO}replay_trajectory_{ROBOT}.csv",
+        ),
         work="execute",
         headline=_per_demo(_replay),
     ),

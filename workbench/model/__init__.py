@@ -12,6 +12,7 @@ from workbench.model.calibration import (
     RobotCalibration,
 )
 from workbench.model.codec import Record
+from workbench.model.joint_trajectory import RobotTrajectory
 from workbench.model.paths import MarkerPath, PosePath
 from workbench.model.plan import Carry, Operation, Plan
 from workbench.model.program import Program
@@ -45,6 +46,7 @@ __all__ = [
     "ReplayEvent",
     "ReplayResult",
     "RobotCalibration",
+    "RobotTrajectory",
     "Segment",
     "SegmentDeviation",
     "Segmentation",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import glob
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +14,13 @@ from workbench.errors import DataFileError
 from workbench.geometry import matrix_from_pose, rotation_angle_deg
 from workbench.io import read_json, read_npz, write_json, write_npz
 from workbench.model.codec import Record, array_field, decode_record, encode
+from workbench.model.joint_trajectory import (
+    CSV_PREFIX,
+    RobotTrajectory,
+    read_trajectory_csv,
+    trajectory_csv_name,
+    write_trajectory_csv,
+)
 from workbench.model.paths import PosePath
 from workbench.model.world import World
 
@@ -23,7 +31,7 @@ def beside(path: Path, suffix: str) -> Path:
     return path.with_name(f"{path.stem}_{suffix}")
 
 
-SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots")
+SEPARATE_FIELDS = ("path", "snapshot_times_s", "snapshots", "commands")
 NO_FRAMES = {"times_s": np.zeros(0), "frames": np.zeros((0, 0, 0, 3), np.uint8)}
 
 
@@ -134,6 +142,8 @@ class ReplayResult(Record):
     simulator's pose, and what files written before it was recorded ran) or "none".
     `shortfalls` are the segments whose end pose the physics did not reach (none in a
     replay.json written before they were recorded).
+    `commands` are per robot the joints and openings the replay commanded, feedback
+    included: replayed as a trajectory CSV, they move the robots as this replay did.
     """
 
     demo: str
@@ -149,12 +159,16 @@ class ReplayResult(Record):
     world: World | None = None
     feedback_sensing: str = "exact"
     shortfalls: list[Shortfall] = field(default_factory=list)
+    commands: dict[str, RobotTrajectory] = field(default_factory=dict)
 
     def save(self, path: Path) -> None:
         """Write replay.json (or another name) and, beside it, the object path as
         replay_poses.csv and the snapshots as replay_frames.npz (named by the JSON's stem), so
-        that a program's replay beside the run's leaves the run's files as they were."""
+        that a program's replay beside the run's leaves the run's files as they were; each
+        robot's commands as <stem>_trajectory_<robot>.csv."""
         self.path.save(beside(path, "poses.csv"))
+        for robot, commands in self.commands.items():
+            write_trajectory_csv(commands, beside(path, trajectory_csv_name(robot)))
         write_npz(
             beside(path, "frames.npz"),
             {"times_s": self.snapshot_times_s, "frames": self.snapshots},
@@ -168,9 +182,14 @@ class ReplayResult(Record):
 
     @classmethod
     def load(cls, path: Path) -> ReplayResult:
-        """Read replay.json (or another name), its poses and frames (no snapshots when
-        that file is absent)."""
+        """Read replay.json (or another name), its poses, frames and commands (no snapshots
+        or commands when their files are absent)."""
         object_path = PosePath.load(beside(path, "poses.csv"))
+        prefix = beside(path, CSV_PREFIX).name
+        commands = {
+            file.stem.removeprefix(prefix): file
+            for file in sorted(path.parent.glob(f"{glob.escape(prefix)}*.csv"))
+        }
         frames_path = beside(path, "frames.npz")
         frames = read_npz(frames_path) if frames_path.exists() else NO_FRAMES
         try:
@@ -180,6 +199,9 @@ class ReplayResult(Record):
                 path=object_path,
                 snapshot_times_s=frames["times_s"],
                 snapshots=frames["frames"],
+                commands={
+                    robot: read_trajectory_csv(file, [robot]) for robot, file in commands.items()
+                },
             )
         except (ValueError, TypeError, KeyError) as error:
             raise DataFileError(f"{path}: {error}") from None

@@ -1,9 +1,10 @@
-"""A robot's joint trajectory over the whole program, and its CSV file
-(`time_s,<joint names...>,gripper_m`, one row per waypoint)."""
+"""A robot's joint trajectory in time, and its CSV file (`time_s,<joint names...>,gripper_m`,
+one row per waypoint): a program's, and the commands a replay sent (`commanded`)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,7 +12,6 @@ import numpy as np
 
 from workbench.errors import DataFileError
 from workbench.io import read_text, write_text
-from workbench.model import Program
 
 TIME_COLUMN = "time_s"
 GRIPPER_COLUMN = "gripper_m"
@@ -29,32 +29,40 @@ class RobotTrajectory:
     positions_rad: np.ndarray
     gripper_m: np.ndarray
 
+    @classmethod
+    def commanded(
+        cls, robot: str, joint_names: tuple[str, ...], times_s: np.ndarray, rows: np.ndarray
+    ) -> RobotTrajectory:
+        """The trajectory of commands [sample, joints + opening] sent at `times_s`, a sample
+        that repeats both its neighbours left out: linear interpolation between the samples
+        kept gives back every command exactly, bit for bit."""
+        same = np.all(rows[1:] == rows[:-1], axis=1)
+        keep = np.concatenate([[True], ~(same[1:] & same[:-1]), [True]])[: len(rows)]
+        rows, times_s = rows[keep], np.asarray(times_s)[keep]
+        return cls(robot, joint_names, times_s, rows[:, :-1], rows[:, -1])
+
 
 def trajectory_csv_name(robot: str) -> str:
     """The file name of a robot's trajectory CSV."""
     return f"{CSV_PREFIX}{robot}.csv"
 
 
-def robot_trajectories(program: Program) -> dict[str, RobotTrajectory]:
-    """Each robot's operations joined in time order; a waypoint that repeats the one before
-    it (same time, joints and opening: where one operation hands on to the next) is left out."""
-    trajectories = {}
-    for robot in program.plan.robots:
-        ops = [op for op in program.plan.operations if op.robot == robot]
-        if not ops:
-            continue
-        rows = np.column_stack(
-            [
-                np.concatenate([op.times_s for op in ops]),
-                np.concatenate([op.joint_positions_rad for op in ops]),
-                np.concatenate([op.gripper_opening_m for op in ops]),
-            ]
-        )
-        keep = np.concatenate([[True], np.any(rows[1:] != rows[:-1], axis=1)])
-        rows = rows[keep]
-        names = tuple(program.joint_names[robot])
-        trajectories[robot] = RobotTrajectory(robot, names, rows[:, 0], rows[:, 1:-1], rows[:, -1])
-    return trajectories
+def csv_robot(path: Path, robots: Sequence[str] = ()) -> str | None:
+    """The robot a trajectory CSV's name names: `trajectory_<robot>.csv`, or
+    `<stem>_trajectory_<robot>.csv` beside a replay's `<stem>.json`. The longest of `robots`
+    the name ends with, else the text after its last `trajectory_`; None when it has none."""
+    stem = Path(path).stem
+    named = [
+        robot
+        for robot in robots
+        if stem == CSV_PREFIX + robot or stem.endswith(f"_{CSV_PREFIX}{robot}")
+    ]
+    if named:
+        return max(named, key=len)
+    head, prefix, robot = stem.rpartition(CSV_PREFIX)
+    if not prefix or not robot or (head and not head.endswith("_")):
+        return None
+    return robot
 
 
 def write_trajectory_csv(trajectory: RobotTrajectory, path: Path) -> None:
@@ -65,16 +73,17 @@ def write_trajectory_csv(trajectory: RobotTrajectory, path: Path) -> None:
     write_text(path, "\n".join(lines) + "\n")
 
 
-def read_trajectory_csv(path: Path) -> RobotTrajectory:
-    """Read a trajectory CSV named `trajectory_<robot>.csv`; DataFileError naming the file,
-    the line and the column on the first problem: the header, a row of another length, a value
-    that is not a finite number, a time before the one above it, a negative opening."""
+def read_trajectory_csv(path: Path, robots: Sequence[str] = ()) -> RobotTrajectory:
+    """Read a trajectory CSV, its robot named by its name (`csv_robot`, one of `robots` if it
+    names one); DataFileError naming the file, the line and the column on the first problem:
+    the name, the header, a row of another length, a value that is not a finite number, a time
+    before the one above it, a negative opening."""
     path = Path(path)
-    robot = path.stem.removeprefix(CSV_PREFIX)
-    if not path.stem.startswith(CSV_PREFIX) or not robot or path.suffix != ".csv":
+    robot = csv_robot(path, robots)
+    if robot is None or path.suffix != ".csv":
         raise DataFileError(
-            f"{path}: expected a trajectory CSV named {trajectory_csv_name('<robot>')}, "
-            f"found the name '{path.name}'"
+            f"{path}: expected a trajectory CSV named {trajectory_csv_name('<robot>')} (or "
+            f"<replay>_{trajectory_csv_name('<robot>')}), found the name '{path.name}'"
         )
     lines = read_text(path).splitlines()
     header = lines[0].split(",") if lines else []
