@@ -67,6 +67,29 @@ def test_every_carry_lands_the_carton_on_a_face_and_grasps_across_a_horizontal_a
                 orientation = rotate * orientation
 
 
+def test_every_push_starts_and_ends_within_one_robots_reach() -> None:
+    """A push cannot be handed over: some robot reaches both ends of every slide."""
+    low, high = RANGES.reach_m
+    for seed in SEEDS:
+        recipe, _ = demonstration_path(seed)
+        robots = recipe.cell.robots.values()
+        xy = np.array(recipe.object_start.xy_m)
+        for step in recipe.demonstrations[0].steps:
+            if step.kind not in ("slide", "carry"):
+                continue
+            to = np.array(step.to_xy_m)
+            if step.kind == "slide":
+                reached = [
+                    all(
+                        low - 1e-3 <= np.linalg.norm(end - robot.base_position_m[:2]) <= high + 1e-3
+                        for end in (xy, to)
+                    )
+                    for robot in robots
+                ]
+                assert any(reached), (seed, xy, to)
+            xy = to
+
+
 def test_the_family_covers_what_it_documents() -> None:
     recipes = [random_recipe(seed) for seed in SEEDS]
     steps = [step for recipe in recipes for step in recipe["demonstrations"][0]["steps"]]

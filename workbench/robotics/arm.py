@@ -19,8 +19,10 @@ from scipy.spatial.transform import Rotation
 from workbench.geometry import transform_points
 from workbench.robotics.gripper import Gripper
 from workbench.robotics.kinematics import (
+    IKSolution,
     Robot,
     limit_violation,
+    refined_ik,
     set_joints,
     solve_ik,
     tool_pose,
@@ -168,21 +170,26 @@ class Arm:
             and angle <= self.limits.angle_tolerance_deg
         )
 
+    def _converged(self, solution: IKSolution) -> bool:
+        return (
+            solution.position_error_m <= self.limits.position_tolerance_m
+            and solution.angle_error_deg <= self.limits.angle_tolerance_deg
+        )
+
     def _solve_from(self, target: np.ndarray, seed_rad: np.ndarray) -> np.ndarray:
         """IK repeated from its own answer (a few passes) until FK agrees within tolerance;
-        a pass that still misses by centimetres ends the repeats (more will not help)."""
+        a pass that still misses by centimetres ends the repeats (more will not help), one
+        that misses by less is refined by bounded least squares."""
         limits = self.limits
         solution = None
         for _ in range(IK_PASSES):
             start = seed_rad if solution is None else solution.joints_rad
             solution = solve_ik(self.robot, target, start, limits.max_iterations, limits.residual_m)
-            converged = (
-                solution.position_error_m <= limits.position_tolerance_m
-                and solution.angle_error_deg <= limits.angle_tolerance_deg
-            )
-            if converged or solution.position_error_m > HOPELESS_MISS_M:
+            if self._converged(solution) or solution.position_error_m > HOPELESS_MISS_M:
                 break
-        if not converged:
+        if not self._converged(solution) and solution.position_error_m <= HOPELESS_MISS_M:
+            solution = refined_ik(self.robot, target, solution.joints_rad, limits.joint_margin_rad)
+        if not self._converged(solution):
             raise WaypointFailure(
                 "IK residual",
                 f"FK misses by {solution.position_error_m * 1000:.2f} mm and "

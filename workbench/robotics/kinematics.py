@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from workbench.geometry import transform_from_rotation_translation
@@ -188,6 +189,34 @@ def solve_ik(
         joints_rad=solution,
         position_error_m=float(np.linalg.norm(reached[:3, 3] - T_robot_from_tool[:3, 3])),
         angle_error_deg=float(np.degrees(Rotation.from_matrix(relative).magnitude())),
+    )
+
+
+def refined_ik(
+    robot: Robot, T_robot_from_tool: np.ndarray, start_rad: np.ndarray, margin_rad: float
+) -> IKSolution:
+    """The joints near `start_rad` that put the tool at the 4x4 pose, by bounded least
+    squares on the chain's joints (position in mm, orientation in degrees; the other joints
+    held), each kept `margin_rad` inside its limits: for where PyBullet's damped least squares
+    stalls a millimetre short, pulled by a joint limit it does not model."""
+    chain = np.flatnonzero(robot.chain)
+    lower, upper = robot.lower_rad[chain] + margin_rad, robot.upper_rad[chain] - margin_rad
+    joints = np.array(start_rad, dtype=float)
+
+    def miss(angles: np.ndarray) -> np.ndarray:
+        joints[chain] = angles
+        reached = tool_pose(robot, joints)
+        turn = Rotation.from_matrix(reached[:3, :3].T @ T_robot_from_tool[:3, :3]).as_rotvec()
+        return np.r_[1000 * (reached[:3, 3] - T_robot_from_tool[:3, 3]), np.degrees(turn)]
+
+    begin = np.clip(joints[chain], lower, upper)
+    fitted = least_squares(miss, begin, bounds=(lower, upper), x_scale=0.01, max_nfev=200)
+    joints[chain] = fitted.x
+    error = miss(fitted.x)
+    return IKSolution(
+        joints_rad=joints.copy(),
+        position_error_m=float(np.linalg.norm(error[:3]) / 1000),
+        angle_error_deg=float(np.linalg.norm(error[3:])),
     )
 
 

@@ -7,8 +7,8 @@ face or a corner, turning up to 60 deg; carries lifting, turning up to 180 deg a
 vertical and rolling onto another face), rests of various lengths, the demonstrator's hand
 (which hides markers as a real hand does), two cameras placed around the table, one robot or
 two facing each other. Every sample is physically plausible: the carton stays on the table,
-within reach of a robot and clear of every robot's base, and carries grasp it across an axis
-the hand (and a robot's gripper) can span.
+within reach of a robot (a push's whole stroke within one robot's) and clear of every robot's
+base, and carries grasp it across an axis the hand (and a robot's gripper) can span.
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ class Demonstration:
             distance = self.generator.uniform(*self.ranges.push_m)
             heading = self.generator.uniform(0.0, 2 * math.pi)
             to = self.xy + distance * np.array([math.cos(heading), math.sin(heading)])
-            if self._plausible(to):
+            if self._plausible(to, pushed=True):
                 turn = round(float(self.generator.uniform(-1, 1) * self.ranges.push_turn_deg), 2)
                 self.xy = to
                 self.orientation = Rotation.from_euler("z", turn, degrees=True) * self.orientation
@@ -208,9 +208,15 @@ class Demonstration:
         ]
         return int(self.generator.choice(horizontal)) if horizontal else None
 
-    def _plausible(self, xy: np.ndarray) -> bool:
-        """On the table, within a robot's reach, clear of every robot's base."""
-        return _on_table(xy) and any(_in_reach(xy, robot, self.ranges) for robot in self.robots)
+    def _plausible(self, xy: np.ndarray, pushed: bool = False) -> bool:
+        """On the table, within a robot's reach, clear of every robot's base; a push's end
+        within the reach of a robot that reaches its start too (a carry may be handed over
+        between robots, a push cannot)."""
+        return _on_table(xy) and any(
+            _in_reach(xy, robot, self.ranges)
+            and (not pushed or _in_reach(self.xy, robot, self.ranges))
+            for robot in self.robots
+        )
 
 
 def _reachable_point(
