@@ -141,6 +141,12 @@ def test_a_stage_run_killed_writing_its_file_leaves_the_run_as_it_was(
     assert sorted(path.name for path in tmp_path.iterdir()) == ["run"]
 
 
+def _default_interrupt() -> None:
+    """Give the child Ctrl-C's default action: a test session started in the background
+    (`pytest &`) ignores SIGINT, and a Python child would inherit that and keep ignoring it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize(("signal_number", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_an_interrupted_run_says_so_and_leaves_the_earlier_run(
     signal_number: int, status: int, uninterrupted_run: Path, tmp_path: Path
@@ -149,12 +155,17 @@ def test_an_interrupted_run_says_so_and_leaves_the_earlier_run(
     shutil.copytree(uninterrupted_run, out)
     earlier = snapshot(out)
     command = [sys.executable, "-m", "workbench.framework.cli", "run", str(SHORT_SCENE)]
-    child = subprocess.Popen([*command, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [*command, "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_interrupt,
+    )
     while not list(tmp_path.glob(".run.staging-*/demo/tracks.npz")) and child.poll() is None:
         time.sleep(0.02)
     child.send_signal(signal_number)
     _, message = child.communicate(timeout=120)
-    assert child.returncode == status
+    assert child.returncode == status, message
     stopped = "interrupted" if signal_number == signal.SIGINT else "terminated"
     assert f"workbench: {stopped}\n" in message and "Traceback" not in message
     assert f"{out} was left as it was; this attempt is in {out}.failed" in message
