@@ -197,10 +197,11 @@ def refined_ik(
 ) -> IKSolution:
     """The joints near `start_rad` that put the tool at the 4x4 pose, by bounded least
     squares on the chain's joints (position in mm, orientation in degrees; the other joints
-    held), each kept `margin_rad` inside its limits: for where PyBullet's damped least squares
-    stalls a millimetre short, pulled by a joint limit it does not model."""
+    held), each kept twice `margin_rad` inside its limits (so that a solution on that bound
+    still keeps the margin): for where PyBullet's damped least squares stalls a millimetre
+    short."""
     chain = np.flatnonzero(robot.chain)
-    lower, upper = robot.lower_rad[chain] + margin_rad, robot.upper_rad[chain] - margin_rad
+    lower, upper = robot.lower_rad[chain] + 2 * margin_rad, robot.upper_rad[chain] - 2 * margin_rad
     joints = np.array(start_rad, dtype=float)
 
     def miss(angles: np.ndarray) -> np.ndarray:
@@ -210,7 +211,7 @@ def refined_ik(
         return np.r_[1000 * (reached[:3, 3] - T_robot_from_tool[:3, 3]), np.degrees(turn)]
 
     begin = np.clip(joints[chain], lower, upper)
-    fitted = least_squares(miss, begin, bounds=(lower, upper), x_scale=0.01, max_nfev=200)
+    fitted = least_squares(miss, begin, bounds=(lower, upper), diff_step=1e-4, max_nfev=200)
     joints[chain] = fitted.x
     error = miss(fitted.x)
     return IKSolution(

@@ -116,8 +116,9 @@ class PlanBuilder:
         lift = interpolate(current, self._at_safe_height(current), s.step_m, s.step_deg)
         lift_joints = arm.follow(lift, np.full(len(lift), opening_m), state.joints_rad)
         over, swing = self._swing(arm, target, opening_m, lift_joints[-1], object_pose, len(lift))
-        swing_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, q) for q in swing])
         descent = interpolate(over, target, s.step_m, s.step_deg)
+        swing, descent_joints = self._descent(arm, descent, opening_m, swing, object_pose)
+        swing_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, q) for q in swing])
         samples = Samples(object_pose, phase="transit lift")
         samples.add(lift[:1], state.opening_m, state.opening_m, np.zeros(1), None, lift_joints[:1])
         samples.hold(opening_m, opening_m, s.gripper_s if opening_m != state.opening_m else 0.0)
@@ -131,8 +132,33 @@ class PlanBuilder:
         samples.add(swing_poses, opening_m, opening_m, swing_s, None, swing)
         samples.phase = "transit descent"
         timing = durations(descent, s.transit_speed_m_s, s.turn_speed_deg_s)
-        samples.add(descent[1:], opening_m, opening_m, timing[1:])
+        samples.add(descent[1:], opening_m, opening_m, timing[1:], None, descent_joints[1:])
         return samples
+
+    def _descent(
+        self,
+        arm: Arm,
+        descent: np.ndarray,
+        opening_m: float,
+        swing: np.ndarray,
+        object_pose: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The swing and the joints of the straight descent that follows it: solved downwards
+        from the swing's end; where that fails (a posture flip, a joint limit on the way), solved
+        upwards from a posture at the bottom, the swing then ending where that posture's
+        descent begins. The first failure is raised when neither works."""
+        openings = np.full(len(descent), opening_m)
+        try:
+            return swing, arm.follow(descent, openings, swing[-1])
+        except WaypointFailure as failure:
+            try:
+                bottom = arm.nearest_solution(descent[-1], opening_m, [swing[-1], arm.start_rad])
+                upwards = arm.follow(descent[::-1], openings, bottom)[::-1]
+                swing = joint_steps(swing[0], upwards[0], self.settings.joint_step_rad)
+                self._check_clear(arm, swing, opening_m, object_pose)
+            except WaypointFailure:
+                raise failure from None
+            return swing, upwards
 
     def straight(
         self,
