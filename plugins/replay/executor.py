@@ -11,6 +11,8 @@ reference robot's frame.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -220,21 +222,28 @@ class PyBulletExecutor:
         """Replay `plan` in `world` (None: the carton at the demonstration's first pose);
         grade against the demonstration's goal."""
         config = CellConfig.from_scene(scene)
-        client = p.connect(p.DIRECT)
+        with _built_cell(config) as cell, _built_cell(config) as view:
+            check_plan_fits(cell, plan)
+            start = world or World.starting_at(poses, "reconstruction")
+            replay = Replay(cell, plan, start, self.settings, view)
+            replay.run(progress)
+            sensing = self.settings.feedback_sensing if replay.feedbacks else "none"
+            result = replay.result(poses, segmentation)
+            return dataclasses.replace(result, feedback_sensing=sensing)
+
+
+@contextmanager
+def _built_cell(config: CellConfig) -> Iterator[Cell]:
+    """A cell built in a client of its own, closed and disconnected after."""
+    client = p.connect(p.DIRECT)
+    try:
+        cell = build_cell(config, client)
         try:
-            cell = build_cell(config, client)
-            try:
-                check_plan_fits(cell, plan)
-                start = world or World.starting_at(poses, "reconstruction")
-                replay = Replay(cell, plan, start, self.settings)
-                replay.run(progress)
-                sensing = self.settings.feedback_sensing if replay.feedbacks else "none"
-                result = replay.result(poses, segmentation)
-                return dataclasses.replace(result, feedback_sensing=sensing)
-            finally:
-                cell.close()
+            yield cell
         finally:
-            p.disconnect(client)
+            cell.close()
+    finally:
+        p.disconnect(client)
 
 
 def check_plan_fits(cell: Cell, plan: Plan) -> None:
@@ -260,8 +269,11 @@ def check_plan_fits(cell: Cell, plan: Plan) -> None:
 class Replay:
     """One replay in a built cell: stepping, observing, grading."""
 
-    def __init__(self, cell: Cell, plan: Plan, world: World, settings: ReplaySettings) -> None:
+    def __init__(
+        self, cell: Cell, plan: Plan, world: World, settings: ReplaySettings, view: Cell
+    ) -> None:
         self.cell = cell
+        self.view = view  # the same cell in another client, posed like it to render snapshots
         self.plan = plan
         self.settings = settings
         self.T_world_from_ref = cell.robots[plan.reference_robot].T_world_from_robot
@@ -362,13 +374,11 @@ class Replay:
         progress("replaying", steps, steps)
 
     def _snapshot(self, time_s: float) -> None:
-        """Render the cell as it stands, markers in place; the simulation's state (contacts
-        included) is restored after, so that looking changes nothing of what follows."""
-        state = p.saveState(physicsClientId=self.cell.client)
-        self.cell.sync_markers()
-        rgb, _ = render(SNAPSHOT_CAMERA, SNAPSHOT_LIGHT, self.cell.client)
-        p.restoreState(stateId=state, physicsClientId=self.cell.client)
-        p.removeState(state, physicsClientId=self.cell.client)
+        """Render the cell as it stands, markers in place, from the view: moving the markers
+        in the simulated cell itself (even restored after) reorders its collision pairs and
+        nudges the contact solver."""
+        self.view.pose_like(self.cell)
+        rgb, _ = render(SNAPSHOT_CAMERA, SNAPSHOT_LIGHT, self.view.client)
         self.snapshots.append(rgb)
         self.snapshot_times_s.append(time_s)
 

@@ -356,6 +356,18 @@ class Cell:
             T = T_world_from_carton @ matrix_from_pose(np.array(marker.position_m), [0, 0, 0, 1])
             _place(self.carton_markers[marker.name], T, self.client)
 
+    def pose_like(self, other: Cell) -> None:
+        """Pose the carton, every robot's joints and the markers as they stand in `other`, a
+        cell built from the same config in another client (a view to render from, so that
+        rendering never touches the other's simulation)."""
+        position, quat = p.getBasePositionAndOrientation(other.carton, physicsClientId=other.client)
+        p.resetBasePositionAndOrientation(self.carton, position, quat, physicsClientId=self.client)
+        for name, robot in other.robots.items():
+            for joint in range(p.getNumJoints(robot.body, physicsClientId=other.client)):
+                angle = p.getJointState(robot.body, joint, physicsClientId=other.client)[0]
+                p.resetJointState(self.robots[name].body, joint, angle, physicsClientId=self.client)
+        self.sync_markers()
+
     def close(self) -> None:
         """Close the robots' private kinematics clients (the cell's client is the caller's)."""
         for robot in self.robots.values():
