@@ -164,7 +164,13 @@ def worker_manager() -> PluginManager:
 
 
 def dask_setup(worker: Any) -> None:
-    """Discover the plugins as a worker starts (Dask calls this in a preloaded module)."""
+    """Prepare a worker as it starts (Dask calls this in a preloaded module): discover the
+    plugins, and keep OpenCV to one thread. A worker is one core; OpenCV's own pool, a thread
+    per core by default, only contends with the other workers for the cores (in a batch of
+    two workers on two cores it cost a scene 1.5 s of CPU, 9 %)."""
+    import cv2
+
+    cv2.setNumThreads(1)
     worker_manager()
 
 
