@@ -11,13 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from workbench.framework.cli import main
 from workbench.scene import load_scene
-from workbench.simulation.families import (
-    FamilyRanges,
-    framed_recipe,
-    random_recipe,
-    render_family,
-)
-from workbench.simulation.framing import unseen_rests
+from workbench.simulation.families import FamilyRanges, random_recipe, render_family
 from workbench.simulation.paths import object_path
 from workbench.simulation.recipe import parse_recipe
 
@@ -114,15 +108,6 @@ def test_the_family_covers_what_it_documents() -> None:
     assert 0 < sum(len(recipe["robots"]) == 2 for recipe in recipes) < len(recipes)
     rests = [step["frames"] for step in steps if step["kind"] == "rest"]
     assert min(rests) == RANGES.rest_frames[0] and max(rests) == RANGES.rest_frames[1]
-
-
-def test_cameras_are_drawn_again_until_they_see_the_carton_at_every_rest() -> None:
-    """random-1010's first cameras see two markers at its last rest (its robots stand in the
-    way); the family's recipe moves the cameras only, and they see three."""
-    first, framed = random_recipe(1010), framed_recipe(1010)
-    assert unseen_rests(parse_recipe(first, Path("random-1010.toml")))
-    assert not unseen_rests(parse_recipe(framed, Path("random-1010.toml")))
-    assert {key for key in first if first[key] != framed[key]} == {"cameras"}
 
 
 TINY = {"video.width": 64, "video.height": 48, "lighting.shadow": False, "calibration.grid_n": 2}

@@ -5,9 +5,8 @@ choice drawn from the ranges of `FamilyRanges` (docs/simulation.md lists them): 
 size and start pose across the reachable table, 1-4 operations (pushes in any direction, on a
 face or a corner, turning up to 60 deg; carries lifting, turning up to 180 deg about the
 vertical and rolling onto another face), rests of various lengths, the demonstrator's hand
-(which hides markers as a real hand does), two cameras placed around the table (`framed_recipe`
-draws them again until both see the carton at every rest), one robot or two facing each
-other. Every sample is physically plausible: the carton stays on the table,
+(which hides markers as a real hand does), two cameras placed around the table, one robot or
+two facing each other. Every sample is physically plausible: the carton stays on the table,
 within reach of a robot (a push's whole stroke within one robot's) and clear of every robot's
 base, and carries grasp it across an axis the hand (and a robot's gripper) can span.
 """
@@ -25,8 +24,6 @@ import tomli_w
 from scipy.spatial.transform import Rotation
 
 from workbench.io import write_text
-from workbench.simulation.framing import unseen_rests
-from workbench.simulation.recipe import parse_recipe
 from workbench.simulation.simulate import Progress, simulate_scene
 
 TABLE_CENTER_XY_M = (0.5, 0.0)
@@ -69,31 +66,6 @@ class FamilyRanges:
     camera_height_m: tuple[float, float] = (1.35, 1.6)
     camera_fov_deg: tuple[float, float] = (34.0, 42.0)
     two_robots_chance: float = 0.25
-
-
-FRAMING_ATTEMPTS = 8
-"""Camera placements drawn for a demonstration before the one whose cameras see most is kept."""
-
-
-def framed_recipe(seed: int, ranges: FamilyRanges = FamilyRanges()) -> dict[str, Any]:
-    """`random_recipe(seed)`, its cameras drawn again (from the seed and the attempt, up to
-    FRAMING_ATTEMPTS times) until every camera sees three of the carton's markers at every
-    rest (`framing.unseen_rests`, at the recipe's own image size), as a demonstrator places
-    the cameras to see the work; else the placement with the fewest rests unseen."""
-    recipe = random_recipe(seed, ranges)
-    two_robots = len(recipe["robots"]) > 1
-    best: tuple[int, dict[str, Any]] | None = None
-    for attempt in range(FRAMING_ATTEMPTS):
-        if attempt:
-            cameras = _cameras(np.random.default_rng([seed, attempt]), ranges, two_robots)
-            recipe = {**recipe, "cameras": cameras}
-        parsed = parse_recipe(recipe, Path(f"{recipe['name']}.toml"))
-        unseen = len(unseen_rests(parsed))
-        if unseen == 0:
-            return recipe
-        if best is None or unseen < best[0]:
-            best = (unseen, recipe)
-    return best[1]
 
 
 def random_recipe(seed: int, ranges: FamilyRanges = FamilyRanges()) -> dict[str, Any]:
@@ -355,7 +327,7 @@ def render_family(
     another here, or by `render` (given `simulate_scene` and each scene's arguments)."""
     scenes, pending = [], []
     for scene_seed in range(seed, seed + count):
-        recipe = framed_recipe(scene_seed)
+        recipe = random_recipe(scene_seed)
         text = tomli_w.dumps(recipe) + _overrides_note(overrides)
         path = out / "recipes" / f"{recipe['name']}.toml"
         scene = out / recipe["name"]

@@ -80,7 +80,7 @@ def record(
     try:
         for frame in range(n_frames):
             pose_at(frame)
-            centres_per_frame.append(marker_centres(client, markers))
+            centres_per_frame.append(_centres(client, markers))
             posed = float(frame)
             for camera, writer in zip(cameras, writers, strict=True):
                 sigma = camera.sensor.noise_sigma
@@ -92,8 +92,7 @@ def record(
                     frames, camera, capture_s, video.noise_sigma if sigma is None else sigma, rng
                 )
                 writer.write(image)
-                centres = marker_centres(client, markers)
-                rows += marker_visibility(frame, camera, segmentation, markers, centres)
+                rows += _visibility(frame, camera, segmentation, markers, _centres(client, markers))
             progress(frame + 1)
     finally:
         for writer in writers:
@@ -101,7 +100,7 @@ def record(
     return rows, np.array(centres_per_frame).reshape(n_frames, len(markers), 3)
 
 
-def marker_centres(client: int, markers: list[TrackedMarker]) -> np.ndarray:
+def _centres(client: int, markers: list[TrackedMarker]) -> np.ndarray:
     """The markers' world centres (M, 3), m, as the scene is posed now."""
     return np.array(
         [p.getBasePositionAndOrientation(m.body, physicsClientId=client)[0] for m in markers]
@@ -140,7 +139,7 @@ def _exposure(
     return frames, segmentation, posed
 
 
-def marker_visibility(
+def _visibility(
     frame: int,
     camera: Camera,
     segmentation: np.ndarray,

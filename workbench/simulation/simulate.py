@@ -93,7 +93,7 @@ def _replace(partial: Path, out_dir: Path) -> None:
 def _render_scene(recipe: Recipe, cell: Cell, folder: Path, progress: Progress) -> None:
     """Plan every recording first (so recipe errors come before any rendering), then film."""
     trajectories = {r.name: _calibration_plan(recipe, cell, i) for i, r in enumerate(recipe.robots)}
-    paths = {d.name: demo_plan(recipe, i) for i, d in enumerate(recipe.demonstrations)}
+    paths = {d.name: _demo_plan(recipe, i) for i, d in enumerate(recipe.demonstrations)}
     cameras = [Camera.from_spec(c, recipe.video) for c in recipe.cameras]
     T_world_from_robots = {name: robot.T_world_from_robot for name, robot in cell.robots.items()}
     T_ref_from_world = np.linalg.inv(T_world_from_robots[recipe.calibration.reference_robot])
@@ -137,7 +137,7 @@ def _calibration_plan(recipe: Recipe, cell: Cell, index: int) -> tuple[np.ndarra
         ) from None
 
 
-def demo_plan(recipe: Recipe, index: int) -> ObjectPath:
+def _demo_plan(recipe: Recipe, index: int) -> ObjectPath:
     demo = recipe.demonstrations[index]
     o = recipe.object
     try:
@@ -183,7 +183,7 @@ def interpolated_pose(poses: Sequence[np.ndarray | None], time: float) -> np.nda
     return pose
 
 
-def at_home(recipe: Recipe, cell: Cell) -> None:
+def _at_home(recipe: Recipe, cell: Cell) -> None:
     for name, placement in recipe.cell.robots.items():
         cell.reset_robot(name, np.radians(placement.home_deg))
 
@@ -202,7 +202,7 @@ def _film_calibration(
     """calibration/<robot>/: both videos and robot.csv; truth/calibration/<robot>/."""
     robot = cell.robots[name]
     label = f"calibration/{name}"
-    at_home(recipe, cell)
+    _at_home(recipe, cell)
     cell.set_carton_pose(None)
     cell.set_hand(None)
 
@@ -245,7 +245,7 @@ def _film_demo(
     """demonstrations/<demo>/: both videos; truth/<demo>/: poses, labels, markers, visibility."""
     label = f"demonstrations/{name}"
     n = len(path.labels)
-    at_home(recipe, cell)
+    _at_home(recipe, cell)
     hand_poses, gaps_m = (
         hand_path(path, recipe.video.fps, recipe.hand.approach_opening_m)
         if recipe.hand and path.motions
@@ -325,7 +325,7 @@ def write_gripper_truth(recipe_path: Path, scene_dir: Path) -> None:
     finally:
         p.disconnect(client)
     for index, demo in enumerate(recipe.demonstrations):
-        path = demo_plan(recipe, index)
+        path = _demo_plan(recipe, index)
         if recipe.hand and path.motions:
             out = Path(scene_dir) / "truth" / demo.name / "gripper.csv"
             _write_gripper_truth(recipe, path, out, T_ref_from_world)
