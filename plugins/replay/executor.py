@@ -153,10 +153,6 @@ class PoseFeedback:
         self.recentre = settings.feedback_recentre if pushing else 0.0
         self.gain = settings.feedback_gain if steer else 1.0
         self.lead_s = settings.feedback_lead_s if steer else 0.0
-        # The most a command may move a joint from the one before, a look earlier: as far as
-        # the joint turns at its URDF velocity limit meanwhile (a cell's controller refuses
-        # faster commands, and PyBullet's motors would slam the arm there).
-        self.max_step_rad = self.robot.kinematics.velocity_limits_rad_s / settings.sample_hz
         self.objects = matrix_from_pose(op.object_positions_m, op.object_quaternions_xyzw)
         tools = matrix_from_pose(op.positions_m, op.quaternions_xyzw)
         self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
@@ -188,10 +184,9 @@ class PoseFeedback:
         target = _blend(observed, self.objects[ahead], self.gain)
         T_hand = target @ contact @ self.T_tool_from_hand
         try:
-            solution = self.robot.kinematics.angles_for_hand(T_hand, seed)
+            return self.robot.kinematics.angles_for_hand(T_hand, seed)
         except UnreachableError:
             return seed  # out of reach: hold the last command
-        return seed + np.clip(solution - seed, -self.max_step_rad, self.max_step_rad)
 
 
 def _blend(start: np.ndarray, end: np.ndarray, fraction: float) -> np.ndarray:

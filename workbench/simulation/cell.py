@@ -138,12 +138,6 @@ class Kinematics:
             self.body, self.client, gripper
         )
         self.fixed_links = fixed_links(self.client, self.body)
-        self.velocity_limits_rad_s = np.array(
-            [
-                p.getJointInfo(self.body, joint, physicsClientId=self.client)[11]
-                for joint in self.arm_joints
-            ]
-        )
 
     def _reset(self, angles_rad: np.ndarray) -> None:
         for joint, angle in zip(self.arm_joints, angles_rad, strict=True):
