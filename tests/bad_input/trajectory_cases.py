@@ -108,6 +108,18 @@ TRAJECTORY_CASES = [
         write_csv(unchanged, "demo1/trajectory_right.csv"),
     ),
     Case(
+        "replay's commands CSV of a robot the scene lacks",
+        ("replay", "{run}/demo1/replay_trajectory_right.csv"),
+        ("replay_trajectory_right.csv", "a robot of", "(left)", "robot 'right'"),
+        write_csv(unchanged, "demo1/replay_trajectory_right.csv"),
+    ),
+    Case(
+        "trajectory CSV named trajectory_ inside a word",
+        ("replay", "{run}/demo1/mytrajectory_left.csv"),
+        ("mytrajectory_left.csv", "trajectory_<robot>.csv", "found the name"),
+        write_csv(unchanged, "demo1/mytrajectory_left.csv"),
+    ),
+    Case(
         "trajectory CSV not named for a robot",
         ("replay", "{run}/demo1/left.csv"),
         ("left.csv", "trajectory_<robot>.csv", "found the name 'left.csv'"),
