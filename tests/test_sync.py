@@ -80,6 +80,16 @@ def test_hidden_frames_cost_moves_not_accuracy() -> None:
     assert found.moves < POINTS - 3
 
 
+def test_of_shifts_pairing_about_as_many_moves_the_nearest_zero_is_taken() -> None:
+    """The first camera sees only some moves of the repeating grid motion, so that shifting
+    the second camera's by two periods pairs one more of them than the true shift."""
+    pixels, visible = filmed(0.4, 0.2, seed=4)
+    visible[0, :60] = visible[0, 180:] = False
+    pixels[0, ~visible[0]] = np.nan
+    found = offsets_from_tracks(["cam0", "cam1"], pixels, visible)["cam1"]
+    assert found.offset_frames == pytest.approx(0.4, abs=0.06)
+
+
 def test_a_still_marker_gives_no_offset() -> None:
     still = np.full((2, 50, 2), 100.0) + np.random.default_rng(3).normal(0, 0.2, (2, 50, 2))
     assert offsets_from_tracks(["a", "b"], still, np.ones((2, 50), bool))["b"] is None

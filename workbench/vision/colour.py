@@ -38,6 +38,7 @@ MAX_ROUNDS = 10  # assignment and fit rounds at most
 CANDIDATE_SATURATION = 0.6  # saturation floor of a candidate blob's pixels
 CANDIDATE_ROUNDS = 4  # candidate searches at most, each in the frames corrected by the last fit
 CANDIDATE_VALUE = 0.2  # brightness floor of a candidate blob's pixels
+KEPT_COST_RATIO = 0.9  # a fit is kept when its cost is below this share of neutral gains' cost
 
 
 @dataclass(frozen=True)
@@ -187,20 +188,28 @@ def white_balance_of_frames(
 ) -> WhiteBalance:
     """A camera's white balance fitted from the saturated blobs of `frames` (RGB, uint8);
     neutral when every gain is within `neutral_tolerance` of 1 (the fit's bias on an evenly
-    balanced camera, whose rendered colours are not quite the nominal ones).
+    balanced camera, whose rendered colours are not quite the nominal ones), or when the fit
+    does not explain the frames' blobs clearly better than neutral gains: its gated cost not
+    below `KEPT_COST_RATIO` of theirs (two gains are kept only for what they buy, as a lens
+    model is; on an evenly balanced camera the fit lowers the cost by 1-5 %, on a cast one by
+    a quarter or more, matching half as many markers again).
 
     The blobs are found again in the frames corrected by each fit (a strong cast can lift the
     table or the carton over the saturation floor, and their regions swallow the markers), up
     to `CANDIDATE_ROUNDS` times or until the fit stays as it is."""
-    balance = WhiteBalance()
+    balance, uncorrected = WhiteBalance(), None
     for _ in range(CANDIDATE_ROUNDS):
         found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
         colours = np.concatenate(found) * np.array(balance.gains)
         frame_of_blob = np.concatenate([np.full(len(blobs), i) for i, blobs in enumerate(found)])
+        uncorrected = uncorrected or _Fit(colours, frame_of_blob, np.asarray(known_rgb, float))
         fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
         if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
             break
         balance = fitted
-    if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains):
+    log_gains = np.log([fitted.gains[0], fitted.gains[2]])
+    if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains) or (
+        uncorrected.cost(log_gains) >= KEPT_COST_RATIO * uncorrected.cost(np.zeros(2))
+    ):
         return WhiteBalance()
     return fitted

@@ -13,7 +13,11 @@ speed are its events, placed between frames by linear interpolation. Pixel speed
 between cameras by their perspective, not their timing, so each move is measured against its
 own peak. The moves are paired between the cameras at the whole-frame shift that pairs the
 most of them, and the offset is the median, over the paired events, of the difference of their
-instants.
+instants. The grid's moves repeat at nearly one period, so a shift by whole periods pairs
+about as many moves as the true one (one more or less where a camera's view of the motion
+begins or ends): of the shifts pairing the most moves or one fewer, the one nearest 0 is
+taken, or its neighbour if that pairs more (taking the first of the most from -30 up put a
+synchronised pair of cameras 18 frames apart).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ MIN_MOVE_SPEED_PX = 1.0  # ... and above this (px per frame): pixel noise of a s
 MIN_MOVE_SAMPLES = 3
 MAX_SHIFT_FRAMES = 30  # the whole-frame shifts searched when pairing moves
 PAIRING_TOLERANCE_FRAMES = 1.5
+PERIOD_EDGE_MOVES = 1  # moves a shift may pair fewer than the most and still be taken
 EXTRAS_PREFIX = "time_offset_frames."
 STATIC_SAMPLES = 40  # frames looked at to tell a still blob of the marker's colour
 STATIC_PX = 3.0
@@ -112,13 +117,14 @@ def offset_from_motion(
         return None
     centres_first = np.array([centre for centre, _ in first])
     centres_other = np.array([centre for centre, _ in other])
-    best: list[tuple[int, int]] = []
-    for shift in range(-MAX_SHIFT_FRAMES, MAX_SHIFT_FRAMES + 1):
-        pairs = _pairs(centres_first, centres_other + shift)
-        if len(pairs) > len(best):
-            best = pairs
-    if not best:
+    shifts = sorted(range(-MAX_SHIFT_FRAMES, MAX_SHIFT_FRAMES + 1), key=abs)
+    paired = {shift: _pairs(centres_first, centres_other + shift) for shift in shifts}
+    most = max(len(pairs) for pairs in paired.values())
+    if most == 0:
         return None
+    near = next(shift for shift in shifts if len(paired[shift]) >= most - PERIOD_EDGE_MOVES)
+    around = [shift for shift in shifts if abs(shift - near) <= 1]  # the same alignment
+    best = paired[max(around, key=lambda shift: len(paired[shift]))]
     differences = np.concatenate([first[i][1] - other[j][1] for i, j in best])
     offset = float(np.median(differences))
     spread = float(np.median(np.abs(differences - offset)))
