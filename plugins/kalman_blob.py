@@ -95,13 +95,19 @@ class TrackerSettings:
     )
 
     def white_balance(
-        self, frames: Sequence[np.ndarray], markers: Sequence[MarkerSpec]
+        self,
+        frames: Sequence[np.ndarray],
+        markers: Sequence[MarkerSpec],
+        other_colours: Sequence[tuple[int, int, int]] = (),
     ) -> WhiteBalance:
         """The camera's white balance fitted from its first frames' blobs of the markers'
-        colours."""
-        colours = [marker.color_rgb for marker in markers]
+        colours and the other colours in view (a blob of a colour the fit is not told of can
+        stand in for a hidden marker under wrong gains: a robot's magenta marker for the
+        purple index fingertip with the red gain at 1.6)."""
+        colours = [marker.color_rgb for marker in markers] + list(other_colours)
+        matches = [self.colour_match(marker.color_rgb) for marker in markers]
         return white_balance_of_frames(
-            frames, colours, self.min_area_px, self.neutral_gain_tolerance
+            frames, colours, self.min_area_px, self.neutral_gain_tolerance, matches
         )
 
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
@@ -415,8 +421,9 @@ class KalmanBlobTracker:
         markers: Sequence[MarkerSpec],
         fps: float,
         progress: Progress,
+        other_colours: Sequence[tuple[int, int, int]] = (),
     ) -> PixelTracks:
-        """Track every marker in every camera's video."""
+        """Track every marker in every camera's video; `other_colours` are in view too."""
         cameras = list(videos)
         frame_count = next(iter(videos.values())).frame_count
         shape = (len(cameras), len(markers), frame_count)
@@ -428,7 +435,7 @@ class KalmanBlobTracker:
         for index, camera in enumerate(cameras):
             label = f"tracking {camera}"
             results = self.track_video(
-                videos[camera].frames(), markers, frame_count, label, progress
+                videos[camera].frames(), markers, frame_count, label, progress, other_colours
             )
             pixels[index], visible[index], predicted[index] = results
         self._check_seen(videos, markers, visible)
@@ -443,8 +450,10 @@ class KalmanBlobTracker:
         frame_count: int,
         label: str = "tracking",
         progress: Progress | None = None,
+        other_colours: Sequence[tuple[int, int, int]] = (),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Track markers through frames: pixels [M, F, 2], visible [M, F], predicted [M, F]."""
+        """Track markers through frames: pixels [M, F, 2], visible [M, F], predicted [M, F];
+        `other_colours` are in view too (for the white balance)."""
         filters = CameraFilters(self.settings, len(markers))
         tracks = [
             MarkerTrack(self.settings.colour_match(marker.color_rgb), self.settings, filters, i)
@@ -453,7 +462,7 @@ class KalmanBlobTracker:
         outcomes: list[list[Outcome]] = []
         source = iter(frames if isinstance(frames, Sequence) else prefetched(frames))
         first = list(itertools.islice(source, self.settings.colour_frames))
-        balance = self.settings.white_balance(first, markers)
+        balance = self.settings.white_balance(first, markers, other_colours)
         search = WindowSearch()
         for frame_index, frame in enumerate(itertools.chain(first, source)):
             frame = balance.corrected(frame)
@@ -525,4 +534,8 @@ DESCRIPTION = "colour blobs, Kalman-predicted search windows, occlusion flags"
 
 @hookimpl
 def workbench_trackers() -> list[StageImplementation]:
-    return [StageImplementation("kalman-blob", KalmanBlobTracker, DESCRIPTION, PARAMETERS)]
+    return [
+        StageImplementation(
+            "kalman-blob", KalmanBlobTracker, DESCRIPTION, PARAMETERS, inputs=("other_colours",)
+        )
+    ]

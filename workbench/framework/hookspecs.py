@@ -43,6 +43,10 @@ def workbench_trackers() -> Iterable[StageImplementation]:
         markers asked for, in order, and every frame; pixels with the origin at the image's
         top-left, integer coordinates at pixel centres, finite where visible or predicted.
         A camera that sees no marker in any frame is a StageInputError.
+
+    Extra input (declare it in ``StageImplementation.inputs``): ``other_colours``, the RGB
+    colours of the scene's other markers, which may be in view without being followed (the
+    robots' calibration marker).
     """
 
 

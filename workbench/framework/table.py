@@ -101,6 +101,7 @@ STAGE_TABLE: tuple[StageEntry, ...] = (
         reads=(),
         writes=(f"{DEMO}tracks.npz",),
         work="track",
+        extra_inputs=("other_colours",),
         headline=_per_demo(
             lambda d: f"{d['frames']} frames, markers seen {100 * d['visible_fraction']:.0f}%"
         ),

@@ -97,7 +97,8 @@ def track(tracker: Any, job: StageJob) -> Figures:
     figures = {}
     for demo, recording in scene.demonstrations.items():
         with demonstration(demo):
-            found = tracker.track(recording.videos, markers, scene.fps, job.progress)
+            extras = job.extras(other_colours=lambda: [scene.calibration_marker.color_rgb])
+            found = tracker.track(recording.videos, markers, scene.fps, job.progress, **extras)
             tracks = contracts.check_tracks(found, recording, names, scene.fps)
         tracks = with_capture_offsets(tracks, recording, scene.fps)
         tracks.save(job.run.demo_path(demo, "tracks.npz"))

@@ -29,6 +29,8 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
+from workbench.vision.blobs import ColourMatch, find_blobs, hsv_from_rgb
+
 RGB = tuple[int, int, int]
 GATE = 0.06  # largest chromaticity distance of a blob from its known colour's hue line
 CHROMATICITY_SIGMA = 0.02  # spread of a blob's mean chromaticity about its colour's
@@ -180,11 +182,27 @@ def _off_hue(observed: np.ndarray, known: np.ndarray, log_gains: np.ndarray) -> 
     return points[:, None] - along[..., None] * lines[None]
 
 
+def detections(
+    frames: Sequence[np.ndarray],
+    matches: Sequence[ColourMatch],
+    balance: WhiteBalance,
+    min_area_px: int,
+) -> int:
+    """How many (frame, colour) pairs have a blob of the colour in the frame corrected by
+    `balance`."""
+    found = 0
+    for frame in frames:
+        hsv = hsv_from_rgb(balance.corrected(frame))
+        found += sum(bool(find_blobs(hsv, match, min_area_px)) for match in matches)
+    return found
+
+
 def white_balance_of_frames(
     frames: Sequence[np.ndarray],
     known_rgb: Sequence[RGB],
     min_area_px: int,
     neutral_tolerance: float = 0.0,
+    matches: Sequence[ColourMatch] = (),
 ) -> WhiteBalance:
     """A camera's white balance fitted from the saturated blobs of `frames` (RGB, uint8);
     neutral when every gain is within `neutral_tolerance` of 1 (the fit's bias on an evenly
@@ -192,7 +210,10 @@ def white_balance_of_frames(
     does not explain the frames' blobs clearly better than neutral gains: its gated cost not
     below `KEPT_COST_RATIO` of theirs (two gains are kept only for what they buy, as a lens
     model is; on an evenly balanced camera the fit lowers the cost by 1-5 %, on a cast one by
-    a quarter or more, matching half as many markers again).
+    a quarter or more, matching half as many markers again). Given the colour tests the
+    caller detects its markers with (`matches`), a fit is kept only when it finds more of them
+    in the frames than neutral gains do (on a random demonstration's neutral camera a fit of
+    0.85 and 0.86 lowered the cost by more than a tenth and lost markers all the same).
 
     The blobs are found again in the frames corrected by each fit (a strong cast can lift the
     table or the carton over the saturation floor, and their regions swallow the markers), up
@@ -210,6 +231,10 @@ def white_balance_of_frames(
     log_gains = np.log([fitted.gains[0], fitted.gains[2]])
     if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains) or (
         uncorrected.cost(log_gains) >= KEPT_COST_RATIO * uncorrected.cost(np.zeros(2))
+    ):
+        return WhiteBalance()
+    if matches and detections(frames, matches, fitted, min_area_px) <= detections(
+        frames, matches, WhiteBalance(), min_area_px
     ):
         return WhiteBalance()
     return fitted
