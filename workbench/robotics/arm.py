@@ -165,12 +165,11 @@ class Arm:
         """Whether FK of `joints_rad` already puts the tool at `target` (robot frame)."""
         reached = tool_pose(self.robot, joints_rad)
         angle = np.degrees(Rotation.from_matrix(reached[:3, :3].T @ target[:3, :3]).magnitude())
-        return (
-            np.linalg.norm(reached[:3, 3] - target[:3, 3]) <= self.limits.position_tolerance_m
-            and angle <= self.limits.angle_tolerance_deg
-        )
+        distance = float(np.linalg.norm(reached[:3, 3] - target[:3, 3]))
+        return self._converged(IKSolution(joints_rad, distance, float(angle)))
 
     def _converged(self, solution: IKSolution) -> bool:
+        """Whether the solution's tool is within the position and angle tolerances."""
         return (
             solution.position_error_m <= self.limits.position_tolerance_m
             and solution.angle_error_deg <= self.limits.angle_tolerance_deg

@@ -223,7 +223,8 @@ def white_balance_of_frames(
         found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
         colours = np.concatenate(found) * np.array(balance.gains)
         frame_of_blob = np.concatenate([np.full(len(blobs), i) for i, blobs in enumerate(found)])
-        uncorrected = uncorrected or _Fit(colours, frame_of_blob, np.asarray(known_rgb, float))
+        if uncorrected is None:  # the blobs as the camera records them: neutral's score
+            uncorrected = _Fit(colours, frame_of_blob, np.asarray(known_rgb, float))
         fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
         if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
             break
