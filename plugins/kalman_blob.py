@@ -50,7 +50,7 @@ from workbench.vision.video import VideoSource, prefetched
 WORKBENCH_HOOK_API = 1
 WHOLE_AREA_FRACTION = 0.8  # blobs at least this fraction of the usual area update it
 EMERGING_GROWTH = 1.2  # a marker coming out of hiding is taken once its blob grows less than this
-COARSE = 4  # frame-wide searches find candidates in every this-many-th pixel of each axis
+RIM_PX = 1.5  # beyond a blob's disc, the band where its colour blends with its background
 CANDIDATE_MARGIN = 2  # sampled pixels around a candidate region that its window also holds
 
 
@@ -294,9 +294,10 @@ def assigned(
     predictions: Sequence[Prediction],
 ) -> list[Blob | None]:
     """Each marker's blob among those its search found, no blob for two markers (markers of
-    close colours find each other's): first the tracked markers, each the blob nearest its
-    prediction inside the gate, the closest pairs first; then the lost or new markers (their
-    predictions stale), each the blob nearest its colour in hue, the closest pairs first."""
+    close colours find each other's) and no blob on the rim of one taken (`_on_rim`): first
+    the tracked markers, each the blob nearest its prediction inside the gate, the closest
+    pairs first; then the lost or new markers (their predictions stale), each the blob nearest
+    its colour in hue, the closest pairs first."""
     tracked, lost = [], []
     for index, (track, blobs, prediction) in enumerate(
         zip(tracks, found, predictions, strict=True)
@@ -309,7 +310,7 @@ def assigned(
     chosen: list[Blob | None] = [None] * len(tracks)
     taken: list[Blob] = []
     for _, _, index, blob in sorted(tracked, key=_rank) + sorted(lost, key=_rank):
-        if chosen[index] is None and not _within_a_pixel(blob, taken):
+        if chosen[index] is None and not _on_rim(blob, taken):
             chosen[index] = blob
             taken.append(blob)
     return chosen
@@ -317,6 +318,18 @@ def assigned(
 
 def _rank(pair: tuple[float, int, int, Blob]) -> tuple[float, int, int]:
     return pair[:3]
+
+
+def _on_rim(blob: Blob, others: Sequence[Blob]) -> bool:
+    """True when `blob`'s centre lies within `RIM_PX` of the disc of one of `others` (its
+    area's radius): the same blob, found by another marker's search, or the rim where that
+    marker's colour blends with the carton's into a third hue (a green marker's rim on a tan
+    carton is lime)."""
+    return any(
+        math.hypot(blob.u - other.u, blob.v - other.v)
+        <= math.sqrt(other.area_px / math.pi) + RIM_PX
+        for other in others
+    )
 
 
 def _within_a_pixel(blob: Blob, others: Sequence[Blob]) -> bool:
@@ -341,9 +354,11 @@ class FrameSearch:
 
     Each marker's windows (around its prediction, or around the candidates of a frame-wide
     search) are searched at full resolution, all in one pass (`WindowSearch`). A frame-wide
-    search looks for candidates in every `COARSE`-th pixel of each row and column (sampled,
+    search looks for candidates in every `step`-th pixel of each row and column (sampled,
     not averaged, so that marker pixels keep their colour; sampled and converted once per
-    frame) and measures each in a full-resolution window around it.
+    frame) and measures each in a full-resolution window around it. The step is the side of
+    the smallest blob taken (`min_area_px` as a square), so that no blob the window search
+    would take falls between the samples.
     """
 
     def __init__(
@@ -352,6 +367,7 @@ class FrameSearch:
         self.frame = frame
         self.index = index
         self.min_area_px = min_area_px
+        self.step = max(1, math.isqrt(min_area_px))
         self.size_px = (frame.shape[1], frame.shape[0])
         self.search = search
         self._coarse_hsv: np.ndarray | None = None
@@ -379,10 +395,13 @@ class FrameSearch:
     def candidates(self, colour: ColourMatch) -> list[Bounds]:
         """Full-resolution windows around the regions of `colour` in the sampled frame, wide
         enough to hold the whole of each marker a region samples."""
+        step = self.step
         if self._coarse_hsv is None:
-            size = (self.size_px[0] // COARSE, self.size_px[1] // COARSE)
-            # pixel (i, j) of the sampled frame is the frame's (COARSE i, COARSE j)
-            sampled = cv2.resize(self.frame, size, interpolation=cv2.INTER_NEAREST)
+            width, height = self.size_px[0] // step, self.size_px[1] // step
+            # cropped to whole steps, pixel (i, j) of the sampled frame is the frame's
+            # (step i, step j)
+            cropped = self.frame[: height * step, : width * step]
+            sampled = cv2.resize(cropped, (width, height), interpolation=cv2.INTER_NEAREST)
             self._coarse_hsv = hsv_from_rgb(sampled)
         mask = colour.mask(self._coarse_hsv)
         if cv2.countNonZero(mask) == 0:
@@ -392,8 +411,8 @@ class FrameSearch:
         windows = []
         for contour in contours:
             x, y, w, h = cv2.boundingRect(contour)
-            left, top = COARSE * (x - CANDIDATE_MARGIN), COARSE * (y - CANDIDATE_MARGIN)
-            right, bottom = COARSE * (x + w + CANDIDATE_MARGIN), COARSE * (y + h + CANDIDATE_MARGIN)
+            left, top = step * (x - CANDIDATE_MARGIN), step * (y - CANDIDATE_MARGIN)
+            right, bottom = step * (x + w + CANDIDATE_MARGIN), step * (y + h + CANDIDATE_MARGIN)
             windows.append((max(left, 0), max(top, 0), min(right, width), min(bottom, height)))
         return windows
 

@@ -81,6 +81,8 @@ class TriangulateKabsch:
         outlier_px: float,
         sync_cameras: bool,
         min_offset_frames: float,
+        rest_px: float,
+        min_rest_frames: int,
     ) -> None:
         self.pixel_sigma_px = pixel_sigma_px
         self.max_residual_px = max_residual_px
@@ -93,6 +95,8 @@ class TriangulateKabsch:
         self.outlier_px = outlier_px
         self.sync_cameras = sync_cameras
         self.min_offset_frames = min_offset_frames
+        self.rest_px = rest_px
+        self.min_rest_frames = min_rest_frames
 
     def reconstruct(
         self, tracks: PixelTracks, calibration: Calibration, scene: Scene, progress: Progress
@@ -170,6 +174,7 @@ class TriangulateKabsch:
             )
         if self.refine_pose:
             found = self._refine(tracks, dlts, rows, model, rotation, translation, found)
+            found = self._pool_rests(tracks, dlts, rows, model, rotation, translation, found)
         quaternions = Rotation.from_matrix(rotation).as_quat()
         quaternions[~found] = np.nan
         translation[~found] = np.nan
@@ -203,45 +208,103 @@ class TriangulateKabsch:
         for frame in range(tracks.frame_count):
             cameras, markers = np.nonzero(seen[:, :, frame])
             seeds = [seed for seed in (last, following[frame]) if seed is not None]
-            if not seeds or not enough_pixels(cameras, markers):
+            if not seeds:
                 continue
             seed = min(seeds, key=lambda candidate: abs(candidate - frame))
             start = np.r_[Rotation.from_matrix(rotation[seed]).as_rotvec(), translation[seed]]
-            fitted, rms, cameras, markers = self._fit_pixels(
-                dlts, model, pixels[..., frame, :], cameras, markers, start
+            fitted = self._accepted_fit(
+                dlts, model, cameras, markers, pixels[cameras, markers, frame], start
             )
-            if rms <= self.max_residual_px and self._determined(
-                dlts[cameras], model[markers], fitted
-            ):
+            if fitted is not None:
                 rotation[frame] = Rotation.from_rotvec(fitted[:3]).as_matrix()
                 translation[frame] = fitted[3:]
                 accepted[frame] = True
                 last = frame
         return accepted
 
+    def _pool_rests(
+        self,
+        tracks: PixelTracks,
+        dlts: np.ndarray,
+        rows: list[int],
+        model: np.ndarray,
+        rotation: np.ndarray,
+        translation: np.ndarray,
+        found: np.ndarray,
+    ) -> np.ndarray:
+        """Give the frames of a rest (`rest_frames`) without a pose of their own one pose
+        (in place), fitted to the pixels of all the rest's frames together, started from the
+        nearest posed frame: a resting object's frames are views of one pose, and their
+        pixels fix it together where each frame's alone leave it loose. Returns which frames
+        have a pose."""
+        seen, pixels = tracks.visible[:, rows], tracks.pixels_px[:, rows]
+        found = found.copy()
+        for start, stop in rest_frames(pixels, seen, self.rest_px, self.min_rest_frames):
+            if found[start:stop].all() or not found.any():
+                continue
+            posed = np.flatnonzero(found)
+            seed = posed[np.argmin(np.abs(posed - (start + stop - 1) / 2))]
+            cameras, markers, frames = np.nonzero(seen[:, :, start:stop])
+            fitted = self._accepted_fit(
+                dlts,
+                model,
+                cameras,
+                markers,
+                pixels[cameras, markers, frames + start],
+                np.r_[Rotation.from_matrix(rotation[seed]).as_rotvec(), translation[seed]],
+            )
+            if fitted is not None:
+                unposed = np.flatnonzero(~found[start:stop]) + start
+                rotation[unposed] = Rotation.from_rotvec(fitted[:3]).as_matrix()
+                translation[unposed] = fitted[3:]
+                found[unposed] = True
+        return found
+
+    def _accepted_fit(
+        self,
+        dlts: np.ndarray,
+        model: np.ndarray,
+        cameras: np.ndarray,
+        markers: np.ndarray,
+        pixels: np.ndarray,
+        start: np.ndarray,
+    ) -> np.ndarray | None:
+        """The pose fitted to the pixels [N, 2] of (`cameras`, `markers`) [N], or None when
+        they cannot fix it, it reprojects worse than `max_residual_px` or they leave it loose
+        (`_determined`)."""
+        if not enough_pixels(cameras, markers):
+            return None
+        fitted, rms, kept = self._fit_pixels(dlts, model, cameras, markers, pixels, start)
+        if rms > self.max_residual_px or not self._determined(
+            dlts[cameras[kept]], model[markers[kept]], fitted
+        ):
+            return None
+        return fitted
+
     def _fit_pixels(
         self,
         dlts: np.ndarray,
         model: np.ndarray,
-        pixels: np.ndarray,
         cameras: np.ndarray,
         markers: np.ndarray,
+        pixels: np.ndarray,
         start: np.ndarray,
-    ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
-        """`pose_from_pixels` on the pixels [C, K, 2] seen (`cameras`, `markers`), leaving out
+    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """`pose_from_pixels` on the pixels [N, 2] of (`cameras`, `markers`) [N], leaving out
         the worst pixel and fitting again while it is more than `outlier_px` off and the rest
         still fix the pose: a marker partly hidden has its centroid pulled aside. Returns the
-        pose, its RMS error and the pixels kept."""
+        pose, its RMS error and the indices [N'] of the pixels kept."""
+        kept = np.arange(len(cameras))
         while True:
             fitted, errors = pose_from_pixels(
-                dlts[cameras], model[markers], pixels[cameras, markers], start, self.robust_scale_px
+                dlts[cameras[kept]], model[markers[kept]], pixels[kept], start, self.robust_scale_px
             )
             worst = int(np.argmax(errors))
-            kept = np.arange(len(errors)) != worst
+            rest = np.delete(kept, worst)
             off = self.outlier_px > 0 and errors[worst] > self.outlier_px
-            if not off or not enough_pixels(cameras[kept], markers[kept]):
-                return fitted, float(np.sqrt(np.mean(errors**2))), cameras, markers
-            cameras, markers, start = cameras[kept], markers[kept], fitted
+            if not off or not enough_pixels(cameras[rest], markers[rest]):
+                return fitted, float(np.sqrt(np.mean(errors**2))), kept
+            kept, start = rest, fitted
 
     def _determined(self, dlts: np.ndarray, model: np.ndarray, pose: np.ndarray) -> bool:
         """Whether pixels of `pixel_sigma_px` noise leave the pose's orientation and position
@@ -288,15 +351,40 @@ def next_posed_frames(found: np.ndarray) -> list[int | None]:
 
 
 def enough_pixels(cameras: np.ndarray, markers: np.ndarray) -> bool:
-    """Whether a frame's pixels ([N] camera and marker of each) can fix a pose: MIN_POSE_MARKERS
-    markers and MIN_POSE_PIXELS pixels in all, and two cameras that each see two markers or
-    more (so that no camera's orientation rests on its perspective of a small layout)."""
-    per_camera = np.bincount(cameras)
+    """Whether pixels ([N] camera and marker of each; of one frame or of several views of one
+    pose) can fix a pose: MIN_POSE_MARKERS markers and MIN_POSE_PIXELS views of a marker by a
+    camera in all, and two cameras that each see two markers or more (so that no camera's
+    orientation rests on its perspective of a small layout)."""
+    views = np.unique(np.stack([cameras, markers], axis=1), axis=0)
+    per_camera = np.bincount(views[:, 0]) if len(views) else np.zeros(0, int)
     return (
-        len(markers) >= MIN_POSE_PIXELS
+        len(views) >= MIN_POSE_PIXELS
         and len(np.unique(markers)) >= MIN_POSE_MARKERS
         and np.sum(per_camera >= 2) >= 2
     )
+
+
+def rest_frames(
+    pixels: np.ndarray, seen: np.ndarray, tolerance_px: float, min_frames: int
+) -> list[tuple[int, int]]:
+    """The rests in pixels [C, K, F, 2] seen [C, K, F], as frame ranges (start, stop): runs of
+    `min_frames` or more in which every pixel seen stays within `tolerance_px` of where its
+    marker was first seen in the run, by every camera (each frame seeing something)."""
+    frame_count = seen.shape[2]
+    rests, start = [], 0
+    while start < frame_count:
+        stop, anchor = start, np.full((*pixels.shape[:2], 2), np.nan)
+        while stop < frame_count and seen[:, :, stop].any():
+            here = np.where(seen[:, :, stop, None], pixels[:, :, stop], np.nan)
+            offsets = np.linalg.norm(here - anchor, axis=-1)
+            if np.any(offsets[np.isfinite(offsets)] > tolerance_px):
+                break
+            anchor = np.where(np.isnan(anchor), here, anchor)
+            stop += 1
+        if stop - start >= min_frames:
+            rests.append((start, stop))
+        start = max(stop, start + 1)
+    return rests
 
 
 def pose_covariance(
@@ -376,6 +464,20 @@ PARAMETERS = (
     ),
     Parameter(
         "outlier_px", 0.8, "px", "a pixel farther off a refined pose is left out (0: off)", low=0
+    ),
+    Parameter(
+        "rest_px",
+        1.0,
+        "px",
+        "frames whose markers all stay this near are views of one resting pose",
+        above=0,
+    ),
+    Parameter(
+        "min_rest_frames",
+        3,
+        "frames",
+        "fewest frames of a rest whose pixels are pooled for a pose of their frames",
+        low=2,
     ),
     Parameter(
         "sync_cameras",

@@ -25,15 +25,18 @@ from workbench.framework.pipeline import Pipeline
 from workbench.framework.plugins import PluginManager
 from workbench.framework.runfolder import RunFolder
 from workbench.geometry import rotation_angle_deg
-from workbench.model import Calibration, MarkerPath, PosePath
+from workbench.model import Calibration, MarkerPath, PixelTracks, PosePath
 from workbench.scene import load_scene
 from workbench.vision import dlt
 from workbench.vision.calibrate import pixels_of
 from workbench.vision.dlt import CalibrationInputError
 from workbench_plugins.reconstruction import (
+    PARAMETERS,
+    TriangulateKabsch,
     enough_pixels,
     pose_covariance,
     pose_from_pixels,
+    rest_frames,
     smooth_valid_runs,
 )
 
@@ -285,3 +288,58 @@ def test_pixels_that_leave_the_pose_free_are_refused() -> None:
     pair = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])  # turning about their line moves nothing
     covariance = pose_covariance(true_dlts()[pair[:, 0]], LAYOUT[pair[:, 1]], POSE, 0.3)
     assert np.isinf(covariance).all()
+
+
+def test_rests_are_the_runs_whose_pixels_stay_put() -> None:
+    frames = 30
+    pixels, seen = np.zeros((2, 3, frames, 2)), np.ones((2, 3, frames), bool)
+    pixels[:, :, 10:20, 0] = 2.0 * np.arange(10)  # 2 px a frame over frames 10-19
+    pixels[:, :, 20:, 0] = 18.0
+    seen[0, 1, 5] = False  # a marker hidden from a camera in one frame
+    seen[:, :, 25] = False  # nothing seen: a rest does not span it
+    assert rest_frames(pixels, seen, 1.0, 3) == [(0, 11), (19, 25), (26, 30)]
+    pixels[:, :, 3, 1] += 1.5  # every pixel 1.5 px off in frame 3: a rest on either side
+    assert rest_frames(pixels, seen, 1.0, 3)[:2] == [(0, 3), (4, 11)]
+
+
+def _tracks_of(poses: list[np.ndarray], views: list[dict[int, list[int]]]) -> PixelTracks:
+    """Tracks of the box at `poses` (rotation vector, translation) seen by the true cameras:
+    frame k's markers `views[k][camera]`, with 0.1 px of noise."""
+    dlts, noise = true_dlts(), np.random.default_rng(5)
+    pixels = np.full((2, len(LAYOUT), len(poses), 2), np.nan)
+    for frame, (pose, view) in enumerate(zip(poses, views, strict=True)):
+        points = Rotation.from_rotvec(pose[:3]).apply(LAYOUT) + pose[3:]
+        for camera, markers in view.items():
+            for marker in markers:
+                pixel = dlt.pixels_from_points(dlts[camera], points[marker])
+                pixels[camera, marker, frame] = pixel + noise.normal(0.0, 0.1, 2)
+    names = [marker["name"] for marker in OBJECT["markers"]]
+    visible = np.isfinite(pixels[..., 0])
+    return PixelTracks(["cam0", "cam1"], names, 15.0, pixels, visible, np.zeros_like(visible))
+
+
+@pytest.mark.parametrize("resting", [True, False])
+def test_a_rest_too_hidden_for_each_frame_is_posed_by_all_of_them(
+    single, calibrated: Calibration, resting: bool
+) -> None:
+    # Frame 0 sees every marker; in frames 1-6 cam0 sees two markers and cam1 one, different
+    # ones each frame: no frame alone fixes a pose, the six together do, if the box rests.
+    everything = {0: [0, 1, 2, 3], 1: [0, 1, 2, 3]}
+    views = [everything] + [{0: [k % 4, (k + 1) % 4], 1: [(k + 2) % 4]} for k in range(1, 7)]
+    step = np.zeros(6) if resting else np.r_[0, 0, 0, 0.004, 0, 0]  # 4 mm a frame
+    poses = [POSE + frame * step for frame in range(7)]
+    settings = {parameter.name: parameter.default for parameter in PARAMETERS}
+    reconstructor = TriangulateKabsch(**settings)
+    tracks = _tracks_of(poses, views)
+    scene = load_scene(single.root)
+    _, found = reconstructor.reconstruct(tracks, calibrated, scene, lambda *report: None)
+    if not resting:
+        np.testing.assert_array_equal(found.valid, [True] + [False] * 6)
+        return
+    assert found.valid.all()
+    errors_mm = 1000 * np.linalg.norm(found.positions_m - POSE[3:], axis=1)
+    angles = rotation_angle_deg(
+        Rotation.from_rotvec(POSE[:3]).as_matrix(),
+        Rotation.from_quat(found.quaternions_xyzw).as_matrix(),
+    )
+    assert errors_mm.max() < 1.0 and angles.max() < 0.5, (errors_mm, angles)

@@ -8,13 +8,17 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from workbench.scene import MarkerSpec
-from workbench.vision.blobs import ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
+from workbench.vision.blobs import Blob, ColourMatch, WindowSearch, find_blobs, hsv_from_rgb
 from workbench.vision.video import VideoFile, decoder_threads, prefetched
 from workbench_plugins.kalman_blob import (
     CameraFilters,
+    FrameSearch,
     KalmanBlobTracker,
+    MarkerTrack,
+    Prediction,
     TrackerSettings,
     TrackingError,
+    assigned,
 )
 
 SIZE_PX = (320, 240)
@@ -285,3 +289,35 @@ def test_decoding_leaves_a_core_to_the_tracker(monkeypatch) -> None:
     assert decoder_threads() == 3
     monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0}, raising=False)
     assert decoder_threads() == 1
+
+
+@pytest.mark.parametrize("offset", [(du, dv) for du in range(4) for dv in range(4)])
+def test_a_frame_wide_search_finds_the_smallest_blob_anywhere(offset) -> None:
+    """A marker of `min_area_px` pixels (2 x 2) is a candidate wherever it lies: the frame is
+    sampled at the side of the smallest blob taken, not coarser."""
+    image = np.zeros((SIZE_PX[1], SIZE_PX[0], 3), np.uint8)
+    image[:] = (200, 170, 130)
+    u, v = 101 + offset[0], 77 + offset[1]
+    image[v : v + 2, u : u + 2] = MARKERS[0].color_rgb
+    settings = TrackerSettings()
+    search = FrameSearch(image, 0, settings.min_area_px, WindowSearch())
+    windows = search.candidates(settings.colour_match(MARKERS[0].color_rgb))
+    assert any(
+        left <= u and u + 2 <= right and top <= v and v + 2 <= bottom
+        for left, top, right, bottom in windows
+    ), windows
+
+
+def test_a_lost_marker_does_not_take_the_rim_of_another() -> None:
+    """Where a green marker's colour blends with the carton's, its rim shows a lime hue: a
+    lost lime marker takes its own blob farther off in hue, not that rim beside the green."""
+    settings = TrackerSettings()
+    filters = CameraFilters(settings, 2)
+    colours = [settings.colour_match(rgb) for rgb in ((30, 200, 50), (140, 230, 30))]
+    green, lime = (MarkerTrack(colour, settings, filters, i) for i, colour in enumerate(colours))
+    green.settle(Blob(100.0, 80.0, 12), 0.0, Prediction(100.0, 80.0, 1.0))  # tracked
+    predictions = filters.predict()
+    rim = Blob(102.2, 80.6, 5, hue_offset_deg=2.0)
+    own = Blob(60.0, 90.0, 12, hue_offset_deg=6.0)
+    chosen = assigned([green, lime], [[Blob(100.0, 80.0, 12)], [rim, own]], predictions)
+    assert chosen == [Blob(100.0, 80.0, 12), own]

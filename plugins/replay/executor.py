@@ -43,6 +43,7 @@ from workbench.simulation.cell import (
     build_cell,
 )
 from workbench.simulation.recipe import LightingSpec
+from workbench_plugins.replay.handoff import Handoff, blend_pose, handoff_window
 from workbench_plugins.replay.segments import Trace, segment_deviation, shortfalls_of
 from workbench_plugins.replay.sensing import CartonSensor
 from workbench_plugins.replay.settings import ReplaySettings
@@ -176,27 +177,17 @@ class PoseFeedback:
             int(np.searchsorted(self.op.times_s, time_s + self.lead_s)),
             len(self.op.times_s) - 1,
         )
-        contact = _blend(
+        contact = blend_pose(
             np.linalg.inv(observed) @ tool,
             self.T_object_from_tool[ahead],
             self.recentre,
         )
-        target = _blend(observed, self.objects[ahead], self.gain)
+        target = blend_pose(observed, self.objects[ahead], self.gain)
         T_hand = target @ contact @ self.T_tool_from_hand
         try:
             return self.robot.kinematics.angles_for_hand(T_hand, seed)
         except UnreachableError:
             return seed  # out of reach: hold the last command
-
-
-def _blend(start: np.ndarray, end: np.ndarray, fraction: float) -> np.ndarray:
-    """The pose `fraction` of the way from `start` to `end`."""
-    rotations = Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]]))
-    step = Rotation.from_rotvec(fraction * (rotations[0].inv() * rotations[1]).as_rotvec())
-    blended = np.eye(4)
-    blended[:3, :3] = (rotations[0] * step).as_matrix()
-    blended[:3, 3] = start[:3, 3] + fraction * (end[:3, 3] - start[:3, 3])
-    return blended
 
 
 class PyBulletExecutor:
@@ -278,6 +269,9 @@ class Replay:
             for name in plan.robots
             if any(op.robot == name for op in plan.operations)
         }
+        self.held: dict[str, np.ndarray] = {}  # each robot's command off the plan
+        self.loops: dict[str, PoseFeedback] = {}  # the loop each robot ran at the last step
+        self.handoffs: dict[str, Handoff] = {}
         self.events: list[ReplayEvent] = []
         self.times_s: list[float] = []
         self.carton_ref: list[np.ndarray] = []
@@ -334,20 +328,12 @@ class Replay:
             round(op.times_s[-1] * PHYSICS_HZ) for op in self.plan.operations
         }
         grip: dict[int, np.ndarray] = {}
-        held: dict[str, np.ndarray] = {}
         for step in range(steps + 1):
             time_s = step / PHYSICS_HZ
             self.sensor.capture(time_s)
             for name, timeline in self.timelines.items():
                 joints, opening = timeline.at(time_s)
-                feedback = next(
-                    (f for f in self.feedbacks if f.op.robot == name and f.active(time_s)), None
-                )
-                if feedback is None:
-                    held.pop(name, None)
-                elif step % every == 0 or name not in held:
-                    held[name] = feedback.command(time_s, held.get(name, joints))
-                command = held.get(name, joints)
+                command = self._steered(name, time_s, joints, step % every == 0)
                 self.cell.drive_robot(name, command, opening, self.settings.finger_force_n)
                 if step <= self.commands_until:
                     self.sent[name].append(np.r_[command, opening])
@@ -367,6 +353,31 @@ class Replay:
             if step % (PHYSICS_HZ * 2) == 0:
                 progress("replaying", step, steps)
         progress("replaying", steps, steps)
+
+    def _steered(self, name: str, time_s: float, planned: np.ndarray, look: bool) -> np.ndarray:
+        """The robot's command: a feedback loop's while one runs (a new one at each `look`),
+        then the hand-off's from where the loop left the hand (`handoff.py`), else the
+        plan's."""
+        feedback = next(
+            (f for f in self.feedbacks if f.op.robot == name and f.active(time_s)), None
+        )
+        held = self.held.get(name)
+        if feedback is not None:
+            if look or held is None or name not in self.loops:
+                self.held[name] = feedback.command(time_s, planned if held is None else held)
+            self.loops[name] = feedback
+            return self.held[name]
+        if (ended := self.loops.pop(name, None)) is not None:
+            window = handoff_window(ended.op, self.plan)
+            kinematics = self.cell.robots[name].kinematics
+            self.handoffs[name] = Handoff.after(kinematics, held, planned, window)
+        handoff = self.handoffs.get(name)
+        if handoff is None or not handoff.active(time_s):
+            self.held.pop(name, None)
+            return planned
+        if look or held is None:
+            self.held[name] = handoff.command(time_s, planned, planned if held is None else held)
+        return self.held[name]
 
     def _snapshot(self, time_s: float) -> None:
         """Render the cell as it stands, markers in place, from the view: moving the markers

@@ -78,15 +78,15 @@ def candidate_blobs(image: np.ndarray, min_area_px: int) -> np.ndarray:
     hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV_FULL)
     floors = (0, round(CANDIDATE_SATURATION * 255), round(CANDIDATE_VALUE * 255))
     mask = cv2.inRange(hsv, floors, (255, 255, 255))
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    kept = np.flatnonzero(areas >= min_area_px) + 1
-    if len(kept) == 0:
-        return np.zeros((0, 3))
-    rows, columns = np.nonzero(mask)
-    owners, colours = labels[rows, columns], image[rows, columns].astype(float)
-    sums = np.stack([np.bincount(owners, colours[:, c], minlength=count) for c in range(3)], 1)
-    return sums[kept] / areas[kept - 1, None]
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    colours = [
+        image[top : top + height, left : left + width][
+            labels[top : top + height, left : left + width] == label
+        ].mean(axis=0)
+        for label, (left, top, width, height, area) in enumerate(stats[1:], start=1)
+        if area >= min_area_px
+    ]
+    return np.array(colours).reshape(-1, 3)
 
 
 def fit_white_balance(
@@ -131,7 +131,7 @@ class _Fit:
 
     def distances(self, log_gains: np.ndarray) -> np.ndarray:
         """[N, K]: each blob's distance from each known colour's hue line."""
-        return np.linalg.norm(_off_hue(self.observed, self.known, log_gains), axis=2)
+        return np.sqrt(_squared_hue_distances(self.observed, self.known, log_gains[None])[0])
 
     def pairs(self, log_gains: np.ndarray) -> np.ndarray:
         """[P, 2] (blob, known colour): each frame's nearest blob of each known colour, where
@@ -147,15 +147,21 @@ class _Fit:
     def cost(self, log_gains: np.ndarray) -> float:
         """Each frame's nearest blob of each known colour: squared distance, capped at the
         gate's (a colour out of view costs the cap at any gains)."""
-        distances = np.minimum(self.distances(log_gains), GATE) ** 2
-        return float(np.minimum.reduceat(distances, self.starts, axis=0).sum())
+        return float(self.costs(log_gains[None])[0])
+
+    def costs(self, log_gains: np.ndarray) -> np.ndarray:
+        """`cost` of each of the log gains [S, 2], as [S]."""
+        squared = _squared_hue_distances(self.observed, self.known, log_gains)
+        nearest = np.minimum.reduceat(np.minimum(squared, GATE**2), self.starts, axis=1)
+        return nearest.sum(axis=(1, 2))
 
     def best_start(self) -> np.ndarray:
         """The log gains on a grid (`START_GRID`) of the least cost: a start from neutral gains
         would assign the blobs of a strong cast to the wrong colours."""
         steps = np.linspace(-START_GRID[0], START_GRID[0], START_GRID[1])
         starts = np.stack(np.meshgrid(steps, steps), axis=-1).reshape(-1, 2)
-        return starts[int(np.argmin([self.cost(start) for start in starts]))]
+        costs = np.concatenate([self.costs(row) for row in np.split(starts, START_GRID[1])])
+        return starts[int(np.argmin(costs))]
 
     def refit(self, pairs: np.ndarray) -> np.ndarray:
         """Log gains (red, blue) minimising the paired blobs' distances from their colours'
@@ -170,14 +176,31 @@ class _Fit:
         return least_squares(residuals, np.zeros(2)).x
 
 
+def _squared_hue_distances(
+    observed: np.ndarray, known: np.ndarray, log_gains: np.ndarray
+) -> np.ndarray:
+    """[S, N, K]: `_off_hue`'s squared lengths for each of the log gains [S, 2], without its
+    vectors: a point's squared distance from white less the square of its part along the
+    line, where that part is positive."""
+    gains = np.exp(np.stack([log_gains[:, 0], np.zeros(len(log_gains)), log_gains[:, 1]], 1))
+    points = chromaticity(observed[None] / gains[:, None]) - 1.0 / 3.0  # [S, N, 3]
+    lines = _unit_hue_lines(known)
+    along = np.maximum(points @ lines.T, 0.0)  # [S, N, K]
+    return np.maximum(np.sum(points**2, axis=2, keepdims=True) - along**2, 0.0)
+
+
+def _unit_hue_lines(known: np.ndarray) -> np.ndarray:
+    """[K, 3]: the direction of each known colour's chromaticity from white."""
+    lines = chromaticity(known) - 1.0 / 3.0
+    return lines / np.linalg.norm(lines, axis=1, keepdims=True)
+
+
 def _off_hue(observed: np.ndarray, known: np.ndarray, log_gains: np.ndarray) -> np.ndarray:
     """[N, K, 3]: each blob's chromaticity, gains undone, off each known colour's hue line
     (the chromaticities from white through the colour, which mixing it with white light and
     brightening it keep it on); a blob on the white side of the line is as far as white."""
-    white = np.full(3, 1.0 / 3.0)
-    points = chromaticity(observed / _gains(log_gains)) - white
-    lines = chromaticity(known) - white
-    lines /= np.linalg.norm(lines, axis=1, keepdims=True)
+    points = chromaticity(observed / _gains(log_gains)) - 1.0 / 3.0
+    lines = _unit_hue_lines(known)
     along = np.maximum(points @ lines.T, 0.0)
     return points[:, None] - along[..., None] * lines[None]
 
@@ -217,7 +240,8 @@ def white_balance_of_frames(
 
     The blobs are found again in the frames corrected by each fit (a strong cast can lift the
     table or the carton over the saturation floor, and their regions swallow the markers), up
-    to `CANDIDATE_ROUNDS` times or until the fit stays as it is."""
+    to `CANDIDATE_ROUNDS` times or until the fit stays as it is; a fit within the neutral
+    tolerance ends the search (its corrections are the tolerance's bias)."""
     balance, uncorrected = WhiteBalance(), None
     for _ in range(CANDIDATE_ROUNDS):
         found = [candidate_blobs(balance.corrected(frame), min_area_px) for frame in frames]
@@ -226,13 +250,13 @@ def white_balance_of_frames(
         if uncorrected is None:  # the blobs as the camera records them: neutral's score
             uncorrected = _Fit(colours, frame_of_blob, np.asarray(known_rgb, float))
         fitted = fit_white_balance(colours, frame_of_blob, known_rgb)
+        if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains):
+            return WhiteBalance()
         if np.allclose(fitted.gains, balance.gains, rtol=1e-3):
             break
         balance = fitted
     log_gains = np.log([fitted.gains[0], fitted.gains[2]])
-    if all(abs(gain - 1.0) <= neutral_tolerance for gain in fitted.gains) or (
-        uncorrected.cost(log_gains) >= KEPT_COST_RATIO * uncorrected.cost(np.zeros(2))
-    ):
+    if uncorrected.cost(log_gains) >= KEPT_COST_RATIO * uncorrected.cost(np.zeros(2)):
         return WhiteBalance()
     if matches and detections(frames, matches, fitted, min_area_px) <= detections(
         frames, matches, WhiteBalance(), min_area_px
