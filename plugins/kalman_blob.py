@@ -110,6 +110,14 @@ class TrackerSettings:
             frames, colours, self.min_area_px, self.neutral_gain_tolerance, matches
         )
 
+    def smallest_taken_px(self, tracks: Sequence[MarkerTrack]) -> float:
+        """The smallest blob a lost marker takes whole (`MarkerTrack.settle`): a
+        `min_area_fraction` of its usual area, a `peer_area_fraction` of the median of the
+        markers' running areas (`min_area_px` at least; that alone before any is seen)."""
+        areas = [track.area_px for track in tracks if track.started]
+        peers = statistics.median(areas) if areas else 0.0
+        return max(self.min_area_px, self.min_area_fraction * self.peer_area_fraction * peers)
+
     def colour_match(self, rgb: tuple[int, int, int]) -> ColourMatch:
         """The colour test for a marker of nominal colour `rgb`."""
         return ColourMatch.from_rgb(
@@ -357,17 +365,22 @@ class FrameSearch:
     search looks for candidates in every `step`-th pixel of each row and column (sampled,
     not averaged, so that marker pixels keep their colour; sampled and converted once per
     frame) and measures each in a full-resolution window around it. The step is the side of
-    the smallest blob taken (`min_area_px` as a square), so that no blob the window search
-    would take falls between the samples.
+    `smallest_px` as a square, the smallest blob a lost marker takes, so that none falls
+    between the samples.
     """
 
     def __init__(
-        self, frame: np.ndarray, index: int, min_area_px: int, search: WindowSearch
+        self,
+        frame: np.ndarray,
+        index: int,
+        min_area_px: int,
+        search: WindowSearch,
+        smallest_px: float,
     ) -> None:
         self.frame = frame
         self.index = index
         self.min_area_px = min_area_px
-        self.step = max(1, math.isqrt(min_area_px))
+        self.step = max(1, math.isqrt(int(smallest_px)))
         self.size_px = (frame.shape[1], frame.shape[0])
         self.search = search
         self._coarse_hsv: np.ndarray | None = None
@@ -485,7 +498,10 @@ class KalmanBlobTracker:
         search = WindowSearch()
         for frame_index, frame in enumerate(itertools.chain(first, source)):
             frame = balance.corrected(frame)
-            frame_search = FrameSearch(frame, frame_index, self.settings.min_area_px, search)
+            smallest = self.settings.smallest_taken_px(tracks)
+            frame_search = FrameSearch(
+                frame, frame_index, self.settings.min_area_px, search, smallest
+            )
             outcomes.append(self._track_frame(frame_search, tracks, filters))
             if progress is not None and (frame_index % 25 == 0 or frame_index == frame_count - 1):
                 progress(label, frame_index + 1, frame_count)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -291,19 +293,28 @@ def test_decoding_leaves_a_core_to_the_tracker(monkeypatch) -> None:
     assert decoder_threads() == 1
 
 
+@pytest.mark.parametrize("usual_px", [0.0, 50.0])
 @pytest.mark.parametrize("offset", [(du, dv) for du in range(4) for dv in range(4)])
-def test_a_frame_wide_search_finds_the_smallest_blob_anywhere(offset) -> None:
-    """A marker of `min_area_px` pixels (2 x 2) is a candidate wherever it lies: the frame is
-    sampled at the side of the smallest blob taken, not coarser."""
+def test_a_frame_wide_search_finds_the_smallest_blob_it_would_take(offset, usual_px) -> None:
+    """A lost marker's blob as small as it would take whole (`smallest_taken_px`: 4 px, 2 x 2,
+    before any marker is seen; 15 px, a 4 x 4 square, among markers of 50 px) is a candidate
+    wherever it lies: the frame is sampled at that blob's side, not coarser."""
+    settings = TrackerSettings()
+    filters = CameraFilters(settings, 1)
+    track = MarkerTrack(settings.colour_match(MARKERS[1].color_rgb), settings, filters, 0)
+    if usual_px:
+        track.settle(Blob(20.0, 20.0, int(usual_px)), 0.0, Prediction(20.0, 20.0, 1.0))
+    smallest = settings.smallest_taken_px([track])
+    side = math.ceil(math.sqrt(smallest))
+    assert side == (2 if not usual_px else 4)
     image = np.zeros((SIZE_PX[1], SIZE_PX[0], 3), np.uint8)
     image[:] = (200, 170, 130)
     u, v = 101 + offset[0], 77 + offset[1]
-    image[v : v + 2, u : u + 2] = MARKERS[0].color_rgb
-    settings = TrackerSettings()
-    search = FrameSearch(image, 0, settings.min_area_px, WindowSearch())
+    image[v : v + side, u : u + side] = MARKERS[0].color_rgb
+    search = FrameSearch(image, 0, settings.min_area_px, WindowSearch(), smallest)
     windows = search.candidates(settings.colour_match(MARKERS[0].color_rgb))
     assert any(
-        left <= u and u + 2 <= right and top <= v and v + 2 <= bottom
+        left <= u and u + side <= right and top <= v and v + side <= bottom
         for left, top, right, bottom in windows
     ), windows
 

@@ -33,6 +33,7 @@ from workbench.model import (
     Segmentation,
     World,
 )
+from workbench.robotics.limits import IKLimits
 from workbench.scene import Scene
 from workbench.simulation.camera import Camera, render
 from workbench.simulation.cell import (
@@ -57,6 +58,8 @@ SNAPSHOT_LIGHT = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, False)
 CARRY_KINDS = ("pick_place", "regrasp", "handover")
 # Carries that take the carton from where an earlier operation of the plan set it down.
 REGRASP_KINDS = ("regrasp", "handover")
+# A loop's command this near a joint limit is not sent: the planner's own margin.
+LIMIT_MARGIN_RAD = IKLimits().joint_margin_rad
 PUSH_FEEDBACK_PHASES = ("push", "settle")
 CARRY_FEEDBACK_PHASES = ("carry", "release")
 
@@ -130,8 +133,9 @@ class PoseFeedback:
     contact is drawn back towards the planned one each look; a carry keeps its grasp as it
     is. Without `steer` the object is not steered by where it is seen but carried along the
     plan with the grasp as it is: only its pose in the hand is used, which the calibration's
-    error does not move. Inverse kinematics gives the commanded joints. `sensor` says what
-    is seen of the object."""
+    error does not move. Inverse kinematics gives the commanded joints; a look whose joints
+    come within the planner's margin of a limit (or out of reach) holds the last command.
+    `sensor` says what is seen of the object."""
 
     def __init__(
         self,
@@ -150,6 +154,9 @@ class PoseFeedback:
             self.robot.T_world_from_robot
         )
         self.settings = settings
+        limits = _arm_limits(cell, op.robot)
+        self.lower_rad = np.array([lower for _, lower, _, _ in limits])
+        self.upper_rad = np.array([upper for _, _, upper, _ in limits])
         pushing = op.kind == "push"
         self.recentre = settings.feedback_recentre if pushing else 0.0
         self.gain = settings.feedback_gain if steer else 1.0
@@ -185,9 +192,13 @@ class PoseFeedback:
         target = blend_pose(observed, self.objects[ahead], self.gain)
         T_hand = target @ contact @ self.T_tool_from_hand
         try:
-            return self.robot.kinematics.angles_for_hand(T_hand, seed)
+            joints = self.robot.kinematics.angles_for_hand(T_hand, seed)
         except UnreachableError:
             return seed  # out of reach: hold the last command
+        near = (joints < self.lower_rad + LIMIT_MARGIN_RAD) | (
+            joints > self.upper_rad - LIMIT_MARGIN_RAD
+        )
+        return seed if near.any() else joints  # a posture the planner would refuse: hold
 
 
 class PyBulletExecutor:
