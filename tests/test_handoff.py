@@ -44,6 +44,9 @@ def test_the_loops_offset_is_held_then_drawn_to_none(kinematics: Kinematics) -> 
         turned = rotation_angle_deg(np.eye(3), got[:3, :3])
         assert abs(turned - share * 4.0) < 0.05, (time_s, turned)
     assert handoff.active(2.9) and not handoff.active(3.0)
+    last = Handoff.after(kinematics, commanded, POSTURE, (2.0, np.inf))  # the robot's last op
+    held = _offset_from(kinematics, last.command(50.0, POSTURE, commanded))
+    assert np.linalg.norm(held[:3, 3] - offset[:3, 3]) < 2e-4
 
 
 def _operation(kind: str, times_s: list[float], phases: list[str]) -> Operation:

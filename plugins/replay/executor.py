@@ -133,9 +133,10 @@ class PoseFeedback:
     contact is drawn back towards the planned one each look; a carry keeps its grasp as it
     is. Without `steer` the object is not steered by where it is seen but carried along the
     plan with the grasp as it is: only its pose in the hand is used, which the calibration's
-    error does not move. Inverse kinematics gives the commanded joints; a look whose joints
-    come within the planner's margin of a limit (or out of reach) holds the last command.
-    `sensor` says what is seen of the object."""
+    error does not move. Inverse kinematics gives the commanded joints; a look out of reach
+    holds the last command, and so does a push's look whose joints come within the planner's
+    margin of a limit (the push pauses where it is; a carry cannot stop in the air, and its
+    plan may take a joint to the margin itself). `sensor` says what is seen of the object."""
 
     def __init__(
         self,
@@ -157,8 +158,8 @@ class PoseFeedback:
         limits = _arm_limits(cell, op.robot)
         self.lower_rad = np.array([lower for _, lower, _, _ in limits])
         self.upper_rad = np.array([upper for _, _, upper, _ in limits])
-        pushing = op.kind == "push"
-        self.recentre = settings.feedback_recentre if pushing else 0.0
+        self.pushing = op.kind == "push"
+        self.recentre = settings.feedback_recentre if self.pushing else 0.0
         self.gain = settings.feedback_gain if steer else 1.0
         self.lead_s = settings.feedback_lead_s if steer else 0.0
         self.objects = matrix_from_pose(op.object_positions_m, op.object_quaternions_xyzw)
@@ -166,7 +167,7 @@ class PoseFeedback:
         self.T_object_from_tool = np.linalg.inv(self.objects) @ tools
         hand = self.robot.kinematics.T_robot_from_hand(op.joint_positions_rad[0])
         self.T_tool_from_hand = np.linalg.inv(tools[0]) @ hand
-        phases = PUSH_FEEDBACK_PHASES if pushing else CARRY_FEEDBACK_PHASES
+        phases = PUSH_FEEDBACK_PHASES if self.pushing else CARRY_FEEDBACK_PHASES
         touching = np.flatnonzero(np.isin(op.phases, phases))
         self.window = (
             (op.times_s[touching[0] - 1], op.times_s[touching[-1]]) if len(touching) else None
@@ -198,7 +199,7 @@ class PoseFeedback:
         near = (joints < self.lower_rad + LIMIT_MARGIN_RAD) | (
             joints > self.upper_rad - LIMIT_MARGIN_RAD
         )
-        return seed if near.any() else joints  # a posture the planner would refuse: hold
+        return seed if self.pushing and near.any() else joints
 
 
 class PyBulletExecutor:
@@ -367,8 +368,9 @@ class Replay:
 
     def _steered(self, name: str, time_s: float, planned: np.ndarray, look: bool) -> np.ndarray:
         """The robot's command: a feedback loop's while one runs (a new one at each `look`),
-        then the hand-off's from where the loop left the hand (`handoff.py`), else the
-        plan's."""
+        then, after a push's, the hand-off's from where the loop left the fingers
+        (`handoff.py`), else the plan's (a carry's loop ends with the fingers open, and the
+        plan's retreat lifts them off from its own release pose)."""
         feedback = next(
             (f for f in self.feedbacks if f.op.robot == name and f.active(time_s)), None
         )
@@ -378,7 +380,7 @@ class Replay:
                 self.held[name] = feedback.command(time_s, planned if held is None else held)
             self.loops[name] = feedback
             return self.held[name]
-        if (ended := self.loops.pop(name, None)) is not None:
+        if (ended := self.loops.pop(name, None)) is not None and ended.pushing:
             window = handoff_window(ended.op, self.plan)
             kinematics = self.cell.robots[name].kinematics
             self.handoffs[name] = Handoff.after(kinematics, held, planned, window)

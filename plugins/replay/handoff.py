@@ -1,14 +1,13 @@
-"""The hand-off from a feedback loop back to the plan.
+"""The hand-off from a push's feedback loop back to the plan.
 
-A loop moves the fingers off the plan's poses by what the carton does under them: a push
-whose contact slid along a face ends with the fingers where the carton took them, not where
-the plan put them. The plan's next command is where the fingers would be had the carton gone
+A push's loop moves the fingers off the plan's poses by what the carton does under them: a
+contact that slid along a face ends with the fingers where the carton took them, not where the
+plan put them. The plan's next command is where the fingers would be had the carton gone
 exactly as planned; sent at once, it moves the fingers across that difference within a few
-physics steps, through the carton they have just let go of. So the rest of the operation
-(a push's retreat, a carry's retreat after its release) keeps the loop's last offset of the
-hand from its planned pose, in the hand's own frame, and the offset is drawn to none over the
-robot's next phase of motion (its next operation's first phase: the lift away from the table):
-the plan's retreat and lift, from where the loop left the hand.
+physics steps, through the carton they have just let go of. So the push's retreat keeps the
+loop's last offset of the hand from its planned pose, in the hand's own frame, and the robot's
+next phase of motion (its next operation's first: the lift away from the table) draws it to
+none: the plan's retreat and lift, from where the loop left the fingers.
 """
 
 from __future__ import annotations
@@ -51,8 +50,10 @@ class Handoff:
 
     def command(self, time_s: float, planned_rad: np.ndarray, seed_rad: np.ndarray) -> np.ndarray:
         """Joints putting the hand at its planned pose with the offset's share of now."""
-        span = self.fade_until_s - self.hold_until_s
-        share = 1.0 if time_s <= self.hold_until_s else max(self.fade_until_s - time_s, 0) / span
+        share = 1.0
+        if time_s > self.hold_until_s and np.isfinite(self.fade_until_s):
+            span = self.fade_until_s - self.hold_until_s
+            share = max(self.fade_until_s - time_s, 0.0) / span
         T_hand = self.kinematics.T_robot_from_hand(planned_rad) @ blend_pose(
             np.eye(4), self.T_planned_from_commanded, share
         )
