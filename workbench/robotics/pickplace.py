@@ -130,15 +130,26 @@ def _split_carry(
     a waypoint both legs reach, set down where the carton then is, or where it started or
     ends."""
     reach = _reach(builder, grasps, path)
+    first_legs: dict[tuple, Leg | str] = {}
     for (arm_a, grasp_a, last_a), (arm_b, grasp_b, first_b) in _pairs(reach):
         if first_b > last_a:
             continue
         for split, spot in _put_downs(builder, path, first_b, last_a):
-            legs = _split_legs(builder, path, split, spot, (arm_a, grasp_a), (arm_b, grasp_b))
-            if isinstance(legs, str):
-                failures.append(legs)
+            down = interpolate(
+                path[split], spot, builder.settings.step_m, builder.settings.step_deg
+            )
+            key = (arm_a.name, grasp_a.name, split, spot.tobytes())
+            if key not in first_legs:
+                carried = np.concatenate([path[:split], down])
+                first_legs[key] = _split_leg(builder, arm_a, grasp_a, carried, split, -1)
+                failures.extend([first_legs[key]] if isinstance(first_legs[key], str) else [])
+            first = first_legs[key]
+            if isinstance(first, str):
                 continue
-            first, second = legs
+            second = _second_leg(builder, first, arm_b, grasp_b, path, split, down)
+            if isinstance(second, str):
+                failures.append(second)
+                continue
             builder.emit_leg(
                 first, "pick_place", index, f"carry to a put-down, grasp {grasp_a.name}"
             )
@@ -176,28 +187,44 @@ def _put_downs(
             yield split, moved
 
 
-def _split_legs(
-    builder: PlanBuilder,
-    path: np.ndarray,
-    split: int,
-    put_down: np.ndarray,
-    first_leg: tuple[Arm, Grasp],
-    second_leg: tuple[Arm, Grasp],
-) -> tuple[Leg, Leg] | str:
-    """Both legs through a put-down, solved, or the reason they fail."""
-    s = builder.settings
-    down = interpolate(path[split], put_down, s.step_m, s.step_deg)
-    (arm_a, grasp_a), (arm_b, grasp_b) = first_leg, second_leg
-    state = builder.states[arm_a.name]
+def _split_leg(
+    builder: PlanBuilder, arm: Arm, grasp: Grasp, path: np.ndarray, split: int, put_down: int
+) -> Leg | str:
+    """A leg of a carry split at waypoint `split`, solved, or the reason it fails; first the
+    test `Arm.solve` makes first, of the pose alone: whether the gripper clears the table at
+    the put-down (`path[put_down]`)."""
+    margin_m = arm.limits.table_margin_m
+    clearance_m = arm.table_clearance_m(path[put_down] @ grasp.T_object_from_tool, grasp.width_m)
+    if clearance_m < margin_m:
+        return (
+            f"split at waypoint {split}: table collision at the put-down: gripper "
+            f"{clearance_m * 1000:.1f} mm above the table (margin {margin_m * 1000:.1f} mm)"
+        )
     try:
-        first = carry_leg(builder, arm_a, grasp_a, np.concatenate([path[:split], down]))
-        builder.states[arm_a.name] = RobotState(first.joints_rad[-1], first.samples.commands_m[-1])
-        second = carry_leg(builder, arm_b, grasp_b, np.concatenate([down[::-1], path[split + 1 :]]))
+        return carry_leg(builder, arm, grasp, path)
     except WaypointFailure as error:
         return f"split at waypoint {split}: {error}"
+
+
+def _second_leg(
+    builder: PlanBuilder,
+    first: Leg,
+    arm: Arm,
+    grasp: Grasp,
+    path: np.ndarray,
+    split: int,
+    down: np.ndarray,
+) -> Leg | str:
+    """The leg from the put-down at the end of `down` to the end of `path`, by `arm` with
+    `grasp`, the first leg's arm where `first` left it."""
+    carrier = first.arm.name
+    state = builder.states[carrier]
+    builder.states[carrier] = RobotState(first.joints_rad[-1], first.samples.commands_m[-1])
+    carried = np.concatenate([down[::-1], path[split + 1 :]])
+    try:
+        return _split_leg(builder, arm, grasp, carried, split, 0)
     finally:
-        builder.states[arm_a.name] = state
-    return first, second
+        builder.states[carrier] = state
 
 
 def _reach(builder: PlanBuilder, grasps: list[Grasp], path: np.ndarray) -> list[Reach]:
