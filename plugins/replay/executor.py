@@ -60,6 +60,8 @@ CARRY_KINDS = ("pick_place", "regrasp", "handover")
 REGRASP_KINDS = ("regrasp", "handover")
 # A loop's command this near a joint limit is not sent: the planner's own margin.
 LIMIT_MARGIN_RAD = IKLimits().joint_margin_rad
+# A joint this near its limit in the simulation is a joint-limit event: it has reached it.
+LIMIT_REACHED_RAD = 0.005
 PUSH_FEEDBACK_PHASES = ("push", "settle")
 CARRY_FEEDBACK_PHASES = ("carry", "release")
 
@@ -145,6 +147,7 @@ class PoseFeedback:
         sensor: CartonSensor,
         settings: ReplaySettings,
         T_reported_from_true: np.ndarray,
+        limits: JointLimits,
         steer: bool = True,
     ) -> None:
         self.op = op
@@ -155,9 +158,7 @@ class PoseFeedback:
             self.robot.T_world_from_robot
         )
         self.settings = settings
-        limits = _arm_limits(cell, op.robot)
-        self.lower_rad = np.array([lower for _, lower, _, _ in limits])
-        self.upper_rad = np.array([upper for _, _, upper, _ in limits])
+        self.limits = limits
         self.pushing = op.kind == "push"
         self.recentre = settings.feedback_recentre if self.pushing else 0.0
         self.gain = settings.feedback_gain if steer else 1.0
@@ -196,9 +197,7 @@ class PoseFeedback:
             joints = self.robot.kinematics.angles_for_hand(T_hand, seed)
         except UnreachableError:
             return seed  # out of reach: hold the last command
-        near = (joints < self.lower_rad + LIMIT_MARGIN_RAD) | (
-            joints > self.upper_rad - LIMIT_MARGIN_RAD
-        )
+        near = self.limits.near(joints, LIMIT_MARGIN_RAD)
         return seed if self.pushing and near.any() else joints
 
 
@@ -297,7 +296,7 @@ class Replay:
             name: reported_from_true(cell, name, timeline.joints_rad)
             for name, timeline in self.timelines.items()
         }
-        self.joint_limits = {name: _arm_limits(cell, name) for name in cell.robots}
+        self.joint_limits = {name: JointLimits.of(cell, name) for name in cell.robots}
         self.sensor = CartonSensor(
             cell,
             settings.feedback_sensing,
@@ -311,6 +310,7 @@ class Replay:
                 self.sensor,
                 settings,
                 self.reported_from_true[op.robot],
+                self.joint_limits[op.robot],
                 op.kind != "pick_place",
             )
             for op in plan.operations
@@ -433,10 +433,11 @@ class Replay:
             )
             if any(c[3] not in robot.kinematics.fixed_links for c in contacts):
                 self._event_once(time_s, "table collision", name, "a robot link touches the table")
-            for joint, lower, upper, joint_name in self.joint_limits[name]:
-                angle = p.getJointState(robot.body, joint, physicsClientId=self.cell.client)[0]
-                if min(angle - lower, upper - angle) < 0.005:
-                    self._event_once(time_s, "joint limit", name, joint_name)
+            limits = self.joint_limits[name]
+            states = p.getJointStates(robot.body, limits.joints, physicsClientId=self.cell.client)
+            angles = np.array([state[0] for state in states])
+            for joint_name in np.array(limits.names)[limits.near(angles, LIMIT_REACHED_RAD)]:
+                self._event_once(time_s, "joint limit", name, str(joint_name))
 
     def _watch_carton(self, time_s: float) -> None:
         """Record the carton leaving the table: fallen off it, or thrown by the physics (its
@@ -516,7 +517,7 @@ class Replay:
         return {
             name: RobotTrajectory.commanded(
                 name,
-                tuple(limit[3] for limit in self.joint_limits[name]),
+                self.joint_limits[name].names,
                 times_s,
                 np.array(rows),
             )
@@ -540,14 +541,34 @@ def _hold_window(op: Operation) -> tuple[float, float] | None:
     return float(closed[0]), float(closed[-2])
 
 
-def _arm_limits(cell: Cell, name: str) -> list[tuple[int, float, float, str]]:
-    """Each arm joint of a robot: index, lower and upper limit (rad), name."""
-    robot = cell.robots[name]
-    infos = [
-        p.getJointInfo(robot.body, joint, physicsClientId=cell.client)
-        for joint in robot.kinematics.arm_joints
-    ]
-    return [(info[0], info[8], info[9], info[1].decode()) for info in infos]
+@dataclass(frozen=True)
+class JointLimits:
+    """A robot's arm joints in the simulation: indices, names, lower and upper limits (rad)."""
+
+    joints: list[int]
+    names: tuple[str, ...]
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+
+    @classmethod
+    def of(cls, cell: Cell, name: str) -> JointLimits:
+        robot = cell.robots[name]
+        infos = [
+            p.getJointInfo(robot.body, joint, physicsClientId=cell.client)
+            for joint in robot.kinematics.arm_joints
+        ]
+        return cls(
+            [info[0] for info in infos],
+            tuple(info[1].decode() for info in infos),
+            np.array([info[8] for info in infos]),
+            np.array([info[9] for info in infos]),
+        )
+
+    def near(self, angles_rad: np.ndarray, margin_rad: float) -> np.ndarray:
+        """Whether each arm joint's angle lies within `margin_rad` of a limit."""
+        return (angles_rad < self.lower_rad + margin_rad) | (
+            angles_rad > self.upper_rad - margin_rad
+        )
 
 
 def reported_from_true(cell: Cell, name: str, commanded_rad: np.ndarray) -> np.ndarray:
