@@ -33,7 +33,6 @@ from workbench.model import (
     Segmentation,
     World,
 )
-from workbench.robotics.limits import IKLimits
 from workbench.scene import Scene
 from workbench.simulation.camera import Camera, render
 from workbench.simulation.cell import (
@@ -45,6 +44,7 @@ from workbench.simulation.cell import (
 )
 from workbench.simulation.recipe import LightingSpec
 from workbench_plugins.replay.handoff import Handoff, blend_pose, handoff_window
+from workbench_plugins.replay.limits import LIMIT_MARGIN_RAD, LIMIT_REACHED_RAD, JointLimits
 from workbench_plugins.replay.segments import Trace, segment_deviation, shortfalls_of
 from workbench_plugins.replay.sensing import CartonSensor
 from workbench_plugins.replay.settings import ReplaySettings
@@ -58,10 +58,6 @@ SNAPSHOT_LIGHT = LightingSpec((0.4, -0.3, 1.0), 0.6, 0.45, 0.1, False)
 CARRY_KINDS = ("pick_place", "regrasp", "handover")
 # Carries that take the carton from where an earlier operation of the plan set it down.
 REGRASP_KINDS = ("regrasp", "handover")
-# A loop's command this near a joint limit is not sent: the planner's own margin.
-LIMIT_MARGIN_RAD = IKLimits().joint_margin_rad
-# A joint this near its limit in the simulation is a joint-limit event: it has reached it.
-LIMIT_REACHED_RAD = 0.005
 PUSH_FEEDBACK_PHASES = ("push", "settle")
 CARRY_FEEDBACK_PHASES = ("carry", "release")
 
@@ -539,36 +535,6 @@ def _hold_window(op: Operation) -> tuple[float, float] | None:
     if op.kind not in CARRY_KINDS or len(closed) < 2:
         return None
     return float(closed[0]), float(closed[-2])
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    """A robot's arm joints in the simulation: indices, names, lower and upper limits (rad)."""
-
-    joints: list[int]
-    names: tuple[str, ...]
-    lower_rad: np.ndarray
-    upper_rad: np.ndarray
-
-    @classmethod
-    def of(cls, cell: Cell, name: str) -> JointLimits:
-        robot = cell.robots[name]
-        infos = [
-            p.getJointInfo(robot.body, joint, physicsClientId=cell.client)
-            for joint in robot.kinematics.arm_joints
-        ]
-        return cls(
-            [info[0] for info in infos],
-            tuple(info[1].decode() for info in infos),
-            np.array([info[8] for info in infos]),
-            np.array([info[9] for info in infos]),
-        )
-
-    def near(self, angles_rad: np.ndarray, margin_rad: float) -> np.ndarray:
-        """Whether each arm joint's angle lies within `margin_rad` of a limit."""
-        return (angles_rad < self.lower_rad + margin_rad) | (
-            angles_rad > self.upper_rad - margin_rad
-        )
 
 
 def reported_from_true(cell: Cell, name: str, commanded_rad: np.ndarray) -> np.ndarray:
