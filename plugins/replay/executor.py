@@ -432,8 +432,10 @@ class Replay:
             limits = self.joint_limits[name]
             states = p.getJointStates(robot.body, limits.joints, physicsClientId=self.cell.client)
             angles = np.array([state[0] for state in states])
-            for joint_name in np.array(limits.names)[limits.near(angles, LIMIT_REACHED_RAD)]:
-                self._event_once(time_s, "joint limit", name, str(joint_name))
+            reached = limits.near(angles, LIMIT_REACHED_RAD)
+            for joint_name, near in zip(limits.names, reached, strict=True):
+                if near:
+                    self._event_once(time_s, "joint limit", name, joint_name)
 
     def _watch_carton(self, time_s: float) -> None:
         """Record the carton leaving the table: fallen off it, or thrown by the physics (its

@@ -20,7 +20,7 @@ LIMIT_REACHED_RAD = 0.005
 class JointLimits:
     """A robot's arm joints in the simulation: indices, names, lower and upper limits (rad)."""
 
-    joints: list[int]
+    joints: tuple[int, ...]
     names: tuple[str, ...]
     lower_rad: np.ndarray
     upper_rad: np.ndarray
@@ -33,7 +33,7 @@ class JointLimits:
             for joint in robot.kinematics.arm_joints
         ]
         return cls(
-            [info[0] for info in infos],
+            tuple(info[0] for info in infos),
             tuple(info[1].decode() for info in infos),
             np.array([info[8] for info in infos]),
             np.array([info[9] for info in infos]),

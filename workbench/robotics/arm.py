@@ -88,6 +88,17 @@ class Arm:
         points = transform_points(T_ref_from_tool, self.gripper.points(opening_m))
         return float(np.min(points @ self.table_plane[:3] + self.table_plane[3]))
 
+    def check_gripper_clear(self, T_ref_from_tool: np.ndarray, opening_m: float) -> None:
+        """Raise WaypointFailure unless the gripper at the tool pose keeps the table margin: a
+        test of the pose alone, before any joint is solved."""
+        clearance = self.table_clearance_m(T_ref_from_tool, opening_m)
+        if clearance < self.limits.table_margin_m:
+            raise WaypointFailure(
+                "table collision",
+                f"gripper {clearance * 1000:.1f} mm above the table "
+                f"(margin {self.limits.table_margin_m * 1000:.1f} mm)",
+            )
+
     def solve(
         self, T_ref_from_tool: np.ndarray, opening_m: float, seed_rad: np.ndarray
     ) -> np.ndarray:
@@ -101,13 +112,7 @@ class Arm:
                 f"the tool point is {distance:.3f} m from the shoulder, the arm reaches "
                 f"{self.reach_m:.3f} m",
             )
-        clearance = self.table_clearance_m(T_ref_from_tool, opening_m)
-        if clearance < self.limits.table_margin_m:
-            raise WaypointFailure(
-                "table collision",
-                f"gripper {clearance * 1000:.1f} mm above the table "
-                f"(margin {self.limits.table_margin_m * 1000:.1f} mm)",
-            )
+        self.check_gripper_clear(T_ref_from_tool, opening_m)
         if self._reaches(seed_rad, target) and self._limit_failure(seed_rad) is None:
             return self._clear_of_table(seed_rad, opening_m)
         failure = None

@@ -141,8 +141,9 @@ def _split_carry(
             key = (arm_a.name, grasp_a.name, split, spot.tobytes())
             if key not in first_legs:
                 carried = np.concatenate([path[:split], down])
-                first_legs[key] = _split_leg(builder, arm_a, grasp_a, carried, split, -1)
-                failures.extend([first_legs[key]] if isinstance(first_legs[key], str) else [])
+                first_legs[key] = _split_leg(builder, arm_a, grasp_a, carried, split, down[-1])
+                if isinstance(first_legs[key], str):
+                    failures.append(first_legs[key])
             first = first_legs[key]
             if isinstance(first, str):
                 continue
@@ -188,18 +189,20 @@ def _put_downs(
 
 
 def _split_leg(
-    builder: PlanBuilder, arm: Arm, grasp: Grasp, path: np.ndarray, split: int, put_down: int
+    builder: PlanBuilder,
+    arm: Arm,
+    grasp: Grasp,
+    path: np.ndarray,
+    split: int,
+    put_down: np.ndarray,
 ) -> Leg | str:
-    """A leg of a carry split at waypoint `split`, solved, or the reason it fails; first the
-    test `Arm.solve` makes first, of the pose alone: whether the gripper clears the table at
-    the put-down (`path[put_down]`)."""
-    margin_m = arm.limits.table_margin_m
-    clearance_m = arm.table_clearance_m(path[put_down] @ grasp.T_object_from_tool, grasp.width_m)
-    if clearance_m < margin_m:
-        return (
-            f"split at waypoint {split}: table collision at the put-down: gripper "
-            f"{clearance_m * 1000:.1f} mm above the table (margin {margin_m * 1000:.1f} mm)"
-        )
+    """A leg of a carry split at waypoint `split`, solved, or the reason it fails; first
+    whether the gripper clears the table at the put-down (the object pose `put_down`), from
+    the pose alone."""
+    try:
+        arm.check_gripper_clear(put_down @ grasp.T_object_from_tool, grasp.width_m)
+    except WaypointFailure as error:
+        return f"split at waypoint {split}: {error.check} at the put-down: {error.detail}"
     try:
         return carry_leg(builder, arm, grasp, path)
     except WaypointFailure as error:
@@ -222,7 +225,7 @@ def _second_leg(
     builder.states[carrier] = RobotState(first.joints_rad[-1], first.samples.commands_m[-1])
     carried = np.concatenate([down[::-1], path[split + 1 :]])
     try:
-        return _split_leg(builder, arm, grasp, carried, split, 0)
+        return _split_leg(builder, arm, grasp, carried, split, down[-1])
     finally:
         builder.states[carrier] = state
 
