@@ -32,8 +32,10 @@ from workbench.model import (
 from workbench.robotics.arm import Arm, WaypointFailure
 from workbench.robotics.gripper import box_grasps, gripper_from_urdf
 from workbench.robotics.kinematics import load_robot, tool_pose
+from workbench.robotics.legs import RobotState
 from workbench.robotics.pickplace import first_and_last, hanging_arm_m
 from workbench.robotics.planbuilder import PlanBuilder, check_rests_seen
+from workbench.robotics.poses import interpolate
 from workbench.robotics.pushes import push
 from workbench.robotics.settings import Limits, Settings
 from workbench.scene import load_scene
@@ -114,6 +116,34 @@ def test_a_return_to_the_start_posture_out_of_reach_is_a_planning_error(arm: Arm
     with pytest.raises(PlanningError, match="robot 'left' cannot lift to the safe height") as e:
         builder._park(arm)
     assert "at waypoint" in str(e.value) and "safe_height_m" in str(e.value)
+
+
+def test_a_transit_whose_straight_lift_runs_a_joint_out_lifts_as_far_as_it_can(
+    arm: Arm,
+) -> None:
+    """From a low posture with the wrist near its limit (where a push left the arm, 4 cm over
+    a table 3 cm below the base), lifting straight up to the safe height flips the arm's
+    posture 8 steps up; the transit lifts those 8 steps, then swings over the next contact,
+    every posture of the swing clear of the table."""
+    table = np.array([0.0, 0.0, 1.0, 0.03])
+    low = Arm("left", arm.robot, np.eye(4), arm.gripper, table, Limits())
+    builder = PlanBuilder([low], Settings.from_parameters({}), CARTON_M, table, "demo")
+    posture = np.r_[[-1.52, -1.23, 1.95, -2.09, -1.93, 3.73, -2.0], low.start_rad[7:]]
+    builder.states["left"] = RobotState(posture, 0.08)
+    start = tool_pose(low.robot, posture)
+    lift = interpolate(start, builder._at_safe_height(start), 0.01, 5.0)
+    with pytest.raises(WaypointFailure, match="joint jump") as straight:
+        low.follow(lift, np.full(len(lift), 0.08), posture)
+    target, carton = _down([0.45, 0.1, 0.0]), np.eye(4)
+    carton[:3, 3] = [0.6, -0.2, CARTON_M[2] / 2 - 0.03]
+    samples = builder.transit_to(low, target, 0.08, carton)
+    phases = samples.phases
+    lifted = [pose for pose, phase in zip(samples.poses, phases, strict=True) if "lift" in phase]
+    assert np.isclose(lifted[-1][2, 3], lift[straight.value.waypoint - 1][2, 3])
+    swing = [q for q, phase in zip(samples.hints, phases, strict=True) if phase == "transit swing"]
+    for joints in swing:
+        low.clear_of_table(joints, 0.08)
+    assert np.allclose(samples.poses[-1], target, atol=1e-3)
 
 
 def test_a_push_of_an_object_not_resting_on_a_face_is_a_planning_error(arm: Arm) -> None:

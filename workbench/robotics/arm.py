@@ -114,16 +114,16 @@ class Arm:
             )
         self.check_gripper_clear(T_ref_from_tool, opening_m)
         if self._reaches(seed_rad, target) and self._limit_failure(seed_rad) is None:
-            return self._clear_of_table(seed_rad, opening_m)
+            return self.clear_of_table(seed_rad, opening_m)
         failure = None
         for seed in (seed_rad, self.start_rad, self._facing(target)):
             try:
-                return self._clear_of_table(self._solve_from(target, seed), opening_m)
+                return self.clear_of_table(self._solve_from(target, seed), opening_m)
             except WaypointFailure as error:
                 failure = failure or error
         raise failure
 
-    def _clear_of_table(self, joints_rad: np.ndarray, opening_m: float) -> np.ndarray:
+    def clear_of_table(self, joints_rad: np.ndarray, opening_m: float) -> np.ndarray:
         """`joints_rad` if every link but the fixed ones (the base) keeps the margin from the
         table, else raise WaypointFailure naming the link."""
         set_joints(self.robot, with_opening(self.robot, joints_rad, opening_m))

@@ -114,10 +114,14 @@ class PlanBuilder:
         state = self.states[arm.name]
         current = arm.T_ref_from_robot @ tool_pose(arm.robot, state.joints_rad)
         lift = interpolate(current, self._at_safe_height(current), s.step_m, s.step_deg)
-        lift_joints = arm.follow(lift, np.full(len(lift), opening_m), state.joints_rad)
+        lift_joints = self._lift(arm, lift, opening_m, state.joints_rad)
+        lifted, lift = len(lift_joints) == len(lift), lift[: len(lift_joints)]
         over, swing = self._swing(arm, target, opening_m, lift_joints[-1], object_pose, len(lift))
         descent = interpolate(over, target, s.step_m, s.step_deg)
         swing, descent_joints = self._descent(arm, descent, opening_m, swing, object_pose)
+        if not lifted:  # a swing from below the safe height: checked against the table too
+            for joints in swing:
+                arm.clear_of_table(joints, opening_m)
         swing_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, q) for q in swing])
         samples = Samples(object_pose, phase="transit lift")
         samples.add(lift[:1], state.opening_m, state.opening_m, np.zeros(1), None, lift_joints[:1])
@@ -134,6 +138,20 @@ class PlanBuilder:
         timing = durations(descent, s.transit_speed_m_s, s.turn_speed_deg_s)
         samples.add(descent[1:], opening_m, opening_m, timing[1:], None, descent_joints[1:])
         return samples
+
+    def _lift(
+        self, arm: Arm, lift: np.ndarray, opening_m: float, start_rad: np.ndarray
+    ) -> np.ndarray:
+        """The joints of the straight lift to the safe height, or of as much of it as the arm
+        can follow when a joint reaches its limit (or its posture flips) on the way up: the
+        swing then starts lower."""
+        openings = np.full(len(lift), opening_m)
+        try:
+            return arm.follow(lift, openings, start_rad)
+        except WaypointFailure as failure:
+            if failure.waypoint < 2:  # not one step up
+                raise
+            return arm.follow(lift[: failure.waypoint], openings[: failure.waypoint], start_rad)
 
     def _descent(
         self,
