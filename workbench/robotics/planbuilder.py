@@ -106,10 +106,10 @@ class PlanBuilder:
     def transit_to(
         self, arm: Arm, target: np.ndarray, opening_m: float, object_pose: np.ndarray
     ) -> Samples:
-        """The start of a leg: from the arm's current pose straight up to the safe height, in
-        joint space to above `target` (checked against the table and the object standing at
-        `object_pose` on the way), and straight down to it, the gripper opened to
-        `opening_m`."""
+        """The start of a leg: from the arm's current pose straight up to the safe height (or
+        as far as the arm goes straight, `_lift`), in joint space to above `target` (checked
+        against the table and the object standing at `object_pose` on the way), and straight
+        down to it, the gripper opened to `opening_m`."""
         s = self.settings
         state = self.states[arm.name]
         current = arm.T_ref_from_robot @ tool_pose(arm.robot, state.joints_rad)
@@ -143,8 +143,8 @@ class PlanBuilder:
         self, arm: Arm, lift: np.ndarray, opening_m: float, start_rad: np.ndarray
     ) -> np.ndarray:
         """The joints of the straight lift to the safe height, or of as much of it as the arm
-        can follow when a joint reaches its limit (or its posture flips) on the way up: the
-        swing then starts lower."""
+        can follow when it cannot go all the way (a joint at its limit, the posture flipping,
+        the pose out of reach on the way up): the swing then starts lower."""
         openings = np.full(len(lift), opening_m)
         try:
             return arm.follow(lift, openings, start_rad)
