@@ -120,8 +120,12 @@ class PlanBuilder:
         descent = interpolate(over, target, s.step_m, s.step_deg)
         swing, descent_joints = self._descent(arm, descent, opening_m, swing, object_pose)
         if not lifted:  # a swing from below the safe height: checked against the table too
-            for joints in swing:
-                arm.clear_of_table(joints, opening_m)
+            for index, joints in enumerate(swing):
+                try:
+                    arm.clear_of_table(joints, opening_m)
+                except WaypointFailure as failure:
+                    failure.waypoint, failure.phase = len(lift) + index, "transit swing"
+                    raise
         swing_poses = np.array([arm.T_ref_from_robot @ tool_pose(arm.robot, q) for q in swing])
         samples = Samples(object_pose, phase="transit lift")
         samples.add(lift[:1], state.opening_m, state.opening_m, np.zeros(1), None, lift_joints[:1])
